@@ -1,0 +1,83 @@
+"""The generation benchmark: end-to-end throughput beside a render-only baseline, same run.
+
+The baseline draws each sample's scene and renders it, nothing else, in the same kind of spawned
+worker pool as `generate`, so the two differ only by the labelling and writing work.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
+from depthnav.generate import STAGES, generate, sample_rng
+from depthnav.scene import sample_obstacles
+from depthnav.sensor import make_renderer
+
+
+@dataclass
+class BenchResult:
+    samples: int
+    renderer: str
+    render_only: dict[int, float]
+    """Samples/s of the render-only loop by worker count."""
+    end_to_end: dict[int, float]
+    """Samples/s of `generate` (wall clock, file written) by worker count."""
+    shares: dict[str, float]
+    """Each stage's share of the summed worker time in the 2-worker run, plus assembly."""
+
+
+def _render_range(args: tuple[str, int, int]) -> int:
+    config_yaml, start, stop = args
+    import yaml
+
+    cfg = from_dict(GenerateConfig, yaml.safe_load(config_yaml))
+    renderer = make_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene.n_cans)
+    for index in range(start, stop):
+        renderer.render(sample_obstacles(cfg.scene, cfg.robot, sample_rng(cfg, index)))
+    renderer.close()
+    return stop - start
+
+
+def render_only(cfg: GenerateConfig, workers: int) -> float:
+    """Samples/s of drawing and rendering ``cfg.samples`` scenes in ``workers`` spawned processes."""
+    step = -(-cfg.samples // workers)
+    jobs = [(dump_yaml(cfg), s, min(s + step, cfg.samples)) for s in range(0, cfg.samples, step)]
+    started = time.perf_counter()
+    with mp.get_context("spawn").Pool(workers) as pool:
+        done = sum(pool.map(_render_range, jobs))
+    return done / (time.perf_counter() - started)
+
+
+def run_benchmark(samples: int, renderer: str, config: Path | None) -> BenchResult:
+    cfg = load_config(GenerateConfig, config, [f"samples={samples}", f"renderer={renderer}"])
+    result = BenchResult(samples, renderer, {}, {}, {})
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers in (1, 2):
+            result.render_only[workers] = render_only(cfg, workers)
+            run = generate(cfg, Path(tmp) / f"bench_{workers}.h5", workers=workers, progress=False)
+            result.end_to_end[workers] = run.samples / run.seconds
+            if workers == 2:
+                total = sum(run.timings.values())
+                result.shares = {k: v / total for k, v in run.timings.items()}
+    return result
+
+
+def format_report(r: BenchResult) -> str:
+    e2e_vs_render = r.end_to_end[2] / r.render_only[2]
+    scaling = r.end_to_end[2] / r.end_to_end[1]
+    lines = [
+        f"generate benchmark: {r.samples} samples, renderer {r.renderer}",
+        f"{'':24}{'1 worker':>12}{'2 workers':>12}",
+        f"{'render-only (baseline)':24}{r.render_only[1]:>10.0f}/s{r.render_only[2]:>10.0f}/s",
+        f"{'end to end (generate)':24}{r.end_to_end[1]:>10.0f}/s{r.end_to_end[2]:>10.0f}/s",
+        f"end to end / render-only at 2 workers: {e2e_vs_render:.2f} (target >= 0.60)",
+        f"end to end, 2 workers / 1 worker:      {scaling:.2f} (target >= 1.70)",
+        "stage shares of the 2-worker run's time (workers summed, assembly in the main process):",
+    ]
+    for stage in (*STAGES, "assemble"):
+        lines.append(f"  {stage:<18}{100 * r.shares.get(stage, 0.0):6.1f} %")
+    return "\n".join(lines)

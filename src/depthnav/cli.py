@@ -1,0 +1,115 @@
+"""The `depthnav` command line: parse, load config, call one stage, say where the result went."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import typer
+
+from depthnav.errors import DepthnavError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Simulated depth images and departure-angle labels for learned local planning.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figures beside their baseline.")
+app.add_typer(bench_app, name="bench")
+
+DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
+
+
+def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C into a hint and exit 130."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except DepthnavError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted: the finished blocks are kept; rerun the same command (or add "
+                       "--resume) to finish", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+@app.command()
+@user_errors
+def generate(
+    config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/generate.yaml "
+                                          "when present, else the built-in paper defaults)."),
+    samples: Optional[int] = typer.Option(None, help="Number of samples (overrides the config)."),
+    out: Path = typer.Option(..., help="Output HDF5 file, e.g. data/train.h5."),
+    seed: Optional[int] = typer.Option(None, help="Run seed (overrides the config)."),
+    split: Optional[str] = typer.Option(None, help="train or test: the same seed gives disjoint "
+                                        "scenes for the two, so a held-out set is --split test."),
+    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL) or raycast "
+                                           "(mj_multiRay, no OpenGL needed)."),
+    workers: int = typer.Option(1, help="Worker processes; the data do not depend on it."),
+    resume: bool = typer.Option(False, help="Finish an interrupted run of the same command."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --out (and any interrupted run)."),
+    set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
+) -> None:
+    """Build scenes, render depth, label the 51 departure angles and write one HDF5 file."""
+    from depthnav.config import GenerateConfig, load_config
+    from depthnav.generate import generate as run_generate
+
+    overrides = list(set_)
+    for key, value in (("samples", samples), ("seed", seed), ("split", split), ("renderer", renderer)):
+        if value is not None:
+            overrides.append(f"{key}={value}")
+    path = config if config is not None else (
+        DEFAULT_GENERATE_CONFIG if DEFAULT_GENERATE_CONFIG.is_file() else None)
+    cfg = load_config(GenerateConfig, path, overrides)
+    result = run_generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite,
+                          progress=True)
+    rate = result.samples / max(result.seconds, 1e-9)
+    typer.echo(f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
+               f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)")
+    typer.echo(f"summary: depthnav inspect {result.out}")
+
+
+@app.command()
+@user_errors
+def inspect(
+    file: Path = typer.Argument(..., help="A dataset written by `depthnav generate`."),
+    png: Optional[Path] = typer.Option(None, help="Draw sample --index to this PNG."),
+    index: int = typer.Option(0, help="Sample to draw with --png."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+) -> None:
+    """Summarise a dataset: counts, config, label statistics per checker, checker disagreement."""
+    import json
+
+    from depthnav.inspect_dataset import draw_sample, format_summary, summarize
+
+    summary = summarize(file)
+    typer.echo(format_summary(summary))
+    if json_out is not None:
+        try:
+            json_out.write_text(json.dumps(summary.as_dict(), indent=2, default=str))
+        except OSError as exc:
+            raise DepthnavError(f"cannot write {json_out} ({exc.strerror}); choose a writable --json path") from None
+        typer.echo(f"summary written to {json_out}")
+    if png is not None:
+        draw_sample(file, index, png)
+        typer.echo(f"sample {index} drawn to {png}")
+
+
+@bench_app.command("generate")
+@user_errors
+def bench_generate(
+    samples: int = typer.Option(2000, help="Samples per measurement."),
+    renderer: str = typer.Option("gl", help="gl or raycast."),
+    config: Optional[Path] = typer.Option(None, help="YAML config (default: paper defaults)."),
+) -> None:
+    """End-to-end samples/s at 1 and 2 workers, each stage's share, beside a render-only loop."""
+    from depthnav.bench_generate import format_report, run_benchmark
+
+    typer.echo(format_report(run_benchmark(samples, renderer, config)))
+
+
+if __name__ == "__main__":
+    app()

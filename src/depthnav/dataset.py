@@ -1,0 +1,166 @@
+"""The HDF5 dataset: its schema's key names in one place, the writer and a validating opener.
+
+``data/README.md`` is the written spec of this schema; keep the two in step and bump
+SCHEMA_VERSION on any change a reader would notice.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from depthnav.config import GenerateConfig, dump_yaml, from_dict
+from depthnav.errors import DepthnavError
+from depthnav.stats import PixelStats
+
+SCHEMA = "depthnav.dataset"
+SCHEMA_VERSION = 1
+
+DEPTH = "depth"
+OBSTACLES = "scene/obstacles"
+ANGLES = "trajectories/angles"
+POSES = "trajectories/poses"
+TIMES = "trajectories/times"
+LABELS = "labels"
+CHECKERS = ("perception", "world")
+LABEL_FIELDS = ("last_free_index", "last_free_pose", "distance")
+STATS = "stats"
+CAMERA = "camera"
+ROBOT = "robot"
+
+
+def label_key(checker: str, name: str) -> str:
+    """Dataset path of one checker's label array, e.g. ``labels/world/distance``."""
+    return f"{LABELS}/{checker}/{name}"
+
+
+def per_sample_keys() -> list[str]:
+    """Paths of every per-sample array except the depth images (leading dimension: sample)."""
+    return [OBSTACLES] + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS]
+
+
+def shuffle_deflate(image: np.ndarray, level: int) -> bytes:
+    """One depth image encoded exactly as HDF5's shuffle + deflate filters store a chunk.
+
+    The bytes go to the file with ``write_direct_chunk``, so workers can compress in parallel
+    and any HDF5 reader decodes them with the standard filters.
+    """
+    raw = np.ascontiguousarray(image, dtype="<f4").view(np.uint8).reshape(-1, 4)
+    return zlib.compress(np.ascontiguousarray(raw.T).tobytes(), level)
+
+
+class DatasetWriter:
+    """Writes one dataset file; fill every sample with :meth:`write_block`, then :meth:`finish`."""
+
+    def __init__(self, path: Path, cfg: GenerateConfig, n_cans: int, angles: np.ndarray,
+                 poses: np.ndarray, times: np.ndarray, provenance: dict[str, Any]) -> None:
+        n, h, w = cfg.samples, cfg.camera.height, cfg.camera.width
+        self.file = h5py.File(path, "w")
+        f = self.file
+        f.attrs["schema"] = SCHEMA
+        f.attrs["schema_version"] = SCHEMA_VERSION
+        f.attrs["n_samples"] = n
+        f.attrs["seed"] = cfg.seed
+        f.attrs["split"] = cfg.split
+        f.attrs["renderer"] = cfg.renderer
+        f.attrs["config"] = dump_yaml(cfg)
+        f.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
+        depth = f.create_dataset(DEPTH, shape=(n, h, w), dtype="<f4", chunks=(1, h, w),
+                                 shuffle=True, compression="gzip",
+                                 compression_opts=cfg.compression_level, fillvalue=np.nan)
+        depth.attrs["units"] = "m"
+        depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
+        obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8")
+        obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
+        obstacles.attrs["units"] = "m"
+        n_angles = len(angles)
+        labels = f.create_group(LABELS)
+        labels.attrs["collision_free_threshold"] = cfg.labels.collision_free_threshold
+        labels.attrs["min_check_x"] = cfg.labels.min_check_x
+        for checker in CHECKERS:
+            f.create_dataset(label_key(checker, "last_free_index"), shape=(n, n_angles), dtype="<i2")
+            f.create_dataset(label_key(checker, "last_free_pose"), shape=(n, n_angles, 3), dtype="<f4")
+            f.create_dataset(label_key(checker, "distance"), shape=(n, n_angles), dtype="<f4")
+            f[label_key(checker, "distance")].attrs["units"] = "m"
+        f.create_dataset(ANGLES, data=angles).attrs["units"] = "rad"
+        f.create_dataset(POSES, data=poses).attrs["columns"] = ["x", "y", "heading"]
+        f.create_dataset(TIMES, data=times).attrs["units"] = "s"
+        for key, value in vars(cfg.trajectory).items():
+            f[POSES].attrs[key] = value
+        camera = f.create_group(CAMERA)
+        for key, value in vars(cfg.camera).items():
+            camera.attrs[key] = value
+        robot = f.create_group(ROBOT)
+        for key, value in vars(cfg.robot).items():
+            robot.attrs[key] = value
+
+    def write_block(self, start: int, chunks: list[bytes], arrays: dict[str, np.ndarray]) -> None:
+        """Write samples start .. start + len(chunks) - 1.
+
+        Args:
+            chunks: each sample's depth image encoded by :func:`shuffle_deflate`.
+            arrays: every key of :func:`per_sample_keys` with a leading dimension of len(chunks).
+        """
+        depth = self.file[DEPTH]
+        for i, chunk in enumerate(chunks):
+            depth.id.write_direct_chunk((start + i, 0, 0), chunk)
+        stop = start + len(chunks)
+        for key in per_sample_keys():
+            self.file[key][start:stop] = arrays[key]
+
+    def finish(self, stats: PixelStats) -> None:
+        """Store the per-pixel statistics and close the file."""
+        group = self.file.create_group(STATS)
+        group.attrs["n_images"] = stats.n_images
+        group.create_dataset("mean", data=stats.mean).attrs["units"] = "m"
+        group.create_dataset("std", data=stats.std).attrs["units"] = "m"
+        group.create_dataset("valid_fraction", data=stats.valid_fraction)
+        group.create_dataset("count", data=stats.count)
+        self.file.attrs["complete"] = True
+        self.file.close()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def open_dataset(path: Path) -> h5py.File:
+    """Open a finished depthnav dataset read-only, or raise a one-line DepthnavError saying why not."""
+    path = Path(path)
+    if not path.is_file():
+        raise DepthnavError(f"{path} does not exist; create it with `depthnav generate --out {path}`")
+    if not h5py.is_hdf5(path):
+        raise DepthnavError(f"{path} is not an HDF5 file (corrupt or another format); "
+                            "regenerate it with `depthnav generate`")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise DepthnavError(f"{path} cannot be read as HDF5 ({str(exc).splitlines()[0]}); "
+                            "regenerate it with `depthnav generate`") from None
+    schema = f.attrs.get("schema")
+    if schema != SCHEMA:
+        f.close()
+        raise DepthnavError(f"{path} is not a depthnav dataset (no '{SCHEMA}' schema attribute); "
+                            "give a file written by `depthnav generate`")
+    version = int(f.attrs.get("schema_version", -1))
+    if version != SCHEMA_VERSION:
+        f.close()
+        raise DepthnavError(f"{path} has dataset schema version {version}, this depthnav reads "
+                            f"{SCHEMA_VERSION}; regenerate it with this version")
+    missing = [k for k in [DEPTH, ANGLES, POSES, STATS] + per_sample_keys() if k not in f]
+    if missing or not f.attrs.get("complete", False):
+        f.close()
+        raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
+                            "regenerate it with `depthnav generate --overwrite`")
+    return f
+
+
+def stored_config(f: h5py.File) -> GenerateConfig:
+    """The resolved generation config stored in an open dataset."""
+    import yaml
+
+    return from_dict(GenerateConfig, yaml.safe_load(f.attrs["config"]))

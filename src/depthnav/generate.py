@@ -1,0 +1,246 @@
+"""`depthnav generate`: scenes -> depth images -> departure-angle labels -> one HDF5 file.
+
+Work is split into fixed blocks of ``block_size`` samples. Sample i's random generator is spawned
+from (seed, split, i) alone, block statistics are merged in block order, and blocks are written
+in order, so the file is the same whatever the number of worker processes, and a resumed run
+gives the same file as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from depthnav.collision import PerceptionChecker, WorldChecker
+from depthnav.config import GenerateConfig, dump_yaml, from_dict
+from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
+                              open_dataset, per_sample_keys, shuffle_deflate)
+from depthnav.errors import DepthnavError
+from depthnav.labels import label_from_collisions
+from depthnav.partial import PartialRun, partial_dir
+from depthnav.provenance import provenance
+from depthnav.scene import sample_obstacles
+from depthnav.sensor import make_renderer
+from depthnav.stats import PixelStats
+from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
+
+SPLIT_KEYS = {"train": 0, "test": 1}
+"""Mixed into every sample's seed, so train and test files never share a scene."""
+
+STAGES = ("scene", "render", "perception_check", "world_check", "labels", "encode")
+
+
+def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
+    """The generator of sample ``index``: depends on (seed, split, index) only."""
+    seq = np.random.SeedSequence(entropy=cfg.seed, spawn_key=(SPLIT_KEYS[cfg.split], index))
+    return np.random.default_rng(seq)
+
+
+def n_blocks(cfg: GenerateConfig) -> int:
+    return -(-cfg.samples // cfg.block_size)
+
+
+class SampleGenerator:
+    """Everything one process needs to turn sample indices into labelled depth images."""
+
+    def __init__(self, cfg: GenerateConfig) -> None:
+        self.cfg = cfg
+        self.renderer = make_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene.n_cans)
+        self.angles = departure_angles(cfg.trajectory)
+        self.poses = trajectory_poses(cfg.trajectory, cfg.robot)
+        self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels)
+        self.world = WorldChecker(cfg.robot)
+        self.timings = dict.fromkeys(STAGES, 0.0)
+
+    def block(self, block: int) -> dict[str, np.ndarray]:
+        """The arrays of one block: encoded depth chunks, per-sample arrays and block stats."""
+        cfg = self.cfg
+        start = block * cfg.block_size
+        stop = min(start + cfg.block_size, cfg.samples)
+        t = self.timings
+        images, chunks = [], []
+        columns: dict[str, list[np.ndarray]] = {k: [] for k in per_sample_keys()}
+        for index in range(start, stop):
+            t0 = time.perf_counter()
+            obstacles = sample_obstacles(cfg.scene, cfg.robot, sample_rng(cfg, index))
+            t1 = time.perf_counter()
+            depth = self.renderer.render(obstacles)
+            t2 = time.perf_counter()
+            collides = {"perception": self.perception.check(depth)}
+            t3 = time.perf_counter()
+            collides["world"] = self.world.check(self.poses, obstacles)
+            t4 = time.perf_counter()
+            for checker in CHECKERS:
+                labels = label_from_collisions(collides[checker], self.poses)
+                for name, value in vars(labels).items():
+                    columns[label_key(checker, name)].append(value)
+            columns[OBSTACLES].append(obstacles)
+            t5 = time.perf_counter()
+            chunks.append(shuffle_deflate(depth, cfg.compression_level))
+            images.append(depth)
+            t6 = time.perf_counter()
+            for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)):
+                t[stage] += dt
+        stats = PixelStats.of(np.stack(images))
+        out = {k: np.stack(v) for k, v in columns.items()}
+        out["depth_chunks"] = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+        out["depth_offsets"] = np.cumsum([0] + [len(c) for c in chunks]).astype(np.int64)
+        out["stats_count"], out["stats_mean"], out["stats_m2"] = stats.count, stats.mean, stats.m2
+        out["stats_n_images"] = np.array(stats.n_images)
+        return out
+
+
+@dataclass
+class GenerateResult:
+    """What a generate run did."""
+
+    out: Path
+    samples: int
+    seconds: float
+    blocks_reused: int
+    timings: dict[str, float] = field(default_factory=dict)
+    """Seconds per stage summed over every worker, plus 'assemble' in the main process."""
+
+
+_WORKER: SampleGenerator | None = None
+_PARTIAL: PartialRun | None = None
+
+
+def _init_worker(config_yaml: str, root: str) -> None:
+    global _WORKER, _PARTIAL
+    _WORKER = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)))
+    _PARTIAL = PartialRun(Path(root))
+
+
+def _run_block(block: int) -> tuple[int, int, dict[str, float]]:
+    assert _WORKER is not None and _PARTIAL is not None
+    before = dict(_WORKER.timings)
+    arrays = _WORKER.block(block)
+    _PARTIAL.write_block(block, arrays)
+    spent = {k: _WORKER.timings[k] - before[k] for k in STAGES}
+    return block, len(arrays["depth_offsets"]) - 1, spent
+
+
+def _manifest(cfg: GenerateConfig) -> dict[str, object]:
+    return {"schema_version": SCHEMA_VERSION, "config": dump_yaml(cfg)}
+
+
+def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> PartialRun:
+    """Decide what to do with an existing output or partial run; return the partial run to fill."""
+    partial = PartialRun(partial_dir(out))
+    if out.is_dir():
+        raise DepthnavError(f"--out {out} is a directory; give a file path such as {out / 'train.h5'}")
+    if out.exists():
+        if overwrite:
+            out.unlink()
+        elif resume:
+            open_dataset(out).close()  # a foreign or damaged file fails here with its reason
+            raise DepthnavError(f"{out} is already complete; nothing to resume "
+                                "(pass --overwrite to regenerate it)")
+        else:
+            raise DepthnavError(f"{out} already exists; pass --overwrite to replace it "
+                                "or choose another --out")
+    if partial.exists:
+        if overwrite:
+            partial.remove()
+        elif partial.manifest() != _manifest(cfg):
+            raise DepthnavError(f"{partial.root} holds an interrupted run with a different config, "
+                                "seed or sample count; rerun with its settings, or pass "
+                                "--overwrite to start over")
+        else:
+            return partial
+    elif resume:
+        raise DepthnavError(f"nothing to resume for {out} (no {partial.root}); run without --resume")
+    if not out.parent.is_dir():
+        raise DepthnavError(f"directory {out.parent} does not exist; create it or choose another --out")
+    if not os.access(out.parent, os.W_OK):
+        raise DepthnavError(f"directory {out.parent} is not writable; choose another --out")
+    partial.create(_manifest(cfg))
+    return partial
+
+
+def _check_scenes_feasible(cfg: GenerateConfig) -> None:
+    """Fail before any work when the cans cannot be placed (a few scenes are drawn as a probe)."""
+    for index in range(min(cfg.samples, 8)):
+        sample_obstacles(cfg.scene, cfg.robot, sample_rng(cfg, index))
+
+
+def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
+             overwrite: bool = False, progress: bool = True) -> GenerateResult:
+    """Generate the dataset ``cfg`` describes into ``out`` (see the module docstring)."""
+    if workers < 1:
+        raise DepthnavError(f"--workers must be at least 1; got {workers}")
+    cfg.validate()
+    out = Path(out)
+    _check_scenes_feasible(cfg)
+    local = SampleGenerator(cfg) if workers == 1 else None  # also probes the renderer early
+    if local is None and cfg.renderer == "gl":
+        make_renderer("gl", cfg.robot, cfg.camera, cfg.scene.n_cans).close()
+    poses = local.poses if local is not None else trajectory_poses(cfg.trajectory, cfg.robot)
+    partial = _prepare(cfg, out, resume, overwrite)
+    total_blocks = n_blocks(cfg)
+    done = partial.done_blocks(total_blocks)
+    pending = [b for b in range(total_blocks) if b not in done]
+    timings = dict.fromkeys(STAGES, 0.0)
+    started = time.perf_counter()
+    reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
+    bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
+               disable=not progress, smoothing=0.1)
+    try:
+        if local is not None:
+            for block in pending:
+                before = dict(local.timings)
+                arrays = local.block(block)
+                partial.write_block(block, arrays)
+                for k in STAGES:
+                    timings[k] += local.timings[k] - before[k]
+                bar.update(len(arrays["depth_offsets"]) - 1)
+        elif pending:
+            ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
+            with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
+                          initargs=(dump_yaml(cfg), str(partial.root))) as pool:
+                for _, count, spent in pool.imap_unordered(_run_block, pending):
+                    for k in STAGES:
+                        timings[k] += spent[k]
+                    bar.update(count)
+    finally:
+        bar.close()
+    t0 = time.perf_counter()
+    _assemble(cfg, partial, out, total_blocks, poses)
+    timings["assemble"] = time.perf_counter() - t0
+    return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
+
+
+def _assemble(cfg: GenerateConfig, partial: PartialRun, out: Path, total_blocks: int,
+              poses: np.ndarray) -> None:
+    """Write the HDF5 file from the part files in block order, then move it to ``out``.
+
+    Args:
+        poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
+    """
+    tmp = partial.root / "assembled.h5"
+    angles = departure_angles(cfg.trajectory)
+    writer = DatasetWriter(tmp, cfg, cfg.scene.n_cans, angles, poses, pose_times(cfg.trajectory),
+                           provenance(seed=cfg.seed, split=cfg.split))
+    try:
+        stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        for block in range(total_blocks):
+            part = partial.read_block(block)
+            offsets, data = part["depth_offsets"], part["depth_chunks"]
+            chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
+            writer.write_block(block * cfg.block_size, chunks, part)
+            stats = stats.merge(PixelStats(int(part["stats_n_images"]), part["stats_count"],
+                                           part["stats_mean"], part["stats_m2"]))
+        writer.finish(stats)
+    except BaseException:
+        writer.close()
+        raise
+    os.replace(tmp, out)
+    partial.remove()

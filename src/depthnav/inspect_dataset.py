@@ -1,0 +1,182 @@
+"""`depthnav inspect`: what is in a dataset file, and a picture of one sample."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, STATS, label_key,
+                              open_dataset, stored_config)
+from depthnav.errors import DepthnavError
+from depthnav.labels import collision_free
+
+HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
+"""Bin edges of the printed distance histogram, metres."""
+
+
+@dataclass
+class Summary:
+    """The facts `inspect` prints, as plain data (also JSON-ready via ``as_dict``)."""
+
+    path: str
+    attrs: dict[str, Any]
+    config_yaml: str
+    angles: list[float]
+    checkers: dict[str, dict[str, Any]]
+    disagreement: float
+    """Share of (sample, angle) pairs whose collision-free label differs between the checkers."""
+    mean_valid_fraction: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(vars(self))
+
+
+def summarize(path: Path) -> Summary:
+    """Read a dataset's metadata and label statistics (not its images)."""
+    with open_dataset(path) as f:
+        cfg = stored_config(f)
+        threshold = float(f["labels"].attrs["collision_free_threshold"])
+        attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()
+                 if k not in ("config", "provenance")}
+        attrs["provenance"] = json.loads(f.attrs["provenance"])
+        checkers: dict[str, dict[str, Any]] = {}
+        free = {}
+        for checker in CHECKERS:
+            distance = f[label_key(checker, "distance")][:]
+            free[checker] = collision_free(distance, threshold)
+            hist, _ = np.histogram(distance, bins=HISTOGRAM_EDGES)
+            checkers[checker] = {
+                "collision_free_per_angle": free[checker].mean(axis=0).round(4).tolist(),
+                "collision_free_overall": float(free[checker].mean()),
+                "images_with_no_free_angle": float((~free[checker].any(axis=1)).mean()),
+                "mean_distance": float(distance.mean()),
+                "distance_histogram": {"edges": HISTOGRAM_EDGES.tolist(), "counts": hist.tolist()},
+            }
+        return Summary(str(path), attrs, f.attrs["config"], f[ANGLES][:].round(4).tolist(),
+                       checkers, float((free["perception"] != free["world"]).mean()),
+                       float(f[STATS]["valid_fraction"][:].mean()))
+
+
+def format_summary(s: Summary) -> str:
+    """The human-readable report."""
+    a, prov = s.attrs, s.attrs["provenance"]
+    lines = [
+        f"{s.path}: {a['n_samples']} samples, schema version {a['schema_version']}, split "
+        f"{a['split']}, seed {a['seed']}, renderer {a['renderer']}",
+        f"  made by depthnav {prov.get('version')} (commit {prov.get('git_commit')}), mujoco "
+        f"{prov.get('mujoco')}, h5py {prov.get('h5py')}, on {prov.get('created')}",
+        f"  mean valid-pixel fraction {s.mean_valid_fraction:.3f}",
+        "  config:",
+    ]
+    lines += ["    " + line for line in s.config_yaml.strip().splitlines()]
+    step = max(1, len(s.angles) // 10)
+    shown = list(range(0, len(s.angles), step))
+    if shown[-1] != len(s.angles) - 1:
+        shown.append(len(s.angles) - 1)
+    lines.append("  collision-free fraction per angle (every %d-th angle):" % step)
+    lines.append("    angle (rad) " + " ".join(f"{s.angles[i]:+6.2f}" for i in shown))
+    for checker, c in s.checkers.items():
+        row = " ".join(f"{c['collision_free_per_angle'][i]:6.2f}" for i in shown)
+        lines.append(f"    {checker:<11} {row}")
+    for checker, c in s.checkers.items():
+        lines.append(f"  {checker}: collision-free {c['collision_free_overall']:.3f} of all angles, "
+                     f"mean distance {c['mean_distance']:.2f} m, images with no free angle "
+                     f"{c['images_with_no_free_angle']:.3f}")
+        edges, counts = c["distance_histogram"]["edges"], c["distance_histogram"]["counts"]
+        total = max(sum(counts), 1)
+        for lo, hi, n in zip(edges[:-1], edges[1:], counts):
+            bar = "#" * int(round(40 * n / total))
+            lines.append(f"    {lo:3.1f}-{hi:3.1f} m {n:8d} {bar}")
+    lines.append(f"  checkers disagree on {s.disagreement:.3f} of (sample, angle) collision-free labels")
+    return "\n".join(lines)
+
+
+def project_floor_points(points: np.ndarray, camera: Any) -> np.ndarray:
+    """Image coordinates (u, v) of floor points (x, y) seen from the start pose's camera.
+
+    Args:
+        points: (..., 2) floor points, metres, robot start frame.
+
+    Returns:
+        (..., 2) float pixel coordinates (column u, row v); NaN behind the camera.
+    """
+    depth = points[..., 0] - camera.mount_x
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = camera.cx - camera.fx * points[..., 1] / depth
+        v = camera.cy + camera.fy * camera.mount_z / depth
+    uv = np.stack([u, v], axis=-1)
+    uv[depth <= 0] = np.nan
+    return uv
+
+
+def draw_sample(path: Path, index: int, out: Path) -> None:
+    """The paper's training-sample figure for sample ``index``: the depth image with each
+    trajectory's collision-free poses (perception labels) projected into it in green, beside a
+    top-down view of the scene with both checkers' free stretches."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    with open_dataset(path) as f:
+        n = f[DEPTH].shape[0]
+        if not 0 <= index < n:
+            raise DepthnavError(f"--index {index} is out of range; {path} holds samples 0..{n - 1}")
+        cfg = stored_config(f)
+        depth = f[DEPTH][index]
+        obstacles = f[OBSTACLES][index]
+        poses = f[POSES][:]
+        last = {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS}
+        threshold = float(f["labels"].attrs["collision_free_threshold"])
+        distance = {c: f[label_key(c, "distance")][index] for c in CHECKERS}
+    cam = cfg.camera
+    fig, (ax_img, ax_top) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+    shown = np.ma.masked_invalid(depth)
+    cmap = matplotlib.colormaps["viridis"].copy()
+    cmap.set_bad("black")
+    im = ax_img.imshow(shown, cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
+    fig.colorbar(im, ax=ax_img, label="depth (m), black = no return", fraction=0.04)
+    for a in range(poses.shape[0]):
+        free = poses[a, 1:last["perception"][a] + 1, :2]
+        uv = project_floor_points(free, cam)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+        ax_img.plot(uv[inside, 0], uv[inside, 1], ".", color="lime", markersize=1.5)
+    ax_img.set_title(f"sample {index}: depth with perception-free poses (green)")
+    ax_img.set_xlim(-0.5, cam.width - 0.5)
+    ax_img.set_ylim(cam.height - 0.5, -0.5)
+
+    for x, y, r, _ in obstacles:
+        ax_top.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
+    radius = cfg.robot.radius
+    ax_top.add_patch(Circle((0, 0), radius, fill=False, color="black"))
+    half_fov = np.arctan(cam.width / 2 / cam.fx)
+    for side in (-1, 1):
+        ax_top.plot([0, side * 6 * np.sin(half_fov)], [cam.mount_x, cam.mount_x + 6 * np.cos(half_fov)],
+                    "--", color="gray", linewidth=0.8)
+    for a in range(poses.shape[0]):
+        ax_top.plot(poses[a, :, 1], poses[a, :, 0], color="lightgray", linewidth=0.6)
+        p = poses[a, :last["perception"][a] + 1]
+        ok = distance["perception"][a] >= threshold
+        ax_top.plot(p[:, 1], p[:, 0], color="green" if ok else "orange", linewidth=0.9)
+        w = poses[a, max(last["world"][a], 0)]
+        ax_top.plot(w[1], w[0], "x", color="tab:red", markersize=3)
+    ax_top.set_xlim(3.5, -3.5)  # y to the left, as seen from behind the robot
+    ax_top.set_ylim(-0.5, 6)
+    ax_top.set_aspect("equal")
+    ax_top.set_xlabel("y (m, left)")
+    ax_top.set_ylabel("x (m, ahead)")
+    ax_top.set_title("top-down: perception-free stretch (green >= %.1f m, orange shorter),\n"
+                     "world checker's last free pose (red x), field of view (dashed)" % threshold,
+                     fontsize=9)
+    fig.tight_layout()
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise DepthnavError(f"cannot write {out} ({exc.strerror}); choose a writable --png path") from None
+    finally:
+        plt.close(fig)

@@ -1,0 +1,141 @@
+"""The simulated depth sensor: metric z-depth images of a scene, by OpenGL or by ray casting.
+
+Both renderers return (height, width) float32 z-depth in metres (distance along the optical axis,
+as a Kinect reports it), with NaN where the sensor returns nothing: no hit, or a hit outside
+[min_range, max_range]. The robot's own solid is never seen.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from depthnav.config import CameraConfig, RobotConfig
+from depthnav.errors import DepthnavError
+from depthnav.scene import ROBOT_GROUP, build_model, check_gl_intrinsics, place_obstacles
+
+RENDERERS = ("gl", "raycast")
+
+
+class DepthRenderer(Protocol):
+    """Renders one scene's depth image from the robot at a pose."""
+
+    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+               ) -> np.ndarray:
+        """(height, width) float32 metres, NaN for no return; pose is the robot's (x, y, heading)."""
+        ...
+
+    def close(self) -> None:
+        """Release the renderer's resources (an OpenGL context for gl)."""
+        ...
+
+
+def pixel_rays(camera: CameraConfig) -> np.ndarray:
+    """Each pixel's ray in the robot frame, scaled so its forward (x) component is 1.
+
+    Returns:
+        (height, width, 3) float64: (1, -(u - cx) / fx, -(v - cy) / fy) for row v, column u, so a
+        point at z-depth s along the ray is ``camera_origin + s * ray``.
+    """
+    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
+    rays = np.empty((camera.height, camera.width, 3))
+    rays[..., 0] = 1.0
+    rays[..., 1] = -(u - camera.cx) / camera.fx
+    rays[..., 2] = -(v - camera.cy) / camera.fy
+    return rays
+
+
+def apply_range(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
+    """Set returns outside [min_range, max_range] (and non-finite ones) to NaN, as float32."""
+    out = np.asarray(depth, dtype=np.float32).copy()
+    with np.errstate(invalid="ignore"):
+        out[~((out >= camera.min_range) & (out <= camera.max_range))] = np.nan
+    return out
+
+
+def _set_robot_pose(model: mujoco.MjModel, data: mujoco.MjData,
+                    pose: tuple[float, float, float]) -> None:
+    x, y, heading = pose
+    data.mocap_pos[0] = (x, y, 0.0)
+    data.mocap_quat[0] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+
+
+class GLDepthRenderer:
+    """MuJoCo's offscreen OpenGL depth renderer (headless EGL or OSMesa via MUJOCO_GL)."""
+
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> None:
+        check_gl_intrinsics(camera)
+        self.camera = camera
+        self.model = build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
+        self.data = mujoco.MjData(self.model)
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[ROBOT_GROUP] = 0
+        backend = os.environ.get("MUJOCO_GL", "")
+        try:
+            self.renderer = mujoco.Renderer(self.model, camera.height, camera.width)
+        except Exception as exc:  # MuJoCo raises FatalError, AttributeError or RuntimeError here
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise DepthnavError(
+                f"OpenGL rendering is unavailable with MUJOCO_GL={backend!r} ({reason[:120]}); "
+                "install the EGL or OSMesa libraries (make install does: libegl1, libosmesa6), "
+                "set MUJOCO_GL=egl or MUJOCO_GL=osmesa, or use --renderer raycast") from None
+        self.renderer.enable_depth_rendering()
+
+    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+               ) -> np.ndarray:
+        place_obstacles(self.model, obstacles)
+        _set_robot_pose(self.model, self.data, pose)
+        self.renderer.update_scene(self.data, camera="depth", scene_option=self.option)
+        return apply_range(self.renderer.render(), self.camera)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class RaycastDepthRenderer:
+    """Ray casting with ``mujoco.mj_multiRay``: one ray per pixel, no OpenGL needed."""
+
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> None:
+        self.camera = camera
+        self.model = build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
+        self.data = mujoco.MjData(self.model)
+        self.rays = pixel_rays(camera).reshape(-1, 3)
+        self.groups = np.ones(6, dtype=np.uint8)
+        self.groups[ROBOT_GROUP] = 0
+        self.robot_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "robot")
+        n = self.rays.shape[0]
+        self.geomid = np.zeros(n, dtype=np.int32)
+        self.dist = np.zeros(n, dtype=np.float64)
+
+    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+               ) -> np.ndarray:
+        place_obstacles(self.model, obstacles)
+        x, y, heading = pose
+        c, s = math.cos(heading), math.sin(heading)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        origin = np.array([x, y, 0.0]) + rot @ np.array([self.camera.mount_x, 0.0, self.camera.mount_z])
+        vec = np.ascontiguousarray((self.rays @ rot.T).reshape(-1))
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_multiRay(self.model, self.data, origin, vec, self.groups, 1, self.robot_body,
+                           self.geomid, self.dist, None, self.rays.shape[0], mujoco.mjMAXVAL)
+        # The rays have unit forward component, so the distance along them is the z-depth.
+        depth = np.where(self.geomid >= 0, self.dist, np.nan)
+        return apply_range(depth.reshape(self.camera.height, self.camera.width), self.camera)
+
+    def close(self) -> None:
+        pass
+
+
+def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> DepthRenderer:
+    """The renderer called ``kind`` ("gl" or "raycast")."""
+    if kind == "gl":
+        return GLDepthRenderer(robot, camera, n_cans)
+    if kind == "raycast":
+        return RaycastDepthRenderer(robot, camera, n_cans)
+    raise DepthnavError(f"unknown renderer {kind!r}; use one of {', '.join(RENDERERS)}")
