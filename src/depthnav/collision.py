@@ -3,17 +3,16 @@
 - :class:`WorldChecker`: against the scene's true geometry (vertical cylinders), exactly.
 - :class:`PerceptionChecker`: the paper's PiPS check against one depth image. The robot's
   cylinder at each pose is projected ("hallucinated") into the image from the camera at the start
-  pose; a pose collides when any observed depth inside the projected region is nearer than the
-  robot's front surface along that pixel's ray. NaN pixels (unknown) and the parts of the robot
-  outside the image are free. Poses with x <= min_check_x, and poses whose footprint contains the
-  camera's optical centre, are not checked (free).
+  pose. Along a pixel's ray the solid occupies a stretch of depths; the pose collides when any
+  observed depth inside the projected region is nearer than the far end of that stretch, i.e. the
+  robot would reach into the space an observed surface hides (PiPS treats it as occupied). NaN
+  pixels (unknown) and the parts of the robot outside the image are free. Poses with
+  x <= min_check_x are not checked (free), as in the paper.
 
 Poses are (x, y, heading) in the robot's start frame, metres and radians.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -45,26 +44,28 @@ class WorldChecker:
             (...) bool, True where the checked cylinder overlaps an obstacle.
         """
         poses = np.asarray(poses, dtype=np.float64)
-        obstacles = np.asarray(obstacles, dtype=np.float64).reshape(-1, 4)
-        tall = obstacles[:, 3] > self.bottom  # shorter obstacles pass under the checked solid
-        obstacles = obstacles[tall]
-        if obstacles.shape[0] == 0:
-            return np.zeros(poses.shape[:-1], dtype=bool)
-        dx = poses[..., 0, None] - obstacles[:, 0]
-        dy = poses[..., 1, None] - obstacles[:, 1]
-        reach = self.radius + obstacles[:, 2]
-        return np.any(dx * dx + dy * dy < reach * reach, axis=-1)
+        px = np.ascontiguousarray(poses[..., 0])
+        py = np.ascontiguousarray(poses[..., 1])
+        hit = np.zeros(px.shape, dtype=bool)
+        for x, y, r, h in np.asarray(obstacles, dtype=np.float64).reshape(-1, 4).tolist():
+            if h <= self.bottom:  # shorter obstacles pass under the checked solid
+                continue
+            reach = self.radius + r
+            hit |= (px - x) ** 2 + (py - y) ** 2 < reach * reach
+        return hit
 
 
 class PerceptionChecker:
     """PiPS checks of a fixed set of poses against depth images from the start pose.
 
-    The robot's cylinder is vertical, so along the ray of column u its front surface lies at one
-    z-depth s(u) for every row; the rows it covers are those whose ray meets the cylinder between
-    floor_tolerance and height, which for a given s is a band around the horizon that only widens
-    as s shrinks. Ordering rows by the largest s at which they are covered turns every band into a
-    prefix, so one cumulative minimum per image answers every (pose, column) query in O(1).
-    Everything except that minimum is precomputed here from geometry alone.
+    The robot's cylinder is vertical, so the ray of column u enters and leaves it at z-depths
+    s_near(u) and s_far(u) that are the same for every row. Row v sees the solid's height band
+    (floor_tolerance to height) up to the z-depth s_max(v) (infinite near the horizon), so along
+    that ray the solid spans depths up to min(s_far, s_max(v)) when s_max(v) > s_near. Ordering the
+    rows by decreasing s_max turns both the rows with s_max >= s_far and those with
+    s_near < s_max < s_far into contiguous runs of that order, so one cumulative minimum and one
+    cumulative count per image answer every (pose, column) query in O(1). Everything else is
+    precomputed here from geometry alone.
     """
 
     def __init__(self, poses: np.ndarray, robot: RobotConfig, camera: CameraConfig,
@@ -76,40 +77,24 @@ class PerceptionChecker:
         self.shape = poses.shape[:-1]
         flat = poses.reshape(-1, 3)
         self.width, self.height = camera.width, camera.height
-        radius = checked_radius(robot)
-        top, bottom, cam_z = robot.height, robot.floor_tolerance, camera.mount_z
-        assert bottom < cam_z < top, "the camera must sit inside the checked solid's height band"
-
-        # Rows in order of decreasing s_max: the largest z-depth at which a row still sees the
-        # solid's height band (infinite for the rows at the horizon).
-        rows = np.arange(camera.height, dtype=np.float64)
-        off = rows - camera.cy
-        with np.errstate(divide="ignore"):
-            s_max = np.where(off < 0, (top - cam_z) * camera.fy / -off,
-                             np.where(off > 0, (cam_z - bottom) * camera.fy / off, np.inf))
-        self.row_order = np.argsort(-s_max, kind="stable")
-        sorted_s_max = s_max[self.row_order]
-
-        # Column rays from the optical centre: horizontal direction (1, a_u).
-        a = -(np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
-        dx = camera.mount_x - flat[:, 0, None]  # (P, 1): optical centre minus pose centre
-        dy = -flat[:, 1, None]
-        qa = 1.0 + a * a
-        qb = dx + a * dy
-        qc = dx * dx + dy * dy - radius * radius
-        disc = qb * qb - qa * qc
+        self.row_order, sorted_s_max = _rows_by_reach(robot, camera)
+        self.sorted_s_max = sorted_s_max.astype(np.float32)[:, None]
+        s_near, s_far = _column_crossings(flat, robot, camera)  # (P, W), NaN where missed
+        checked = flat[:, 0] > labels.min_check_x
         with np.errstate(invalid="ignore"):
-            s_front = (-qb - np.sqrt(disc)) / qa  # (P, W) nearer root
-        checked = (flat[:, 0] > labels.min_check_x) & (qc[:, 0] > 0.0)
-        hit = checked[:, None] & (disc >= 0.0) & (s_front > 0.0)
+            hit = checked[:, None] & (s_far > 0.0)
         pose_idx, col = np.nonzero(hit)
-        s = s_front[pose_idx, col]
-        # Number of rows whose band reaches depth s: the length of the prefix to take the min over.
-        k = np.searchsorted(-sorted_s_max, -s, side="right")
-        keep = k > 0
+        near = np.maximum(s_near[pose_idx, col], 0.0)
+        far = s_far[pose_idx, col]
+        # Rows whose band reaches depth s form a prefix of row_order of this length.
+        k_far = np.searchsorted(-sorted_s_max, -far, side="right")
+        k_near = np.searchsorted(-sorted_s_max, -near, side="right")
+        keep = k_near > 0
+        w = camera.width
         self.seg_pose = pose_idx[keep].astype(np.int64)
-        self.seg_index = ((k[keep] - 1) * camera.width + col[keep]).astype(np.int64)
-        self.seg_depth = s[keep].astype(np.float32)
+        self.seg_far_index = (k_far[keep] * w + col[keep]).astype(np.int64)
+        self.seg_near_index = (k_near[keep] * w + col[keep]).astype(np.int64)
+        self.seg_far = far[keep].astype(np.float32)
         self.n_poses = flat.shape[0]
 
     def check(self, depth: np.ndarray) -> np.ndarray:
@@ -122,35 +107,75 @@ class PerceptionChecker:
             bool array of the poses' shape (e.g. (n_angles, n_poses)).
         """
         assert depth.shape == (self.height, self.width), depth.shape
-        known = np.where(np.isnan(depth), np.float32(np.inf), depth.astype(np.float32))
-        prefix_min = np.minimum.accumulate(known[self.row_order], axis=0).ravel()
-        hits = prefix_min[self.seg_index] < self.seg_depth
+        known = np.where(np.isnan(depth), np.float32(np.inf), depth.astype(np.float32))[self.row_order]
+        # prefix_min[k] = nearest observation among the first k rows (row 0: none).
+        prefix_min = np.empty((self.height + 1, self.width), np.float32)
+        prefix_min[0] = np.inf
+        np.minimum.accumulate(known, axis=0, out=prefix_min[1:])
+        # prefix_count[k] = observations among the first k rows nearer than their row's s_max.
+        prefix_count = np.zeros((self.height + 1, self.width), np.int32)
+        np.cumsum(known < self.sorted_s_max, axis=0, out=prefix_count[1:])
+        pm, pc = prefix_min.ravel(), prefix_count.ravel()
+        hits = (pm[self.seg_far_index] < self.seg_far) | (pc[self.seg_near_index] > pc[self.seg_far_index])
         counts = np.bincount(self.seg_pose[hits], minlength=self.n_poses)
         return (counts > 0).reshape(self.shape)
 
 
-def hallucinated_depth(pose: tuple[float, float, float], robot: RobotConfig,
-                       camera: CameraConfig) -> np.ndarray:
-    """The checked cylinder at ``pose`` rendered as a depth image from the start pose, by brute
-    force per pixel (for tests and pictures).
+def _rows_by_reach(robot: RobotConfig, camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Rows sorted by s_max, the largest z-depth at which the row's ray is still inside the
+    checked solid's height band (infinite for rays that never leave it), and those s_max."""
+    top, bottom, cam_z = robot.height, robot.floor_tolerance, camera.mount_z
+    assert bottom < cam_z < top, "the camera must sit inside the checked solid's height band"
+    off = np.arange(camera.height, dtype=np.float64) - camera.cy
+    with np.errstate(divide="ignore"):
+        s_max = np.where(off < 0, (top - cam_z) * camera.fy / -off,
+                         np.where(off > 0, (cam_z - bottom) * camera.fy / off, np.inf))
+    order = np.argsort(-s_max, kind="stable")
+    return order, s_max[order]
+
+
+def _column_crossings(poses: np.ndarray, robot: RobotConfig,
+                      camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """z-depths where each column's ray enters and leaves each pose's checked circle.
+
+    Args:
+        poses: (P, 3) poses.
 
     Returns:
-        (height, width) float64 z-depth of the cylinder's front surface, NaN where not covered.
+        (s_near, s_far), each (P, width), NaN where the ray misses the circle.
     """
     radius = checked_radius(robot)
+    a = -(np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
+    dx = camera.mount_x - poses[:, 0, None]  # optical centre minus the pose's centre
+    dy = -poses[:, 1, None]
+    # The ray point (mount_x + s, a s) lies on the circle when qa s^2 + 2 qb s + qc = 0.
+    qa = 1.0 + a * a
+    qb = dx + a * dy
+    qc = dx * dx + dy * dy - radius * radius
+    disc = qb * qb - qa * qc
+    with np.errstate(invalid="ignore"):
+        root = np.sqrt(disc)
+    return (-qb - root) / qa, (-qb + root) / qa
+
+
+def hallucinated_far_depth(pose: tuple[float, float, float], robot: RobotConfig,
+                           camera: CameraConfig) -> np.ndarray:
+    """How deep the checked cylinder at ``pose`` reaches along every pixel's ray, by brute force
+    per pixel (the reference for tests and pictures).
+
+    Returns:
+        (height, width) float64 z-depth of the far end of the solid along each ray, NaN where the
+        ray misses the solid.
+    """
     out = np.full((camera.height, camera.width), np.nan)
+    order, sorted_s_max = _rows_by_reach(robot, camera)
+    s_max = np.empty(camera.height)
+    s_max[order] = sorted_s_max
+    near, far = _column_crossings(np.asarray([pose], dtype=np.float64), robot, camera)
     for u in range(camera.width):
-        a = -(u - camera.cx) / camera.fx
-        dx, dy = camera.mount_x - pose[0], -pose[1]
-        qa, qb, qc = 1 + a * a, dx + a * dy, dx * dx + dy * dy - radius * radius
-        disc = qb * qb - qa * qc
-        if disc < 0 or qc <= 0:
-            continue
-        s = (-qb - math.sqrt(disc)) / qa
-        if s <= 0:
+        if not far[0, u] > 0:
             continue
         for v in range(camera.height):
-            z = camera.mount_z - s * (v - camera.cy) / camera.fy
-            if robot.floor_tolerance <= z <= robot.height:
-                out[v, u] = s
+            if s_max[v] > max(near[0, u], 0.0):
+                out[v, u] = min(far[0, u], s_max[v])
     return out

@@ -142,8 +142,8 @@ class TrajectoryConfig:
     """Trajectory duration, seconds."""
     pose_dt: float = 0.1
     """Time between stored poses, seconds (horizon / pose_dt + 1 poses)."""
-    integration_dt: float = 0.005
-    """Fixed RK4 step, seconds; must divide pose_dt."""
+    integration_dt: float = 0.01
+    """Fixed RK4 step, seconds; must divide pose_dt (0.01 s: within 0.01 mm of DOP853 at 1e-11)."""
     c_p: float = 1.0
     """Position gain of the nose-point controller, 1/s^2."""
     c_d: float = 5.0

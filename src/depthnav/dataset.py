@@ -13,6 +13,7 @@ from typing import Any
 
 import h5py
 import numpy as np
+import yaml
 
 from depthnav.config import GenerateConfig, dump_yaml, from_dict
 from depthnav.errors import DepthnavError
@@ -44,14 +45,14 @@ def per_sample_keys() -> list[str]:
     return [OBSTACLES] + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS]
 
 
-def shuffle_deflate(image: np.ndarray, level: int) -> bytes:
-    """One depth image encoded exactly as HDF5's shuffle + deflate filters store a chunk.
+def deflate_chunk(image: np.ndarray, level: int) -> bytes:
+    """One depth image encoded exactly as HDF5's deflate (gzip) filter stores a chunk.
 
-    The bytes go to the file with ``write_direct_chunk``, so workers can compress in parallel
-    and any HDF5 reader decodes them with the standard filters.
+    The bytes go to the file with ``write_direct_chunk``, so workers compress in parallel and
+    any HDF5 reader decodes them with the standard filter. (The shuffle filter was measured to
+    make these images larger and slower to write, so it is not used.)
     """
-    raw = np.ascontiguousarray(image, dtype="<f4").view(np.uint8).reshape(-1, 4)
-    return zlib.compress(np.ascontiguousarray(raw.T).tobytes(), level)
+    return zlib.compress(np.ascontiguousarray(image, dtype="<f4").tobytes(), level)
 
 
 class DatasetWriter:
@@ -71,7 +72,7 @@ class DatasetWriter:
         f.attrs["config"] = dump_yaml(cfg)
         f.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
         depth = f.create_dataset(DEPTH, shape=(n, h, w), dtype="<f4", chunks=(1, h, w),
-                                 shuffle=True, compression="gzip",
+                                 compression="gzip",
                                  compression_opts=cfg.compression_level, fillvalue=np.nan)
         depth.attrs["units"] = "m"
         depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
@@ -103,7 +104,7 @@ class DatasetWriter:
         """Write samples start .. start + len(chunks) - 1.
 
         Args:
-            chunks: each sample's depth image encoded by :func:`shuffle_deflate`.
+            chunks: each sample's depth image encoded by :func:`deflate_chunk`.
             arrays: every key of :func:`per_sample_keys` with a leading dimension of len(chunks).
         """
         depth = self.file[DEPTH]
@@ -161,6 +162,4 @@ def open_dataset(path: Path) -> h5py.File:
 
 def stored_config(f: h5py.File) -> GenerateConfig:
     """The resolved generation config stored in an open dataset."""
-    import yaml
-
     return from_dict(GenerateConfig, yaml.safe_load(f.attrs["config"]))

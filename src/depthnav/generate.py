@@ -21,7 +21,7 @@ from tqdm import tqdm
 from depthnav.collision import PerceptionChecker, WorldChecker
 from depthnav.config import GenerateConfig, dump_yaml, from_dict
 from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
-                              open_dataset, per_sample_keys, shuffle_deflate)
+                              open_dataset, per_sample_keys, deflate_chunk)
 from depthnav.errors import DepthnavError
 from depthnav.labels import label_from_collisions
 from depthnav.partial import PartialRun, partial_dir
@@ -50,11 +50,14 @@ def n_blocks(cfg: GenerateConfig) -> int:
 class SampleGenerator:
     """Everything one process needs to turn sample indices into labelled depth images."""
 
-    def __init__(self, cfg: GenerateConfig) -> None:
+    def __init__(self, cfg: GenerateConfig, poses: np.ndarray | None = None) -> None:
+        """Args:
+            poses: (n_angles, n_poses, 3) the trajectory family, if already integrated.
+        """
         self.cfg = cfg
         self.renderer = make_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene.n_cans)
         self.angles = departure_angles(cfg.trajectory)
-        self.poses = trajectory_poses(cfg.trajectory, cfg.robot)
+        self.poses = trajectory_poses(cfg.trajectory, cfg.robot) if poses is None else poses
         self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels)
         self.world = WorldChecker(cfg.robot)
         self.timings = dict.fromkeys(STAGES, 0.0)
@@ -83,7 +86,7 @@ class SampleGenerator:
                     columns[label_key(checker, name)].append(value)
             columns[OBSTACLES].append(obstacles)
             t5 = time.perf_counter()
-            chunks.append(shuffle_deflate(depth, cfg.compression_level))
+            chunks.append(deflate_chunk(depth, cfg.compression_level))
             images.append(depth)
             t6 = time.perf_counter()
             for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)):
@@ -113,9 +116,9 @@ _WORKER: SampleGenerator | None = None
 _PARTIAL: PartialRun | None = None
 
 
-def _init_worker(config_yaml: str, root: str) -> None:
+def _init_worker(config_yaml: str, root: str, poses: np.ndarray) -> None:
     global _WORKER, _PARTIAL
-    _WORKER = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)))
+    _WORKER = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses)
     _PARTIAL = PartialRun(Path(root))
 
 
@@ -205,7 +208,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         elif pending:
             ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
             with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
-                          initargs=(dump_yaml(cfg), str(partial.root))) as pool:
+                          initargs=(dump_yaml(cfg), str(partial.root), poses)) as pool:
                 for _, count, spent in pool.imap_unordered(_run_block, pending):
                     for k in STAGES:
                         timings[k] += spent[k]

@@ -1,0 +1,40 @@
+# depthnav: the contract. `make demo` and `make test` install what is missing first.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPTHNAV := $(VENV)/bin/depthnav
+# Headless rendering (EGL, with OSMesa as the fallback) and HDF5 command-line tools.
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6 hdf5-tools
+DEMO_DIR := data/demo
+
+.PHONY: install system-packages demo test bench clean
+
+install: system-packages $(VENV)/.installed
+
+system-packages:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null \
+	    || { echo "error: could not install$$missing with apt-get (run as root, or install them yourself)"; exit 1; }; \
+	fi
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,test]'
+	touch $@
+
+demo: install
+	mkdir -p $(DEMO_DIR)
+	$(DEPTHNAV) generate --config configs/generate_tiny.yaml --split train --out $(DEMO_DIR)/train.h5 --workers 2 --overwrite
+	$(DEPTHNAV) generate --config configs/generate_tiny.yaml --split test --samples 20 --out $(DEMO_DIR)/test.h5 --overwrite
+	$(DEPTHNAV) inspect $(DEMO_DIR)/train.h5 --png $(DEMO_DIR)/train_sample0.png --index 0
+
+test: install
+	$(PY) -m pytest -q
+
+bench: install
+	$(DEPTHNAV) bench generate --samples 4000
+
+clean:
+	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

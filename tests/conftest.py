@@ -1,0 +1,37 @@
+"""Shared fixtures: a tiny real dataset generated once per session, and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from depthnav.config import GenerateConfig, load_config
+from depthnav.generate import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "generate_tiny.yaml"
+
+
+def tiny_config(**overrides: object) -> GenerateConfig:
+    """The tiny config with ``key=value`` overrides (dotted keys as in --set)."""
+    return load_config(GenerateConfig, TINY, [f"{k.replace('__', '.')}={v}" for k, v in overrides.items()])
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 30-sample train file made by the real pipeline (gl renderer, one worker)."""
+    out = tmp_path_factory.mktemp("data") / "tiny.h5"
+    generate(tiny_config(samples=30), out, workers=1, progress=False)
+    return out
+
+
+def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """Run `depthnav ARGS` in a fresh process; returns the completed process (text output)."""
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    return subprocess.run([sys.executable, "-m", "depthnav.cli", *args], capture_output=True,
+                          text=True, env=full_env, cwd=cwd, timeout=600)
