@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from typing import Protocol
 
 import mujoco
@@ -78,9 +79,11 @@ class GLDepthRenderer:
         self.option.geomgroup[ROBOT_GROUP] = 0
         backend = os.environ.get("MUJOCO_GL", "")
         try:
-            self.renderer = mujoco.Renderer(self.model, camera.height, camera.width)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # GLFW warns before it fails; the error says it all
+                self.renderer = mujoco.Renderer(self.model, camera.height, camera.width)
         except Exception as exc:  # MuJoCo raises FatalError, AttributeError or RuntimeError here
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            reason = str(exc).split(",")[0].splitlines()[0] if str(exc) else type(exc).__name__
             raise DepthnavError(
                 f"OpenGL rendering is unavailable with MUJOCO_GL={backend!r} ({reason[:120]}); "
                 "install the EGL or OSMesa libraries (make install does: libegl1, libosmesa6), "
