@@ -256,7 +256,7 @@ def _listify(value: Any) -> Any:
 
 def dump_yaml(cfg: Any) -> str:
     """The config as YAML text (the form stored in every artifact)."""
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
