@@ -5,7 +5,7 @@ seed: 0
 split: train            # --split test gives a held-out set with disjoint scenes
 renderer: gl            # gl (MuJoCo offscreen OpenGL) | raycast (mj_multiRay, no OpenGL)
 block_size: 50          # samples per work unit and per resumable part
-compression_level: 4    # gzip level of the depth images
+compression_level: 3    # gzip level of the depth images (3: fast; 4 is 25% smaller, 2x slower to compress)
 
 robot:                  # TurtleBot 2 / Kobuki solid model and limits
   radius: 0.178         # m

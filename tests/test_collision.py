@@ -93,3 +93,12 @@ def test_fast_perception_check_equals_brute_force_projection():
             assert fast[i] == slow, (poses[i], obstacles)
             outcomes.append(slow)
     assert 0 < sum(outcomes) < len(outcomes)
+
+
+@pytest.mark.parametrize("kind", ["gl", "raycast"])
+def test_the_floor_alone_never_collides(kind):
+    from depthnav.sensor import make_renderer
+
+    depth = make_renderer(kind, ROBOT, CAMERA, 0).render(np.zeros((0, 4)))
+    assert np.isfinite(depth).sum() > 5000  # the floor is in view...
+    assert not PerceptionChecker(POSES, ROBOT, CAMERA, LABELS).check(depth).any()  # ...and free

@@ -61,11 +61,11 @@ class PerceptionChecker:
     The robot's cylinder is vertical, so the ray of column u enters and leaves it at z-depths
     s_near(u) and s_far(u) that are the same for every row. Row v sees the solid's height band
     (floor_tolerance to height) up to the z-depth s_max(v) (infinite near the horizon), so along
-    that ray the solid spans depths up to min(s_far, s_max(v)) when s_max(v) > s_near. Ordering the
-    rows by decreasing s_max turns both the rows with s_max >= s_far and those with
-    s_near < s_max < s_far into contiguous runs of that order, so one cumulative minimum and one
-    cumulative count per image answer every (pose, column) query in O(1). Everything else is
-    precomputed here from geometry alone.
+    that ray the solid spans depths up to min(s_far, s_max(v)) when s_max(v) > s_near. An
+    observation d_v collides iff d_v < min(s_far, s_max(v)); with e_v = d_v where d_v < s_max(v)
+    (else infinity) that is e_v < s_far. Rows with s_max(v) > s_near form a prefix of the rows
+    ordered by decreasing s_max, so one cumulative minimum of e per image answers every
+    (pose, column) query with one lookup. Everything else is precomputed from geometry alone.
     """
 
     def __init__(self, poses: np.ndarray, robot: RobotConfig, camera: CameraConfig,
@@ -86,14 +86,11 @@ class PerceptionChecker:
         pose_idx, col = np.nonzero(hit)
         near = np.maximum(s_near[pose_idx, col], 0.0)
         far = s_far[pose_idx, col]
-        # Rows whose band reaches depth s form a prefix of row_order of this length.
-        k_far = np.searchsorted(-sorted_s_max, -far, side="right")
-        k_near = np.searchsorted(-sorted_s_max, -near, side="right")
+        # Rows whose band reaches beyond s_near: a prefix of row_order of this length.
+        k_near = np.searchsorted(-sorted_s_max, -near, side="left")
         keep = k_near > 0
-        w = camera.width
         self.seg_pose = pose_idx[keep].astype(np.int64)
-        self.seg_far_index = (k_far[keep] * w + col[keep]).astype(np.int64)
-        self.seg_near_index = (k_near[keep] * w + col[keep]).astype(np.int64)
+        self.seg_index = ((k_near[keep] - 1) * camera.width + col[keep]).astype(np.int64)
         self.seg_far = far[keep].astype(np.float32)
         self.n_poses = flat.shape[0]
 
@@ -107,16 +104,12 @@ class PerceptionChecker:
             bool array of the poses' shape (e.g. (n_angles, n_poses)).
         """
         assert depth.shape == (self.height, self.width), depth.shape
-        known = np.where(np.isnan(depth), np.float32(np.inf), depth.astype(np.float32))[self.row_order]
-        # prefix_min[k] = nearest observation among the first k rows (row 0: none).
-        prefix_min = np.empty((self.height + 1, self.width), np.float32)
-        prefix_min[0] = np.inf
-        np.minimum.accumulate(known, axis=0, out=prefix_min[1:])
-        # prefix_count[k] = observations among the first k rows nearer than their row's s_max.
-        prefix_count = np.zeros((self.height + 1, self.width), np.int32)
-        np.cumsum(known < self.sorted_s_max, axis=0, out=prefix_count[1:])
-        pm, pc = prefix_min.ravel(), prefix_count.ravel()
-        hits = (pm[self.seg_far_index] < self.seg_far) | (pc[self.seg_near_index] > pc[self.seg_far_index])
+        rows = depth.astype(np.float32)[self.row_order]
+        # e: observations inside their row's reach of the height band; NaN and the rest never hit.
+        with np.errstate(invalid="ignore"):
+            e = np.where(rows < self.sorted_s_max, rows, np.float32(np.inf))
+        prefix_min = np.minimum.accumulate(e, axis=0).ravel()
+        hits = prefix_min[self.seg_index] < self.seg_far
         counts = np.bincount(self.seg_pose[hits], minlength=self.n_poses)
         return (counts > 0).reshape(self.shape)
 

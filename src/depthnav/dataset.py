@@ -76,7 +76,10 @@ class DatasetWriter:
                                  compression_opts=cfg.compression_level, fillvalue=np.nan)
         depth.attrs["units"] = "m"
         depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
-        obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8")
+        rows = min(cfg.block_size, n)  # per-sample arrays: one chunk per written block, gzip
+        packed = {"compression": "gzip", "compression_opts": cfg.compression_level}
+        obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
+                                     **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
         obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
         obstacles.attrs["units"] = "m"
         n_angles = len(angles)
@@ -84,9 +87,12 @@ class DatasetWriter:
         labels.attrs["collision_free_threshold"] = cfg.labels.collision_free_threshold
         labels.attrs["min_check_x"] = cfg.labels.min_check_x
         for checker in CHECKERS:
-            f.create_dataset(label_key(checker, "last_free_index"), shape=(n, n_angles), dtype="<i2")
-            f.create_dataset(label_key(checker, "last_free_pose"), shape=(n, n_angles, 3), dtype="<f4")
-            f.create_dataset(label_key(checker, "distance"), shape=(n, n_angles), dtype="<f4")
+            f.create_dataset(label_key(checker, "last_free_index"), shape=(n, n_angles), dtype="<i2",
+                             chunks=(rows, n_angles), **packed)
+            f.create_dataset(label_key(checker, "last_free_pose"), shape=(n, n_angles, 3), dtype="<f4",
+                             chunks=(rows, n_angles, 3), **packed)
+            f.create_dataset(label_key(checker, "distance"), shape=(n, n_angles), dtype="<f4",
+                             chunks=(rows, n_angles), **packed)
             f[label_key(checker, "distance")].attrs["units"] = "m"
         f.create_dataset(ANGLES, data=angles).attrs["units"] = "rad"
         f.create_dataset(POSES, data=poses).attrs["columns"] = ["x", "y", "heading"]

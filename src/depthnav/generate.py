@@ -13,6 +13,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 import yaml
@@ -34,7 +35,7 @@ from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
 SPLIT_KEYS = {"train": 0, "test": 1}
 """Mixed into every sample's seed, so train and test files never share a scene."""
 
-STAGES = ("scene", "render", "perception_check", "world_check", "labels", "encode")
+STAGES = ("scene", "render", "perception_check", "world_check", "labels", "encode", "stats")
 
 
 def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
@@ -91,7 +92,9 @@ class SampleGenerator:
             t6 = time.perf_counter()
             for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)):
                 t[stage] += dt
+        t0 = time.perf_counter()
         stats = PixelStats.of(np.stack(images))
+        t["stats"] += time.perf_counter() - t0
         out = {k: np.stack(v) for k, v in columns.items()}
         out["depth_chunks"] = np.frombuffer(b"".join(chunks), dtype=np.uint8)
         out["depth_offsets"] = np.cumsum([0] + [len(c) for c in chunks]).astype(np.int64)
@@ -196,7 +199,9 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
     bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
+    assembler = _Assembler(cfg, partial, poses)
     try:
+        assembler.ready(done)
         if local is not None:
             for block in pending:
                 before = dict(local.timings)
@@ -205,45 +210,75 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
                 for k in STAGES:
                     timings[k] += local.timings[k] - before[k]
                 bar.update(len(arrays["depth_offsets"]) - 1)
+                assembler.ready([block])
         elif pending:
             ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
             with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
                           initargs=(dump_yaml(cfg), str(partial.root), poses)) as pool:
-                for _, count, spent in pool.imap_unordered(_run_block, pending):
+                for block, count, spent in pool.imap_unordered(_run_block, pending):
                     for k in STAGES:
                         timings[k] += spent[k]
                     bar.update(count)
+                    assembler.ready([block])  # the main process writes while workers work
+        assembler.finish(out)
     finally:
+        assembler.close()
         bar.close()
-    t0 = time.perf_counter()
-    _assemble(cfg, partial, out, total_blocks, poses)
-    timings["assemble"] = time.perf_counter() - t0
+    timings["assemble"] = assembler.seconds
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
 
 
-def _assemble(cfg: GenerateConfig, partial: PartialRun, out: Path, total_blocks: int,
-              poses: np.ndarray) -> None:
-    """Write the HDF5 file from the part files in block order, then move it to ``out``.
+class _Assembler:
+    """Writes finished blocks into ``OUT.partial/assembled.h5`` in block order as they become
+    available, merging their statistics in that order, and moves the file to ``out`` at the end.
 
-    Args:
-        poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
+    The part files stay the source of truth: a resumed run assembles again from scratch.
     """
-    tmp = partial.root / "assembled.h5"
-    angles = departure_angles(cfg.trajectory)
-    writer = DatasetWriter(tmp, cfg, cfg.scene.n_cans, angles, poses, pose_times(cfg.trajectory),
-                           provenance(seed=cfg.seed, split=cfg.split))
-    try:
-        stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
-        for block in range(total_blocks):
-            part = partial.read_block(block)
-            offsets, data = part["depth_offsets"], part["depth_chunks"]
-            chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
-            writer.write_block(block * cfg.block_size, chunks, part)
-            stats = stats.merge(PixelStats(int(part["stats_n_images"]), part["stats_count"],
-                                           part["stats_mean"], part["stats_m2"]))
-        writer.finish(stats)
-    except BaseException:
-        writer.close()
-        raise
-    os.replace(tmp, out)
-    partial.remove()
+
+    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray) -> None:
+        """Args:
+            poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
+        """
+        self.cfg, self.partial = cfg, partial
+        self.tmp = partial.root / "assembled.h5"
+        self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, departure_angles(cfg.trajectory),
+                                    poses, pose_times(cfg.trajectory),
+                                    provenance(seed=cfg.seed, split=cfg.split))
+        self.stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        self.available: set[int] = set()
+        self.next_block = 0
+        self.seconds = 0.0
+        self.closed = False
+
+    def ready(self, blocks: Iterable[int]) -> None:
+        """Note finished blocks and write every block that is now next in order."""
+        t0 = time.perf_counter()
+        self.available.update(blocks)
+        while self.next_block in self.available:
+            self._write(self.next_block)
+            self.available.discard(self.next_block)
+            self.next_block += 1
+        self.seconds += time.perf_counter() - t0
+
+    def _write(self, block: int) -> None:
+        part = self.partial.read_block(block)
+        offsets, data = part["depth_offsets"], part["depth_chunks"]
+        chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
+        self.writer.write_block(block * self.cfg.block_size, chunks, part)
+        self.stats = self.stats.merge(PixelStats(int(part["stats_n_images"]), part["stats_count"],
+                                                 part["stats_mean"], part["stats_m2"]))
+
+    def finish(self, out: Path) -> None:
+        """Store the statistics, close the file and move it to ``out``; drop the partial run."""
+        assert self.next_block == n_blocks(self.cfg), "every block must be written first"
+        t0 = time.perf_counter()
+        self.writer.finish(self.stats)
+        self.closed = True
+        os.replace(self.tmp, out)
+        self.partial.remove()
+        self.seconds += time.perf_counter() - t0
+
+    def close(self) -> None:
+        if not self.closed:
+            self.writer.close()
+            self.closed = True

@@ -35,14 +35,15 @@ class PixelStats:
     @classmethod
     def of(cls, images: np.ndarray) -> "PixelStats":
         """Statistics of a block of images (N, H, W), NaN meaning invalid."""
-        images = np.asarray(images, dtype=np.float64)
-        valid = ~np.isnan(images)
-        count = valid.sum(axis=0)
-        filled = np.where(valid, images, 0.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = np.where(count > 0, filled.sum(axis=0) / np.maximum(count, 1), 0.0)
-        dev = np.where(valid, images - mean, 0.0)
-        return cls(images.shape[0], count.astype(np.int64), mean, (dev * dev).sum(axis=0))
+        x = np.array(images, dtype=np.float64)  # a copy: invalid values are zeroed below
+        valid = ~np.isnan(x)
+        count = np.count_nonzero(valid, axis=0)
+        x[~valid] = 0.0
+        mean = x.sum(axis=0) / np.maximum(count, 1)
+        x -= mean
+        x[~valid] = 0.0
+        m2 = np.einsum("ijk,ijk->jk", x, x)
+        return cls(x.shape[0], count.astype(np.int64), mean, m2)
 
     def merge(self, other: "PixelStats") -> "PixelStats":
         """The statistics of both sets of images together (Chan's parallel update)."""
