@@ -16,6 +16,14 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figure
 app.add_typer(bench_app, name="bench")
 
 DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
+DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
+
+
+def _config_path(given: Optional[Path], default: Path) -> Optional[Path]:
+    """The --config given, else the default file when it is present, else built-in defaults."""
+    if given is not None:
+        return given
+    return default if default.is_file() else None
 
 
 def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -61,9 +69,7 @@ def generate(
     for key, value in (("samples", samples), ("seed", seed), ("split", split), ("renderer", renderer)):
         if value is not None:
             overrides.append(f"{key}={value}")
-    path = config if config is not None else (
-        DEFAULT_GENERATE_CONFIG if DEFAULT_GENERATE_CONFIG.is_file() else None)
-    cfg = load_config(GenerateConfig, path, overrides)
+    cfg = load_config(GenerateConfig, _config_path(config, DEFAULT_GENERATE_CONFIG), overrides)
     result = run_generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite,
                           progress=True)
     rate = result.samples / max(result.seconds, 1e-9)
@@ -96,6 +102,67 @@ def inspect(
     if png is not None:
         draw_sample(file, index, png)
         typer.echo(f"sample {index} drawn to {png}")
+
+
+@app.command()
+@user_errors
+def train(
+    data: Path = typer.Option(..., help="Training file from `depthnav generate`."),
+    val: Path = typer.Option(..., help="Held-out file (generate it with --split test)."),
+    out: Path = typer.Option(..., help="Run directory for checkpoints and TensorBoard logs."),
+    config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/train.yaml when "
+                                          "present, else the built-in paper defaults)."),
+    head: Optional[str] = typer.Option(None, help="regression | best_angle | collision_free."),
+    arch: Optional[str] = typer.Option(None, help="alexnet | compact."),
+    labels: Optional[str] = typer.Option(None, help="perception (the paper's) | world."),
+    weights: Optional[str] = typer.Option(None, help="imagenet | none | PATH to an AlexNet state dict."),
+    epochs: Optional[int] = typer.Option(None, help="Epochs (overrides the config)."),
+    batch_size: Optional[int] = typer.Option(None, help="Batch size (overrides the config)."),
+    lr: Optional[float] = typer.Option(None, help="Adam learning rate (overrides the config)."),
+    seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
+    device: Optional[str] = typer.Option(None, help="auto | cpu | cuda."),
+    freeze_backbone: bool = typer.Option(False, "--freeze-backbone",
+                                         help="Train only the new layers on cached backbone features."),
+    resume: bool = typer.Option(False, help="Continue the run in --out from its last checkpoint."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --out."),
+    set_: list[str] = typer.Option([], "--set", help="Override any config key: --set dropout=0.3"),
+) -> None:
+    """Fine-tune a network on a dataset, evaluating on the held-out file after every epoch."""
+    from depthnav.config import TrainConfig, load_config
+    from depthnav.learn.train import BEST, train as run_train
+
+    overrides = list(set_)
+    for key, value in (("head", head), ("arch", arch), ("labels", labels), ("weights", weights),
+                       ("epochs", epochs), ("batch_size", batch_size), ("lr", lr), ("seed", seed),
+                       ("device", device)):
+        if value is not None:
+            overrides.append(f"{key}={value}")
+    if freeze_backbone:
+        overrides.append("freeze_backbone=true")
+    cfg = load_config(TrainConfig, _config_path(config, DEFAULT_TRAIN_CONFIG), overrides)
+    result = run_train(cfg, data, val, out, resume=resume, overwrite=overwrite)
+    if result.history:
+        last = result.history[-1]
+        typer.echo(f"trained {result.epochs_run} epochs: train loss {last['train_loss']:.4f}, val loss "
+                   f"{last['val_loss']:.4f} (best {result.best_val_loss:.4f})")
+    typer.echo(f"checkpoints in {out} (best: {out / BEST}); TensorBoard: tensorboard --logdir {out / 'tb'}")
+
+
+@app.command()
+@user_errors
+def evaluate(
+    checkpoint: list[Path] = typer.Option(..., help="Checkpoint(s); several are compared side by side."),
+    data: Path = typer.Option(..., help="Held-out file from `depthnav generate --split test`."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the metrics as JSON."),
+) -> None:
+    """Metrics of checkpoints on a dataset beside the training set's per-angle prior."""
+    from depthnav.learn.evaluate import evaluate as run_evaluate, format_table, write_json
+
+    report = run_evaluate(checkpoint, data)
+    typer.echo(format_table(report))
+    if json_out is not None:
+        write_json(report, json_out)
+        typer.echo(f"metrics written to {json_out}")
 
 
 @bench_app.command("generate")

@@ -1,0 +1,23 @@
+# depthnav train: the paper's setup. Every key is documented in src/depthnav/config.py
+# (TrainConfig); override any with --set key=value or the named flags.
+head: collision_free     # regression | best_angle | collision_free (the 51x2 head)
+arch: alexnet            # alexnet (ImageNet-pretrained, 227x227) | compact (140x120, from scratch)
+labels: perception       # perception (the paper's PiPS labels) | world
+weights: imagenet        # imagenet | none | path to an AlexNet state dict
+epochs: 35
+batch_size: 600
+eval_batch_size: 256
+lr: 1.0e-3               # Adam
+weight_decay: 0.0
+neck_width: 1024         # the paper's 1024xK last layer
+dropout: 0.5
+freeze_backbone: false   # true: train neck + head on cached fc7 features (CPU-friendly)
+tie_tolerance: 0.05      # m: distances this close to the greatest tie for the best angle
+seed: 0
+num_workers: 0
+device: auto             # auto | cpu | cuda (bf16 autocast on CUDA)
+log_images: 4
+preprocess:
+  fill: 5.0              # m given to NaN pixels
+  min_std: 0.01          # m floor on the per-pixel std
+  input_size: 227        # AlexNet input side

@@ -1,0 +1,5 @@
+# A few quick epochs for tests and `make demo`.
+epochs: 2
+batch_size: 16
+eval_batch_size: 32
+log_images: 2

@@ -1,0 +1,1 @@
+"""The learning stages (train, evaluate): torch lives here and nowhere in generation."""

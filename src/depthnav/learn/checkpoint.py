@@ -1,0 +1,73 @@
+"""Checkpoints: everything needed to resume training or rebuild the model without the data.
+
+A checkpoint is a dict saved with ``torch.save`` holding only tensors and plain Python values
+(so it loads with ``weights_only=True``): the model and optimiser state, the epoch, the CPU RNG
+state, the resolved TrainConfig (YAML), the training file's normalisation stats, the angle grid,
+the label choice and threshold, the training-set prior (the trivial baseline), validation metrics
+and provenance.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from depthnav.config import TrainConfig, from_dict
+from depthnav.errors import DepthnavError
+from depthnav.learn.model import DepthNavNet
+from depthnav.learn.preprocess import Preprocess
+
+FORMAT = "depthnav.checkpoint"
+VERSION = 1
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write atomically: a crash mid-save leaves the previous checkpoint intact."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"format": FORMAT, "version": VERSION, **payload}, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """Load and check a depthnav checkpoint, or raise a one-line DepthnavError."""
+    path = Path(path)
+    if not path.is_file():
+        raise DepthnavError(f"checkpoint {path} does not exist; train one with `depthnav train`")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # damaged zip, pickle or tensor data
+        raise DepthnavError(f"checkpoint {path} is corrupt or truncated ({type(exc).__name__}); "
+                            "use another checkpoint (last.pt or best.pt) or retrain") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise DepthnavError(f"{path} is not a depthnav checkpoint; give one written by `depthnav train`")
+    if ckpt.get("version") != VERSION:
+        raise DepthnavError(f"checkpoint {path} has format version {ckpt.get('version')}, this depthnav "
+                            f"reads {VERSION}; retrain with this version")
+    return ckpt
+
+
+def checkpoint_config(ckpt: dict[str, Any]) -> TrainConfig:
+    return from_dict(TrainConfig, yaml.safe_load(ckpt["config"]))
+
+
+def model_from_checkpoint(ckpt: dict[str, Any]) -> DepthNavNet:
+    """Rebuild the trained network (preprocessing included) from a checkpoint, in eval mode."""
+    cfg = checkpoint_config(ckpt)
+    stats = ckpt["stats"]
+    model = build_model(cfg, stats["mean"].numpy(), stats["std"].numpy(),
+                        stats["valid_fraction"].numpy(), len(ckpt["angles"]), None)
+    model.load_state_dict(ckpt["model"])
+    return model.eval()
+
+
+def build_model(cfg: TrainConfig, mean: np.ndarray, std: np.ndarray, valid_fraction: np.ndarray,
+                n_angles: int, state: dict[str, torch.Tensor] | None) -> DepthNavNet:
+    """The network ``cfg`` describes, normalising with the given (H, W) stats."""
+    alex = cfg.arch == "alexnet"
+    pre = Preprocess(mean, std, valid_fraction, cfg.preprocess, resize=alex, channels=3 if alex else 1)
+    return DepthNavNet(cfg.arch, cfg.head, n_angles, pre, cfg.neck_width, cfg.dropout, state)

@@ -1,0 +1,106 @@
+"""Datasets for training: raw depth images from the HDF5 file and the head's targets.
+
+The file is opened lazily in each process (DataLoader workers included): an h5py handle must not
+cross a fork. Targets are small and computed once from the stored distances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset
+from depthnav.errors import DepthnavError
+from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
+
+
+@dataclass
+class DatasetMeta:
+    """What training needs to know about one file, read once."""
+
+    path: Path
+    n_samples: int
+    image_size: tuple[int, int]
+    """(height, width) pixels."""
+    angles: np.ndarray
+    threshold: float
+    schema_version: int
+    seed: int
+    split: str
+    camera: dict[str, float]
+    mean: np.ndarray
+    std: np.ndarray
+    valid_fraction: np.ndarray
+    distance: np.ndarray
+    """(N, A) the chosen checker's free distance per angle, metres."""
+
+
+def read_meta(path: Path, labels: str) -> DatasetMeta:
+    """Read a dataset's metadata and the chosen labels, with one-line errors for bad files."""
+    with open_dataset(path) as f:
+        key = label_key(labels, "distance")
+        if key not in f:
+            raise DepthnavError(f"{path} has no '{labels}' labels ({key}); pass --labels with one "
+                                "of the checkers it holds, or regenerate it")
+        n = int(f[DEPTH].shape[0])
+        if n == 0:
+            raise DepthnavError(f"{path} holds no samples; generate it with --samples > 0")
+        return DatasetMeta(
+            path=Path(path), n_samples=n, image_size=tuple(f[DEPTH].shape[1:]),
+            angles=f[ANGLES][:], threshold=float(f["labels"].attrs["collision_free_threshold"]),
+            schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
+            split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
+            mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
+            distance=f[key][:])
+
+
+def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
+    """Refuse a validation file that cannot be compared with the training file."""
+    if train.schema_version != val.schema_version:
+        raise DepthnavError(f"schema versions differ: {train.path} is {train.schema_version}, "
+                            f"{val.path} is {val.schema_version}; regenerate one of them")
+    if train.image_size != val.image_size:
+        raise DepthnavError(f"image sizes differ: {train.path} is {train.image_size}, {val.path} is "
+                            f"{val.image_size}; generate both with the same camera")
+    if not np.allclose(train.angles, val.angles):
+        raise DepthnavError(f"{train.path} and {val.path} use different angle grids; generate both "
+                            "with the same trajectory config")
+    if (train.seed, train.split) == (val.seed, val.split):
+        raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
+                            f"{val.split}); make the held-out file with --split test")
+
+
+def targets_for(meta: DatasetMeta, head: str, tie_tolerance: float) -> np.ndarray:
+    """The head's targets for every sample: (N,) angles, (N,) classes or (N, A) 0/1."""
+    if head == "collision_free":
+        return collision_free_targets(meta.distance, meta.threshold)
+    if head == "best_angle":
+        return best_angle_index(meta.distance, tie_tolerance)
+    return regression_targets(meta.distance, meta.angles, tie_tolerance)
+
+
+class DepthDataset(Dataset):
+    """(depth (H, W) float32 metres with NaN, target) pairs from one HDF5 file."""
+
+    def __init__(self, path: Path, targets: np.ndarray) -> None:
+        self.path = Path(path)
+        self.targets = torch.from_numpy(np.ascontiguousarray(targets))
+        self._file: h5py.File | None = None
+
+    def __len__(self) -> int:
+        return len(self.targets)
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        if self._file is None:  # opened in the process that reads
+            self._file = h5py.File(self.path, "r")
+        return torch.from_numpy(self._file[DEPTH][index]), self.targets[index]
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_file"] = None
+        return state

@@ -1,0 +1,106 @@
+"""`depthnav evaluate`: metrics of one or more checkpoints on a dataset beside the trivial
+baseline (the training set's per-angle prior), as a table and JSON."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from depthnav.errors import DepthnavError
+from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_from_checkpoint
+from depthnav.learn.data import DepthDataset, read_meta
+from depthnav.learn.head_metrics import baseline_outputs, head_metrics
+from depthnav.learn.model import scores
+
+TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
+              "top5_precision", "top7_precision", "top1_any_free", "top3_any_free", "top5_any_free",
+              "top7_any_free", "top1_accuracy", "top5_accuracy", "angle_mae", "mae",
+              "best_top1_accuracy", "best_top5_accuracy", "best_angle_mae", "latency_ms_batch1")
+
+
+@dataclass
+class EvalReport:
+    data: str
+    columns: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Column name -> metrics (the baseline first, then each checkpoint)."""
+    info: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _latency_ms(model: torch.nn.Module, image: torch.Tensor, repeats: int = 20) -> float:
+    with torch.no_grad():
+        model(image)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            model(image)
+            times.append(time.perf_counter() - t0)
+    return 1000.0 * float(np.median(times))
+
+
+def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256) -> EvalReport:
+    """Evaluate each checkpoint on ``data`` (CPU); the baseline comes from the first one's prior."""
+    if not checkpoints:
+        raise DepthnavError("give at least one --checkpoint")
+    report = EvalReport(str(data))
+    for i, path in enumerate(checkpoints):
+        ckpt = load_checkpoint(path)
+        cfg = checkpoint_config(ckpt)
+        meta = read_meta(data, cfg.labels)
+        if list(meta.image_size) != list(ckpt["image_size"]):
+            raise DepthnavError(f"{data} has {meta.image_size[1]}x{meta.image_size[0]} images but "
+                                f"{path} was trained on {ckpt['image_size'][1]}x{ckpt['image_size'][0]}; "
+                                "evaluate on data from the same camera")
+        angles = ckpt["angles"].numpy()
+        if not np.allclose(meta.angles, angles):
+            raise DepthnavError(f"{data} and {path} use different angle grids; evaluate on data "
+                                "generated with the same trajectory config")
+        threshold, tie = float(ckpt["threshold"]), float(ckpt["tie_tolerance"])
+        if i == 0:
+            base = baseline_outputs(cfg.head, ckpt["prior"], meta.n_samples)
+            report.columns["baseline (train prior)"] = head_metrics(cfg.head, base, meta.distance,
+                                                                    angles, threshold, tie)
+        model = model_from_checkpoint(ckpt)
+        loader = DataLoader(DepthDataset(data, np.zeros(meta.n_samples)), batch_size=batch_size)
+        outputs = []
+        with torch.no_grad():
+            for depth, _ in loader:
+                outputs.append(scores(model(depth), cfg.head).numpy())
+        metrics = head_metrics(cfg.head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
+        first = next(iter(loader))[0][:1]
+        metrics["latency_ms_batch1"] = _latency_ms(model, first)
+        name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
+        report.columns[name] = metrics
+        report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
+                             "arch": cfg.arch, "threshold": threshold, "samples": meta.n_samples}
+    return report
+
+
+def format_table(report: EvalReport) -> str:
+    names = list(report.columns)
+    width = max(24, *(len(n) for n in names))
+    lines = [f"evaluation on {report.data}",
+             f"{'metric':<20}" + "".join(f"{n:>{width + 2}}" for n in names)]
+    for row in TABLE_ROWS:
+        values = [report.columns[n].get(row) for n in names]
+        if all(v is None for v in values):
+            continue
+        cells = "".join(f"{'-' if v is None or (isinstance(v, float) and math.isnan(v)) else f'{v:.4f}':>{width + 2}}"
+                        for v in values)
+        lines.append(f"{row:<20}{cells}")
+    return "\n".join(lines)
+
+
+def write_json(report: EvalReport, path: Path) -> None:
+    try:
+        path.write_text(json.dumps({"data": report.data, "columns": report.columns, "info": report.info},
+                                   indent=2, default=float))
+    except OSError as exc:
+        raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --json path") from None

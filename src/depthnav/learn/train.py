@@ -1,0 +1,256 @@
+"""`depthnav train`: fine-tune a network on a generated dataset, evaluating after every epoch.
+
+Runs are deterministic on the CPU: the initialisation, each epoch's shuffle (seeded by the run
+seed and the epoch) and dropout (the CPU RNG state is checkpointed) are reproduced exactly, so a
+resumed run ends with the same weights as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, TensorDataset
+from tqdm import tqdm
+
+from depthnav.config import TrainConfig, dump_yaml
+from depthnav.errors import DepthnavError
+from depthnav.learn.checkpoint import build_model, checkpoint_config, load_checkpoint, save_checkpoint
+from depthnav.learn.data import DatasetMeta, DepthDataset, check_compatible, read_meta, targets_for
+from depthnav.learn.head_metrics import head_metrics, training_prior
+from depthnav.learn.model import DepthNavNet, loss_fn, scores
+from depthnav.learn.weights import load_alexnet_weights
+from depthnav.provenance import provenance
+
+LAST, BEST = "last.pt", "best.pt"
+
+
+@dataclass
+class TrainResult:
+    out: Path
+    epochs_run: int
+    best_val_loss: float
+    history: list[dict[str, Any]] = field(default_factory=list)
+    """One record per epoch run: losses, throughput and the validation metrics."""
+
+
+def pick_device(choice: str) -> torch.device:
+    if choice == "cuda" and not torch.cuda.is_available():
+        raise DepthnavError("--device cuda was asked for but no CUDA device is available; use --device auto")
+    if choice == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(choice)
+
+
+def _prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+    """Return the checkpoint to resume from, or None for a fresh run in an empty directory."""
+    if resume:
+        if not (out / LAST).is_file():
+            raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
+        return load_checkpoint(out / LAST)
+    if out.exists():
+        if not overwrite:
+            raise DepthnavError(f"run directory {out} already exists; pass --resume to continue it, "
+                                "--overwrite to replace it, or choose another --out")
+        shutil.rmtree(out)
+    try:
+        out.mkdir(parents=True)
+    except OSError as exc:
+        raise DepthnavError(f"cannot create run directory {out} ({exc.strerror}); choose another --out") from None
+    return None
+
+
+def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
+    """The checkpoint's config, with only the epoch count taken from ``cfg``."""
+    saved = checkpoint_config(ckpt)
+    for key in ("head", "arch", "labels"):
+        if getattr(saved, key) != getattr(cfg, key):
+            raise DepthnavError(f"the run was trained with --{key} {getattr(saved, key)}, not "
+                                f"{getattr(cfg, key)}; resume with the same --{key} or start a new --out")
+    saved.epochs = cfg.epochs
+    return saved
+
+
+def cached_features(model: DepthNavNet, dataset: DepthDataset, batch_size: int,
+                    device: torch.device, progress: bool, desc: str) -> torch.Tensor:
+    """Backbone features of every image (eval mode, no dropout): (N, F) float32 on the CPU."""
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False)
+    out = []
+    model.eval()
+    with torch.no_grad():
+        for depth, _ in tqdm(loader, desc=desc, unit="batch", disable=not progress, leave=False):
+            out.append(model.features(depth.to(device)).float().cpu())
+    return torch.cat(out)
+
+
+def _forward(model: DepthNavNet, frozen: bool) -> Callable[[torch.Tensor], torch.Tensor]:
+    return model.from_features if frozen else model
+
+
+def predict(model: DepthNavNet, loader: DataLoader, frozen: bool, device: torch.device,
+            amp: bool) -> tuple[np.ndarray, float]:
+    """Activated outputs for every sample of ``loader`` and the mean loss."""
+    model.eval()
+    forward = _forward(model, frozen)
+    outputs, total, count = [], 0.0, 0
+    with torch.no_grad():
+        for x, y in loader:
+            x, y = x.to(device), y.to(device)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                logits = forward(x)
+            total += float(loss_fn(logits, y, model.head_name)) * len(y)
+            count += len(y)
+            outputs.append(scores(logits.float(), model.head_name).cpu().numpy())
+    return np.concatenate(outputs), total / max(count, 1)
+
+
+def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = False,
+          overwrite: bool = False, progress: bool = True) -> TrainResult:
+    """Train ``cfg`` on ``data``, evaluate on ``val`` every epoch, checkpoint into ``out``."""
+    cfg.validate()
+    train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
+    check_compatible(train_meta, val_meta)
+    out = Path(out)
+    ckpt = _prepare_run_dir(out, resume, overwrite)
+    if ckpt is not None:
+        cfg = _check_resume(cfg, ckpt)
+    device = pick_device(cfg.device)
+    amp = device.type == "cuda"
+    torch.manual_seed(cfg.seed)
+    state = None
+    if cfg.arch == "alexnet" and ckpt is None:
+        state = load_alexnet_weights(cfg.weights)
+    model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
+                        len(train_meta.angles), state).to(device)
+    frozen = cfg.freeze_backbone
+    trainable = [*model.neck.parameters(), *model.head.parameters()] if frozen else list(model.parameters())
+    if frozen:
+        for p in model.backbone.parameters():
+            p.requires_grad_(False)
+    optimizer = torch.optim.Adam(trainable, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start_epoch, best_loss = 0, math.inf
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        start_epoch, best_loss = int(ckpt["epoch"]) + 1, float(ckpt["best_val_loss"])
+
+    train_targets = targets_for(train_meta, cfg.head, cfg.tie_tolerance)
+    val_targets = targets_for(val_meta, cfg.head, cfg.tie_tolerance)
+    train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets)
+    val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets)
+    feature_seconds = 0.0
+    if frozen:
+        t0 = time.perf_counter()
+        train_set = TensorDataset(cached_features(model, train_set, cfg.eval_batch_size, device, progress,
+                                                  "caching train features"), train_set.targets)
+        val_set = TensorDataset(cached_features(model, val_set, cfg.eval_batch_size, device, progress,
+                                                "caching val features"), val_set.targets)
+        feature_seconds = time.perf_counter() - t0
+    if ckpt is not None:
+        torch.set_rng_state(ckpt["rng"])  # after feature caching, which draws no random numbers
+    val_loader = DataLoader(val_set, batch_size=cfg.eval_batch_size, shuffle=False,
+                            num_workers=0 if frozen else cfg.num_workers)
+    prior = training_prior(cfg.head, train_meta.distance, train_meta.angles, train_meta.threshold,
+                           cfg.tie_tolerance)
+
+    from depthnav.learn.tensorboard_log import RunLogger
+
+    steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
+    logger = RunLogger(out / "tb", cfg, steps_per_epoch, start_epoch)
+    result = TrainResult(out, 0, best_loss)
+    try:
+        for epoch in range(start_epoch, cfg.epochs):
+            generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+            loader = DataLoader(train_set, batch_size=cfg.batch_size, shuffle=True, generator=generator,
+                                num_workers=0 if frozen else cfg.num_workers)
+            t0 = time.perf_counter()
+            train_loss = _train_one_epoch(model, loader, optimizer, frozen, device, amp, epoch,
+                                          steps_per_epoch, logger, progress, out)
+            epoch_seconds = time.perf_counter() - t0
+            outputs, val_loss = predict(model, val_loader, frozen, device, amp)
+            metrics = head_metrics(cfg.head, outputs, val_meta.distance, val_meta.angles,
+                                   val_meta.threshold, cfg.tie_tolerance)
+            record = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss,
+                      "samples_per_s": len(train_set) / epoch_seconds, "epoch_seconds": epoch_seconds,
+                      "feature_cache_seconds": feature_seconds, "lr": optimizer.param_groups[0]["lr"],
+                      "metrics": metrics}
+            logger.epoch(record, outputs, val_meta, val_targets)
+            result.history.append(record)
+            improved = val_loss < best_loss
+            best_loss = min(best_loss, val_loss)
+            payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data)
+            save_checkpoint(out / LAST, payload)
+            if improved:
+                save_checkpoint(out / BEST, payload)
+            result.epochs_run += 1
+            result.best_val_loss = best_loss
+    finally:
+        logger.close(result)
+    return result
+
+
+def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.optim.Optimizer,
+                     frozen: bool, device: torch.device, amp: bool, epoch: int, steps_per_epoch: int,
+                     logger: Any, progress: bool, out: Path) -> float:
+    model.train()
+    if frozen:
+        model.backbone.eval()
+    forward = _forward(model, frozen)
+    total, count = 0.0, 0
+    bar = tqdm(loader, desc=f"epoch {epoch}", unit="batch", disable=not progress, leave=False)
+    started = time.perf_counter()
+    for step, (x, y) in enumerate(bar):
+        x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+            logits = forward(x)
+        loss = loss_fn(logits, y, model.head_name)
+        value = loss.item()
+        if not math.isfinite(value):
+            raise DepthnavError(f"the loss became {value} at epoch {epoch} step {step}; training "
+                                f"stopped, the last good checkpoint is {out / LAST} (if any epoch "
+                                "finished); lower --lr")
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        total += value * len(y)
+        count += len(y)
+        rate = count / max(time.perf_counter() - started, 1e-9)
+        bar.set_postfix(loss=f"{total / count:.4f}", samples_s=f"{rate:.0f}")
+        logger.step(epoch * steps_per_epoch + step, value)
+    return total / max(count, 1)
+
+
+def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
+             best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
+             data: Path) -> dict[str, Any]:
+    return {
+        "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
+        "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
+        "head": cfg.head, "arch": cfg.arch, "labels": cfg.labels,
+        "threshold": meta.threshold, "tie_tolerance": cfg.tie_tolerance,
+        "angles": torch.from_numpy(np.asarray(meta.angles, dtype=np.float64)),
+        "image_size": list(meta.image_size), "camera": meta.camera,
+        "stats": {"mean": torch.from_numpy(meta.mean), "std": torch.from_numpy(meta.std),
+                  "valid_fraction": torch.from_numpy(meta.valid_fraction)},
+        "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
+                    "split": meta.split, "n_samples": meta.n_samples},
+        "prior": prior, "metrics": _plain(record),
+        "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__)),
+    }
+
+
+def _plain(value: Any) -> Any:
+    """Metrics as plain Python values (checkpoints load with weights_only=True)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value
