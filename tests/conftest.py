@@ -35,3 +35,41 @@ def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> 
     full_env.update(env or {})
     return subprocess.run([sys.executable, "-m", "depthnav.cli", *args], capture_output=True,
                           text=True, env=full_env, cwd=cwd, timeout=600)
+
+
+@pytest.fixture(scope="session")
+def tiny_val(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 20-sample held-out file (split test)."""
+    out = tmp_path_factory.mktemp("data") / "tiny_val.h5"
+    generate(tiny_config(samples=20, split="test"), out, workers=1, progress=False)
+    return out
+
+
+@pytest.fixture(scope="session")
+def torch_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A TORCH_HOME whose hub cache holds a stand-in for the ImageNet AlexNet weights: a seeded
+    random torchvision AlexNet saved under the real file name (these machines cannot download)."""
+    import torch
+    from torchvision.models import alexnet
+
+    from depthnav.learn.weights import IMAGENET_FILE
+
+    home = tmp_path_factory.mktemp("torch_home")
+    (home / "hub" / "checkpoints").mkdir(parents=True)
+    torch.manual_seed(123)
+    torch.save(alexnet().state_dict(), home / "hub" / "checkpoints" / IMAGENET_FILE)
+    return home
+
+
+@pytest.fixture()
+def imagenet_home(torch_home: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("TORCH_HOME", str(torch_home))
+    return torch_home
+
+
+def train_config(**overrides: object):
+    """The tiny training config with overrides."""
+    from depthnav.config import TrainConfig
+
+    return load_config(TrainConfig, ROOT / "configs" / "train_tiny.yaml",
+                       [f"{k.replace('__', '.')}={v}" for k, v in overrides.items()])

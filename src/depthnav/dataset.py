@@ -158,7 +158,7 @@ def open_dataset(path: Path) -> h5py.File:
         f.close()
         raise DepthnavError(f"{path} has dataset schema version {version}, this depthnav reads "
                             f"{SCHEMA_VERSION}; regenerate it with this version")
-    missing = [k for k in [DEPTH, ANGLES, POSES, STATS] + per_sample_keys() if k not in f]
+    missing = [k for k in (DEPTH, ANGLES, POSES, STATS, OBSTACLES) if k not in f]  # labels: per use
     if missing or not f.attrs.get("complete", False):
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "

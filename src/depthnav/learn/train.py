@@ -48,32 +48,36 @@ def pick_device(choice: str) -> torch.device:
     return torch.device(choice)
 
 
-def _prepare_run_dir(out: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
-    """Return the checkpoint to resume from, or None for a fresh run in an empty directory."""
+def _resume_checkpoint(out: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+    """The checkpoint to resume from, or None for a fresh run (checks only; changes nothing)."""
     if resume:
         if not (out / LAST).is_file():
             raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
         return load_checkpoint(out / LAST)
+    if out.exists() and not overwrite:
+        raise DepthnavError(f"run directory {out} already exists; pass --resume to continue it, "
+                            "--overwrite to replace it, or choose another --out")
+    return None
+
+
+def _fresh_run_dir(out: Path) -> None:
     if out.exists():
-        if not overwrite:
-            raise DepthnavError(f"run directory {out} already exists; pass --resume to continue it, "
-                                "--overwrite to replace it, or choose another --out")
         shutil.rmtree(out)
     try:
         out.mkdir(parents=True)
     except OSError as exc:
         raise DepthnavError(f"cannot create run directory {out} ({exc.strerror}); choose another --out") from None
-    return None
 
 
 def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
-    """The checkpoint's config, with only the epoch count taken from ``cfg``."""
+    """The checkpoint's config, with only the epoch count and learning rate taken from ``cfg``
+    (so a run can be extended, or continued at a lower rate after a NaN loss)."""
     saved = checkpoint_config(ckpt)
     for key in ("head", "arch", "labels"):
         if getattr(saved, key) != getattr(cfg, key):
             raise DepthnavError(f"the run was trained with --{key} {getattr(saved, key)}, not "
                                 f"{getattr(cfg, key)}; resume with the same --{key} or start a new --out")
-    saved.epochs = cfg.epochs
+    saved.epochs, saved.lr = cfg.epochs, cfg.lr
     return saved
 
 
@@ -117,15 +121,17 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
     check_compatible(train_meta, val_meta)
     out = Path(out)
-    ckpt = _prepare_run_dir(out, resume, overwrite)
+    ckpt = _resume_checkpoint(out, resume, overwrite)
     if ckpt is not None:
         cfg = _check_resume(cfg, ckpt)
     device = pick_device(cfg.device)
     amp = device.type == "cuda"
-    torch.manual_seed(cfg.seed)
     state = None
     if cfg.arch == "alexnet" and ckpt is None:
         state = load_alexnet_weights(cfg.weights)
+    if ckpt is None:
+        _fresh_run_dir(out)  # only once every input has been checked
+    torch.manual_seed(cfg.seed)
     model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
                         len(train_meta.angles), state).to(device)
     frozen = cfg.freeze_backbone
@@ -138,6 +144,8 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
+        for group in optimizer.param_groups:
+            group["lr"] = cfg.lr
         start_epoch, best_loss = int(ckpt["epoch"]) + 1, float(ckpt["best_val_loss"])
 
     train_targets = targets_for(train_meta, cfg.head, cfg.tie_tolerance)
@@ -205,24 +213,27 @@ def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.op
     total, count = 0.0, 0
     bar = tqdm(loader, desc=f"epoch {epoch}", unit="batch", disable=not progress, leave=False)
     started = time.perf_counter()
-    for step, (x, y) in enumerate(bar):
-        x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
-            logits = forward(x)
-        loss = loss_fn(logits, y, model.head_name)
-        value = loss.item()
-        if not math.isfinite(value):
-            raise DepthnavError(f"the loss became {value} at epoch {epoch} step {step}; training "
-                                f"stopped, the last good checkpoint is {out / LAST} (if any epoch "
-                                "finished); lower --lr")
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        total += value * len(y)
-        count += len(y)
-        rate = count / max(time.perf_counter() - started, 1e-9)
-        bar.set_postfix(loss=f"{total / count:.4f}", samples_s=f"{rate:.0f}")
-        logger.step(epoch * steps_per_epoch + step, value)
+    with bar:  # closed before any error is printed
+        for step, (x, y) in enumerate(bar):
+            x, y = x.to(device, non_blocking=True), y.to(device, non_blocking=True)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                logits = forward(x)
+            loss = loss_fn(logits, y, model.head_name)
+            value = loss.item()
+            if not math.isfinite(value):
+                kept = (f"the last good checkpoint is {out / LAST}; resume it with a lower --lr"
+                        if (out / LAST).is_file() else "no epoch finished, so no checkpoint was kept; "
+                        "retry with a lower --lr")
+                raise DepthnavError(f"the loss became {value} at epoch {epoch} step {step}; training "
+                                    f"stopped and {kept}")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += value * len(y)
+            count += len(y)
+            rate = count / max(time.perf_counter() - started, 1e-9)
+            bar.set_postfix(loss=f"{total / count:.4f}", samples_s=f"{rate:.0f}")
+            logger.step(epoch * steps_per_epoch + step, value)
     return total / max(count, 1)
 
 

@@ -3,6 +3,8 @@ when online), none, or a state-dict file; every failure is one clear line."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import urllib.error
 from pathlib import Path
 
@@ -28,8 +30,9 @@ def load_alexnet_weights(spec: str) -> dict[str, torch.Tensor] | None:
         path = imagenet_cache_path()
         if not path.is_file():
             try:
-                torch.hub.load_state_dict_from_url(IMAGENET_URL, progress=True, check_hash=True,
-                                                   map_location="cpu")
+                with contextlib.redirect_stderr(io.StringIO()):  # keep the failure to one line
+                    torch.hub.load_state_dict_from_url(IMAGENET_URL, progress=False, check_hash=True,
+                                                       map_location="cpu")
             except (urllib.error.URLError, OSError, RuntimeError) as exc:
                 reason = str(getattr(exc, "reason", exc)).splitlines()[0][:80]
                 raise DepthnavError(

@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from depthnav.learn.metrics import best_angle_metrics, collision_free_metrics, regression_metrics, roc_auc
+from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
+
+
+def test_best_angle_is_the_middle_of_the_widest_tied_run():
+    d = np.array([[1, 5, 5, 5, 1, 5, 5, 1, 1],       # run 1..3 -> 2
+                  [5, 5, 1, 1, 1, 1, 1, 5, 5],       # equal runs: middle nearer the centre -> 7
+                  [1, 1, 1, 1, 1, 1, 1, 1, 4.98],    # a unique maximum
+                  [5, 5, 5, 5, 5, 5, 5, 5, 5],       # all tied -> centre
+                  [4.99, 5, 1, 1, 1, 1, 1, 1, 1]],   # within tie_tolerance counts as tied
+                 dtype=float)
+    assert best_angle_index(d, 0.05).tolist() == [2, 7, 8, 4, 0]
+    assert regression_targets(d, np.linspace(-0.4, 0.4, 9), 0.05)[3] == pytest.approx(0.0)
+
+
+def test_collision_free_targets_use_the_threshold_inclusively():
+    assert collision_free_targets(np.array([[3.99, 4.0, 4.5]]), 4.0).tolist() == [[0, 1, 1]]
+
+
+def test_roc_auc_matches_pairwise_counting():
+    rng = np.random.default_rng(0)
+    s = rng.integers(0, 5, 300).astype(float)  # many ties
+    y = rng.random(300) < 0.4
+    pos, neg = s[y], s[~y]
+    pairs = (pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
+    assert roc_auc(s, y) == pytest.approx(pairs / (len(pos) * len(neg)))
+    assert np.isnan(roc_auc(s, np.zeros(300, bool)))
+
+
+def test_collision_free_metrics_by_hand():
+    p = np.array([[0.9, 0.8, 0.2], [0.6, 0.1, 0.7]])
+    t = np.array([[1, 0, 0], [1, 1, 0]])
+    m = collision_free_metrics(p, t)
+    # predictions >= 0.5: [[1,1,0],[1,0,1]] -> tp 2, fp 2, fn 1, tn 1
+    assert m["accuracy"] == pytest.approx(3 / 6)
+    assert m["precision"] == pytest.approx(0.5) and m["recall"] == pytest.approx(2 / 3)
+    # Most confident: row 0 angle 0 (free), row 1 angle 2 (blocked).
+    assert m["top1_precision"] == pytest.approx(0.5) and m["top1_any_free"] == pytest.approx(0.5)
+    assert m["top3_precision"] == pytest.approx(3 / 6) and m["top3_any_free"] == pytest.approx(1.0)
+    assert m["per_angle"]["precision"] == pytest.approx([1.0, 0.0, 0.0])
+
+
+def test_best_angle_and_regression_metrics():
+    angles = np.linspace(-0.4, 0.4, 51)
+    scores = np.zeros((2, 51))
+    scores[0, 10] = 1.0
+    scores[1, 30] = 1.0
+    scores[1, 31] = 0.9
+    m = best_angle_metrics(scores, np.array([10, 31]), angles)
+    assert m["top1_accuracy"] == 0.5 and m["top5_accuracy"] == 1.0
+    assert m["angle_mae"] == pytest.approx(0.016 / 2)
+    r = regression_metrics(np.array([angles[5] + 0.001, 0.2]), np.array([5, 25]), angles)
+    assert r["top1_accuracy"] == 0.5 and r["mae"] == pytest.approx((0.001 + 0.2) / 2)

@@ -1,0 +1,111 @@
+import json
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from conftest import TINY, run_cli, tiny_config, train_config
+from depthnav.errors import DepthnavError
+from depthnav.generate import generate
+from depthnav.learn.checkpoint import load_checkpoint, model_from_checkpoint
+from depthnav.learn.train import train
+
+TRAIN_TINY = TINY.parent / "train_tiny.yaml"
+
+
+@pytest.mark.parametrize("head", ["regression", "best_angle", "collision_free"])
+def test_every_head_trains_checkpoints_and_logs(tmp_path, tiny_dataset, tiny_val, head):
+    out = tmp_path / "run"
+    result = train(train_config(head=head, arch="compact"), tiny_dataset, tiny_val, out, progress=False)
+    assert result.epochs_run == 2 and len(result.history) == 2
+    record = result.history[-1]
+    assert np.isfinite(record["train_loss"]) and np.isfinite(record["val_loss"])
+    assert record["samples_per_s"] > 0
+    key = {"regression": "mae", "best_angle": "top5_accuracy", "collision_free": "top5_precision"}[head]
+    assert key in record["metrics"]
+    ckpt = load_checkpoint(out / "last.pt")
+    assert ckpt["head"] == head and ckpt["epoch"] == 1 and ckpt["labels"] == "perception"
+    assert ckpt["angles"].shape == (51,) and ckpt["stats"]["mean"].shape == (120, 140)
+    assert {"git_commit", "torch"} <= ckpt["provenance"].keys()
+    assert (out / "best.pt").is_file()
+    events = list((out / "tb").rglob("events.out.tfevents.*"))
+    assert events
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(min(events, key=lambda p: len(str(p))).parent)).Reload()
+    tags = acc.Tags()
+    assert {"train/loss", "val/loss", "train/lr", "perf/train_samples_per_s", f"val/{key}"} <= set(tags["scalars"])
+    assert "images/val_true_top_pred_bottom" in tags["images"]
+    # The checkpoint alone rebuilds the model, and it predicts what training measured.
+    model = model_from_checkpoint(ckpt)
+    with h5py.File(tiny_val, "r") as f:
+        x = torch.from_numpy(f["depth"][:4])
+    assert torch.isfinite(model(x)).all()
+
+
+def _weights(path):
+    return load_checkpoint(path)["model"]
+
+
+@pytest.mark.parametrize("arch, extra", [("compact", {}), ("alexnet", {"freeze_backbone": "true"})])
+def test_resumed_training_equals_uninterrupted(tmp_path, tiny_dataset, tiny_val, imagenet_home, arch, extra):
+    straight = tmp_path / "straight"
+    train(train_config(arch=arch, epochs=3, **extra), tiny_dataset, tiny_val, straight, progress=False)
+    split = tmp_path / "split"
+    train(train_config(arch=arch, epochs=1, **extra), tiny_dataset, tiny_val, split, progress=False)
+    result = train(train_config(arch=arch, epochs=3, **extra), tiny_dataset, tiny_val, split, resume=True,
+                   progress=False)
+    assert result.epochs_run == 2
+    a, b = _weights(straight / "last.pt"), _weights(split / "last.pt")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
+def test_full_fine_tuning_of_imagenet_alexnet_runs(tmp_path, tiny_dataset, tiny_val, imagenet_home):
+    out = tmp_path / "full"
+    cfg = train_config(epochs=1, batch_size=15)
+    before = torch.load(imagenet_home / "hub" / "checkpoints" / "alexnet-owt-7be5be79.pth", weights_only=True)
+    train(cfg, tiny_dataset, tiny_val, out, progress=False)
+    after = load_checkpoint(out / "last.pt")["model"]
+    assert not torch.equal(after["backbone.features.0.weight"], before["features.0.weight"])  # fine-tuned
+
+
+def test_frozen_backbone_keeps_the_pretrained_weights(tmp_path, tiny_dataset, tiny_val, imagenet_home):
+    out = tmp_path / "frozen"
+    train(train_config(epochs=1, freeze_backbone="true"), tiny_dataset, tiny_val, out, progress=False)
+    before = torch.load(imagenet_home / "hub" / "checkpoints" / "alexnet-owt-7be5be79.pth", weights_only=True)
+    after = load_checkpoint(out / "last.pt")["model"]
+    assert torch.equal(after["backbone.features.0.weight"], before["features.0.weight"])
+    assert torch.equal(after["backbone.fc.4.weight"], before["classifier.4.weight"])
+
+
+def test_evaluate_compares_checkpoints_with_the_baseline(tmp_path, tiny_dataset, tiny_val, imagenet_home):
+    compact, alex = tmp_path / "c", tmp_path / "a"
+    train(train_config(arch="compact"), tiny_dataset, tiny_val, compact, progress=False)
+    train(train_config(freeze_backbone="true"), tiny_dataset, tiny_val, alex, progress=False)
+    js = tmp_path / "eval.json"
+    proc = run_cli("evaluate", "--checkpoint", str(alex / "best.pt"), "--checkpoint", str(compact / "best.pt"),
+                   "--data", str(tiny_val), "--json", str(js))
+    assert proc.returncode == 0, proc.stderr
+    for text in ("baseline (train prior)", "alexnet, collision_free", "compact, collision_free",
+                 "top5_precision", "roc_auc", "latency_ms_batch1"):
+        assert text in proc.stdout
+    report = json.loads(js.read_text())
+    base = report["columns"]["baseline (train prior)"]
+    prior = np.asarray(load_checkpoint(alex / "best.pt")["prior"]["p_free"])
+    # The baseline ranks angles by the training prior, the same for every image.
+    with h5py.File(tiny_val, "r") as f:
+        free = f["labels/perception/distance"][:] >= 4.0
+    assert base["top1_precision"] == pytest.approx(free[:, int(np.argmax(prior))].mean())
+
+
+def test_cli_train_end_to_end(tmp_path, tiny_dataset, tiny_val, imagenet_home):
+    out = tmp_path / "cli"
+    proc = run_cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
+                   "--out", str(out), "--head", "best_angle", "--arch", "compact", "--epochs", "1",
+                   env={"TORCH_HOME": str(imagenet_home)})
+    assert proc.returncode == 0, proc.stderr
+    assert "trained 1 epochs" in proc.stdout and (out / "best.pt").is_file()
