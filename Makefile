@@ -21,7 +21,7 @@ system-packages:
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,test]'
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,test]'
 	touch $@
 
 demo: install
@@ -29,12 +29,20 @@ demo: install
 	$(DEPTHNAV) generate --config configs/generate_tiny.yaml --split train --out $(DEMO_DIR)/train.h5 --workers 2 --overwrite
 	$(DEPTHNAV) generate --config configs/generate_tiny.yaml --split test --samples 20 --out $(DEMO_DIR)/test.h5 --overwrite
 	$(DEPTHNAV) inspect $(DEMO_DIR)/train.h5 --png $(DEMO_DIR)/train_sample0.png --index 0
+	# The compact network needs no pretrained weights, so the demo runs offline too.
+	$(DEPTHNAV) train --config configs/train_tiny.yaml --data $(DEMO_DIR)/train.h5 --val $(DEMO_DIR)/test.h5 \
+	  --out $(DEMO_DIR)/run --arch compact --head collision_free --epochs 3 --overwrite
+	$(DEPTHNAV) evaluate --checkpoint $(DEMO_DIR)/run/best.pt --data $(DEMO_DIR)/test.h5 --json $(DEMO_DIR)/eval.json
 
 test: install
 	$(PY) -m pytest -q
 
 bench: install
 	$(DEPTHNAV) bench generate --samples 4000
+	$(DEPTHNAV) bench train --arch alexnet
+	$(DEPTHNAV) bench train --arch compact --batch-size 256
+	$(DEPTHNAV) bench export --arch alexnet
+	$(DEPTHNAV) bench export --arch compact
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

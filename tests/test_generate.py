@@ -155,3 +155,13 @@ def test_generation_does_not_import_torch(tmp_path):
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_generate_benchmark_reports_every_stage():
+    from depthnav.bench_generate import format_report, run_benchmark
+
+    report = run_benchmark(40, "raycast", TINY)
+    assert set(report.render_only) == {1, 2} and set(report.end_to_end) == {1, 2}
+    assert all(v > 0 for v in (*report.render_only.values(), *report.end_to_end.values()))
+    assert abs(sum(report.shares.values()) - 1.0) < 1e-9 and report.shares["render"] > 0
+    assert "target >= 0.60" in format_report(report)

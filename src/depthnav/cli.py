@@ -165,6 +165,55 @@ def evaluate(
         typer.echo(f"metrics written to {json_out}")
 
 
+@app.command()
+@user_errors
+def export(
+    checkpoint: Path = typer.Option(..., help="A checkpoint from `depthnav train` (e.g. runs/NAME/best.pt)."),
+    out: Path = typer.Option(..., help="Model file to write: .pt (torchscript), .pt2 (export), .onnx."),
+    format: str = typer.Option("torchscript", "--format", help="torchscript | export | onnx."),
+    data: Optional[Path] = typer.Option(None, help="Held-out dataset for the parity check (default: "
+                                        "the run's validation file)."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --out."),
+) -> None:
+    """Write a self-contained model that takes raw metric depth, and verify it in a fresh process."""
+    from depthnav.deploy.export import DEPRECATION_NOTE, TOLERANCE, export as run_export
+
+    result = run_export(checkpoint, out, format, data, overwrite)
+    typer.echo(f"wrote {result.out} ({result.format})")
+    typer.echo(f"verified on {result.samples} held-out images from {result.source}: eager vs converted "
+               f"max |diff| {result.max_diff_scripted:.1e}, eager vs reloaded in a fresh process "
+               f"{result.max_diff_reloaded:.1e} (tolerance {TOLERANCE:g})")
+    if result.format == "torchscript":
+        typer.echo(DEPRECATION_NOTE)
+
+
+@app.command()
+@user_errors
+def predict(
+    input: str = typer.Argument(..., help="A .npy depth image (metres), a 16-bit .png (millimetres) "
+                                "or FILE.h5:INDEX."),
+    model: Path = typer.Option(..., help="A model file from `depthnav export`."),
+    top_k: int = typer.Option(5, help="How many angles to list."),
+    goal: Optional[str] = typer.Option(None, help="Goal X,Y in metres in the robot frame: applies the "
+                                       "to-goal and Gaussian goal-bias rules."),
+    sigma: float = typer.Option(0.3, help="Std of the Gaussian goal bias, radians."),
+    png: Optional[Path] = typer.Option(None, help="Draw the rays coloured by confidence to this PNG."),
+) -> None:
+    """Rank the departure angles of one depth image with an exported model."""
+    from depthnav.deploy.predict import format_prediction, parse_goal, predict as run_predict
+    from depthnav.paths import require_writable
+
+    if png is not None:
+        require_writable(png, "--png")
+    prediction, depth, loaded = run_predict(model, input, top_k, parse_goal(goal) if goal else None, sigma)
+    typer.echo(format_prediction(prediction))
+    if png is not None:
+        from depthnav.deploy.draw import draw_prediction
+
+        draw_prediction(prediction, depth, loaded.meta, png)
+        typer.echo(f"drawn to {png}")
+
+
 @bench_app.command("generate")
 @user_errors
 def bench_generate(
@@ -176,6 +225,43 @@ def bench_generate(
     from depthnav.bench_generate import format_report, run_benchmark
 
     typer.echo(format_report(run_benchmark(samples, renderer, config)))
+
+
+@bench_app.command("train")
+@user_errors
+def bench_train(
+    data: Optional[Path] = typer.Option(None, help="Dataset to read (default: a 600-sample one made "
+                                        "in a temporary directory)."),
+    arch: str = typer.Option("alexnet", help="alexnet or compact."),
+    batch_size: int = typer.Option(64, help="Batch size of the measured steps."),
+    steps: int = typer.Option(6, help="Measured training steps per figure (after one warm-up)."),
+    device: str = typer.Option("auto", help="auto | cpu | cuda."),
+) -> None:
+    """Training samples/s with the real data path beside synthetic in-memory tensors, and the
+    --freeze-backbone epoch time beside full fine-tuning."""
+    import tempfile
+
+    from depthnav.config import GenerateConfig, load_config
+    from depthnav.generate import generate as run_generate
+    from depthnav.learn.bench_train import format_report, run_benchmark
+
+    with tempfile.TemporaryDirectory() as tmp:
+        if data is None:
+            data = Path(tmp) / "bench.h5"
+            run_generate(load_config(GenerateConfig, None, ["samples=600"]), data, workers=2, progress=False)
+        typer.echo(format_report(run_benchmark(data, arch, batch_size, steps, device)))
+
+
+@bench_app.command("export")
+@user_errors
+def bench_export(
+    arch: str = typer.Option("alexnet", help="alexnet or compact."),
+    repeats: int = typer.Option(30, help="Timed batch-1 calls per variant (the median is shown)."),
+) -> None:
+    """Batch-1 latency and batch-64 throughput: eager vs the TorchScript and torch.export files."""
+    from depthnav.deploy.bench_export import format_report, run_benchmark
+
+    typer.echo(format_report(run_benchmark(arch, repeats)))
 
 
 if __name__ == "__main__":

@@ -109,3 +109,12 @@ def test_cli_train_end_to_end(tmp_path, tiny_dataset, tiny_val, imagenet_home):
                    env={"TORCH_HOME": str(imagenet_home)})
     assert proc.returncode == 0, proc.stderr
     assert "trained 1 epochs" in proc.stdout and (out / "best.pt").is_file()
+
+
+def test_train_benchmark_measures_both_paths(tiny_dataset):
+    from depthnav.learn.bench_train import format_report, run_benchmark
+
+    bench = run_benchmark(tiny_dataset, arch="compact", batch_size=4, steps=2, device_name="cpu", num_workers=0)
+    assert bench.real_samples_per_s > 0 and bench.synthetic_samples_per_s > 0 and bench.frozen_samples_per_s > 0
+    assert bench.epoch_samples == 30
+    assert "data path cost" in format_report(bench)

@@ -193,6 +193,8 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
             improved = val_loss < best_loss
             best_loss = min(best_loss, val_loss)
             payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data)
+            payload["val_dataset"] = {"path": str(val), "seed": val_meta.seed, "split": val_meta.split,
+                                      "n_samples": val_meta.n_samples}
             save_checkpoint(out / LAST, payload)
             if improved:
                 save_checkpoint(out / BEST, payload)

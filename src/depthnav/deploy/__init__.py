@@ -1,0 +1,1 @@
+"""Deployment: exported model files (TorchScript, torch.export, ONNX) and predictions from them."""

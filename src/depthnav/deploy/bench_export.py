@@ -1,0 +1,78 @@
+"""The deployment benchmark: batch-1 latency and batch-64 throughput on the CPU of the eager
+model, the TorchScript file and the torch.export file, all measured in the same run.
+
+Speed does not depend on the weights, so the networks are freshly initialised (no training run
+or dataset needed); the files are written, then loaded back as a user would.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from depthnav.config import TrainConfig
+from depthnav.deploy.wrapper import DeployedModel
+from depthnav.learn.checkpoint import build_model
+
+
+@dataclass
+class ExportBench:
+    arch: str
+    threads: int
+    rows: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """Variant -> (batch-1 latency ms, batch-64 images/s)."""
+
+
+def _time(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, repeats: int) -> float:
+    with torch.no_grad():
+        fn(x)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn(x)
+            times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> ExportBench:
+    torch.manual_seed(0)
+    h, w = 120, 140
+    stats = (np.full((h, w), 2.5), np.full((h, w), 1.0), np.ones((h, w)))
+    wrapper = DeployedModel(build_model(TrainConfig(arch=arch, weights="none"), *stats, 51, None)).eval()  # type: ignore[arg-type]
+    one = torch.rand(1, h, w) * 4.6 + 0.4
+    many = torch.rand(batch, h, w) * 4.6 + 0.4
+    variants: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"eager": wrapper}
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ts_path, ep_path = Path(tmp) / "m.pt", Path(tmp) / "m.pt2"
+        torch.jit.save(torch.jit.script(wrapper), str(ts_path))
+        variants["torchscript file"] = torch.jit.load(str(ts_path))
+        from torch.export import Dim
+
+        program = torch.export.export(wrapper, (many,), dynamic_shapes={"depth": {0: Dim("batch", min=1, max=65536)}})
+        torch.export.save(program, str(ep_path))
+        variants["torch.export file"] = torch.export.load(str(ep_path)).module()
+        result = ExportBench(arch, torch.get_num_threads())
+        for name, fn in variants.items():
+            latency = _time(fn, one, repeats) * 1000.0
+            throughput = batch / _time(fn, many, max(3, repeats // 10))
+            result.rows[name] = (latency, throughput)
+    return result
+
+
+def format_report(b: ExportBench) -> str:
+    lines = [f"export benchmark: {b.arch}, CPU, {b.threads} threads",
+             f"  {'variant':<20}{'batch-1 ms':>12}{'batch-64 img/s':>16}"]
+    for name, (lat, thr) in b.rows.items():
+        lines.append(f"  {name:<20}{lat:>12.2f}{thr:>16.1f}")
+    eager = b.rows["eager"]
+    worst = max(lat / eager[0] for lat, _ in b.rows.values())
+    lines.append(f"  slowest file latency / eager: {worst:.2f} (target <= 1.00, within noise)")
+    return "\n".join(lines)

@@ -1,0 +1,209 @@
+"""`depthnav export`: a self-contained model file from a checkpoint, verified after writing.
+
+Formats:
+- ``torchscript`` (``.pt``): ``torch.jit.script`` of :class:`DeployedModel`; takes (B, H, W) or
+  (B, 1, H, W). TorchScript is deprecated in torch 2.14 and every call prints a FutureWarning;
+  depthnav silences them and says so once.
+- ``export`` (``.pt2``): ``torch.export`` with a dynamic batch dimension; takes (B, H, W) (a
+  program has one input rank), and its own guards name the expected sizes.
+- ``onnx`` (``.onnx``): the dynamo ONNX exporter, dynamic batch, (B, H, W); needs the optional
+  extra ``depthnav[onnx]`` (onnx, onnxscript, onnxruntime).
+
+Every file carries ``depthnav.json`` metadata (TorchScript and torch.export extra files, ONNX
+metadata_props). After writing, the eager model, the in-memory converted model and the file
+reloaded in a fresh Python process that imports only the runtime (torch, or onnxruntime) are run
+on the same held-out images and must agree to 1e-5.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import torch
+
+from depthnav.dataset import DEPTH
+from depthnav.deploy.wrapper import DeployedModel
+from depthnav.errors import DepthnavError
+from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_from_checkpoint
+from depthnav.provenance import provenance
+
+FORMATS = {"torchscript": ".pt", "export": ".pt2", "onnx": ".onnx"}
+META_FILE = "depthnav.json"
+META_FORMAT = "depthnav.model"
+TOLERANCE = 1e-5
+DEPRECATION_NOTE = ("note: TorchScript is deprecated in torch 2.14; its FutureWarnings are "
+                    "silenced here (the file works as before)")
+
+# Run in a fresh interpreter that imports only the runtime: load, predict, save the outputs.
+_RELOAD = {
+    "torchscript": ("import sys, warnings, torch\nwarnings.simplefilter('ignore', FutureWarning)\n"
+                    "m = torch.jit.load(sys.argv[1])\nx = torch.load(sys.argv[2])\n"
+                    "with torch.no_grad(): y = m(x)\ntorch.save(y, sys.argv[3])\n"
+                    "assert 'depthnav' not in sys.modules\n"),
+    "export": ("import sys, torch\nm = torch.export.load(sys.argv[1]).module()\nx = torch.load(sys.argv[2])\n"
+               "with torch.no_grad(): y = m(x)\ntorch.save(y, sys.argv[3])\n"
+               "assert 'depthnav' not in sys.modules\n"),
+    "onnx": ("import sys, numpy as np, onnxruntime as ort\n"
+             "s = ort.InferenceSession(sys.argv[1], providers=['CPUExecutionProvider'])\n"
+             "x = np.load(sys.argv[2])\ny = s.run(None, {s.get_inputs()[0].name: x})[0]\n"
+             "np.save(sys.argv[3], y)\nassert 'depthnav' not in sys.modules and 'torch' not in sys.modules\n"),
+}
+
+
+@dataclass
+class ExportResult:
+    out: Path
+    format: str
+    samples: int
+    max_diff_scripted: float
+    max_diff_reloaded: float
+    source: str
+    """Where the verification images came from."""
+
+
+def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
+    """What travels inside the model file."""
+    cfg = checkpoint_config(ckpt)
+    h, w = ckpt["image_size"]
+    return {
+        "format": META_FORMAT, "version": 1, "file_format": fmt, "head": cfg.head, "arch": cfg.arch,
+        "angles": ckpt["angles"].tolist(), "image_size": [int(h), int(w)], "camera": ckpt["camera"],
+        "labels": cfg.labels, "threshold": float(ckpt["threshold"]),
+        "schema_version": int(ckpt["dataset"]["schema_version"]), "training_metrics": ckpt["metrics"],
+        "config": ckpt["config"], "dataset": ckpt["dataset"], "checkpoint_epoch": int(ckpt["epoch"]),
+        "training_provenance": ckpt["provenance"], "provenance": provenance(torch=str(torch.__version__)),
+        "input": (f"float32 metres, NaN allowed, shaped (B, {h}, {w})"
+                  + (f" or (B, 1, {h}, {w})" if fmt == "torchscript" else "")),
+        "output": {"collision_free": "(B, A) probability that each angle is collision-free",
+                   "best_angle": "(B, A) softmax over the angles",
+                   "regression": "(B,) departure angle, radians"}[cfg.head],
+    }
+
+
+def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> tuple[torch.Tensor, str]:
+    """(n, H, W) held-out depth images: from ``data``, else the run's validation file."""
+    candidates = [Path(data)] if data is not None else [Path(p) for p in [ckpt.get("val_dataset", {}).get("path", "")] if p]
+    for path in candidates:
+        if path.is_file():
+            with h5py.File(path, "r") as f:
+                if DEPTH in f and f[DEPTH].shape[1:] == tuple(ckpt["image_size"]):
+                    return torch.from_numpy(f[DEPTH][: min(n, f[DEPTH].shape[0])]), str(path)
+        if data is not None:
+            raise DepthnavError(f"--data {path} is not a dataset with {ckpt['image_size'][1]}x"
+                                f"{ckpt['image_size'][0]} depth images; give the held-out file")
+    raise DepthnavError("no held-out images to verify the export with: the run's validation file is "
+                        "gone; pass --data with a dataset from `depthnav generate --split test`")
+
+
+def _check_out(out: Path, fmt: str, overwrite: bool) -> None:
+    if out.suffix != FORMATS[fmt]:
+        raise DepthnavError(f"--out {out} should end in {FORMATS[fmt]} for --format {fmt}")
+    if out.exists() and not overwrite:
+        raise DepthnavError(f"{out} already exists; pass --overwrite to replace it")
+    if not out.parent.is_dir():
+        raise DepthnavError(f"directory {out.parent} does not exist; create it or choose another --out")
+    if not os.access(out.parent, os.W_OK):
+        raise DepthnavError(f"directory {out.parent} is not writable; choose another --out")
+
+
+def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | None = None,
+           overwrite: bool = False) -> ExportResult:
+    """Write ``out`` in ``fmt`` from ``checkpoint`` and verify it (see the module docstring)."""
+    if fmt not in FORMATS:
+        raise DepthnavError(f"unknown --format {fmt!r}; use one of {', '.join(FORMATS)}")
+    out = Path(out)
+    _check_out(out, fmt, overwrite)
+    if fmt == "onnx":
+        _require_onnx()
+    ckpt = load_checkpoint(checkpoint)
+    wrapper = DeployedModel(model_from_checkpoint(ckpt)).eval()
+    images, source = verification_images(ckpt, data)
+    meta = json.dumps(metadata(ckpt, fmt), default=float)
+    tmp = out.with_name(out.stem + ".partial" + out.suffix)  # runtimes check the suffix
+    with torch.no_grad():
+        eager = wrapper(images)
+        converted = _write(wrapper, images, fmt, tmp, meta)
+    reloaded = _reload_in_fresh_process(tmp, fmt, images)
+    diff_c = float((converted - eager).abs().max())
+    diff_r = float((reloaded - eager).abs().max())
+    if not (diff_c <= TOLERANCE and diff_r <= TOLERANCE):
+        tmp.unlink(missing_ok=True)
+        raise DepthnavError(f"export verification failed: outputs differ by {max(diff_c, diff_r):.2e} "
+                            f"(> {TOLERANCE}); the file was not written")
+    os.replace(tmp, out)
+    return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
+
+
+def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, meta: str) -> torch.Tensor:
+    """Convert, save to ``path`` and return the converted model's outputs on ``images``."""
+    if fmt == "torchscript":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            scripted = torch.jit.script(wrapper)
+            torch.jit.save(scripted, str(path), _extra_files={META_FILE: meta})
+            return scripted(images)
+    if fmt == "export":
+        from torch.export import Dim
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            program = torch.export.export(wrapper, (images,),
+                                          dynamic_shapes={"depth": {0: Dim("batch", min=1, max=65536)}})
+        torch.export.save(program, str(path), extra_files={META_FILE: meta})
+        return program.module()(images)
+    import onnx
+    import onnxruntime as ort
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(wrapper, (images,), str(path), input_names=["depth"], output_names=["output"],
+                          dynamic_shapes={"depth": {0: torch.export.Dim("batch", min=1, max=65536)}},
+                          dynamo=True, verbose=False)
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = META_FILE, meta
+    onnx.save(model, str(path))
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return torch.from_numpy(session.run(None, {"depth": images.numpy()})[0])
+
+
+def _reload_in_fresh_process(path: Path, fmt: str, images: torch.Tensor) -> torch.Tensor:
+    with tempfile.TemporaryDirectory() as tmp:
+        inp = Path(tmp) / ("x.npy" if fmt == "onnx" else "x.pt")
+        res = Path(tmp) / ("y.npy" if fmt == "onnx" else "y.pt")
+        if fmt == "onnx":
+            np.save(inp, images.numpy())
+        else:
+            torch.save(images, inp)
+        proc = subprocess.run([sys.executable, "-c", _RELOAD[fmt], str(path), str(inp), str(res)],
+                              capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+            raise DepthnavError(f"the exported file did not load in a fresh process ({last[:160]})")
+        return torch.from_numpy(np.load(res)) if fmt == "onnx" else torch.load(res)
+
+
+def _require_onnx() -> None:
+    missing = [m for m in ("onnx", "onnxscript", "onnxruntime") if not _importable(m)]
+    if missing:
+        raise DepthnavError(f"--format onnx needs {', '.join(missing)}; install them with "
+                            "`pip install 'depthnav[onnx]'` (or pip install onnx onnxscript onnxruntime)")
+
+
+def _importable(module: str) -> bool:
+    try:
+        __import__(module)
+    except ImportError:
+        return False
+    return True
+

@@ -1,0 +1,167 @@
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from conftest import run_cli, train_config
+from depthnav.deploy.export import export
+from depthnav.deploy.predict import (gaussian_goal_bias, load_model, predict, read_depth,
+                                     to_goal_angles)
+from depthnav.errors import DepthnavError
+from depthnav.learn.train import train
+
+FORMATS = [("torchscript", ".pt"), ("export", ".pt2"), ("onnx", ".onnx")]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, tiny_dataset, tiny_val):
+    """One short compact run per head."""
+    root = tmp_path_factory.mktemp("runs")
+    out = {}
+    for head in ("collision_free", "best_angle", "regression"):
+        train(train_config(head=head, arch="compact", epochs=1), tiny_dataset, tiny_val, root / head, progress=False)
+        out[head] = root / head / "best.pt"
+    return out
+
+
+@pytest.mark.parametrize("fmt, suffix", FORMATS)
+@pytest.mark.parametrize("head", ["collision_free", "best_angle", "regression"])
+def test_every_head_exports_in_every_format_with_parity(tmp_path, runs, tiny_val, head, fmt, suffix):
+    out = tmp_path / f"m{suffix}"
+    result = export(runs[head], out, fmt)
+    assert out.is_file() and result.samples == 8
+    assert result.max_diff_scripted <= 1e-5 and result.max_diff_reloaded <= 1e-5
+    model = load_model(out)
+    assert model.meta["head"] == head and model.meta["image_size"] == [120, 140]
+    assert len(model.meta["angles"]) == 51 and model.meta["threshold"] == 4.0
+    assert {"camera", "labels", "schema_version", "training_metrics", "config", "provenance"} <= model.meta.keys()
+    with h5py.File(tiny_val, "r") as f:
+        depth = f["depth"][:3]
+    y = model.run(depth)
+    assert y.shape == ((3,) if head == "regression" else (3, 51))
+    if head == "best_angle":
+        assert np.allclose(y.sum(1), 1.0, atol=1e-5)
+    if head == "collision_free":
+        assert ((y >= 0) & (y <= 1)).all()
+
+
+def test_torchscript_file_runs_with_torch_alone_and_checks_its_input(tmp_path, runs):
+    out = tmp_path / "m.pt"
+    export(runs["collision_free"], out, "torchscript")
+    code = f"""
+import sys, warnings, torch
+warnings.simplefilter("ignore", FutureWarning)
+extra = {{"depthnav.json": ""}}
+m = torch.jit.load(r"{out}", _extra_files=extra)
+x = torch.full((2, 1, 120, 140), float("nan"))
+print(tuple(m(x).shape), "depthnav" in sys.modules)
+for bad in (torch.zeros(2, 100, 140), torch.zeros(2, 120, 140, dtype=torch.float64), torch.zeros(2, 3, 120, 140)):
+    try:
+        m(bad)
+    except Exception as exc:
+        print("error:", str(exc).strip().splitlines()[-1])
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0] == "(2, 51) False"
+    assert len(lines) == 4 and all("(B, 120, 140) or (B, 1, 120, 140)" in line for line in lines[1:])
+
+
+def test_goal_rules():
+    angles = np.linspace(-0.4, 0.4, 51)
+    conf = np.linspace(1.0, 0.0, 51)  # most confident on the right (negative angles)
+    goal = (8.0, 8.0 * np.tan(0.195))
+    chosen = to_goal_angles(conf, angles, goal, 5)
+    assert chosen[:5] == [0, 1, 2, 3, 4] and angles[chosen[5]] == pytest.approx(0.192)
+    biased = gaussian_goal_bias(conf, angles, goal, sigma=0.05)
+    assert abs(angles[int(np.argmax(biased))] - 0.195) < 0.05  # pulled towards the goal
+    assert np.all(gaussian_goal_bias(conf, angles, goal, sigma=1e3) == pytest.approx(conf))
+
+
+def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
+    from PIL import Image
+
+    model = tmp_path / "m.pt"
+    export(runs["collision_free"], model, "torchscript")
+    with h5py.File(tiny_val, "r") as f:
+        depth = f["depth"][4]
+    npy, png = tmp_path / "d.npy", tmp_path / "d.png"
+    np.save(npy, depth)
+    mm = np.where(np.isnan(depth), 0, np.round(depth * 1000)).astype(np.uint16)
+    Image.fromarray(mm).save(png)
+    a = predict(model, f"{tiny_val}:4")[0]
+    b = predict(model, str(npy))[0]
+    c = predict(model, str(png))[0]
+    assert np.array_equal(a.confidence, b.confidence)
+    assert np.allclose(a.confidence, c.confidence, atol=1e-3)  # millimetre rounding
+    assert np.array_equal(read_depth(str(png), (120, 140))[np.isnan(depth)], np.full(np.isnan(depth).sum(), np.nan),
+                          equal_nan=True)
+    out = tmp_path / "rays.png"
+    proc = run_cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "6,-1", "--top-k", "3",
+                   "--png", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "top 3 angles by P(collision-free)" in proc.stdout
+    assert "to-goal candidates" in proc.stdout and "Gaussian goal bias" in proc.stdout
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20000
+
+
+def _one_line(proc, pattern):
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and pattern in lines[0], proc.stderr
+
+
+def test_bad_export_and_predict_input(tmp_path, runs, tiny_val):
+    from PIL import Image
+
+    model = tmp_path / "m.pt"
+    export(runs["best_angle"], model, "torchscript")
+    foreign_ckpt = tmp_path / "x.pt"
+    torch.save({"weights": torch.zeros(1)}, foreign_ckpt)
+    _one_line(run_cli("export", "--checkpoint", str(foreign_ckpt), "--out", str(tmp_path / "y.pt")),
+              "not a depthnav checkpoint")
+    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(model)), "already exists")
+    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "no" / "m.pt")),
+              "does not exist")
+    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "m.onnx"),
+                      "--format", "tflite"), "unknown --format")
+    not_model = tmp_path / "not_model.pt"
+    not_model.write_bytes(b"hello")
+    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(not_model)), "not a depthnav model file")
+    scripted = tmp_path / "plain.pt"
+    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(scripted))
+    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(scripted)), "not a depthnav model file")
+    wrong = tmp_path / "wrong.npy"
+    np.save(wrong, np.zeros((100, 140), np.float32))
+    _one_line(run_cli("predict", str(wrong), "--model", str(model)), "is 140x100 but the model takes 140x120")
+    ints = tmp_path / "ints.npy"
+    np.save(ints, np.zeros((120, 140), np.int32))
+    _one_line(run_cli("predict", str(ints), "--model", str(model)), "must be float depth in metres")
+    eight = tmp_path / "eight.png"
+    Image.fromarray(np.zeros((120, 140), np.uint8)).save(eight)
+    _one_line(run_cli("predict", str(eight), "--model", str(model)), "not 16-bit")
+    _one_line(run_cli("predict", f"{tiny_val}:999", "--model", str(model)), "index 999 is out of range")
+    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(model), "--png", str(tmp_path / "no" / "x.png")),
+              "does not exist")
+
+
+def test_missing_onnx_packages_are_named(tmp_path, runs):
+    code = ("import sys; sys.modules['onnxruntime'] = None; sys.argv = ['depthnav'] + sys.argv[1:]; "
+            "from depthnav.cli import app; app()")
+    proc = subprocess.run([sys.executable, "-c", code, "export", "--checkpoint", str(runs["collision_free"]),
+                           "--out", str(tmp_path / "m.onnx"), "--format", "onnx"], capture_output=True, text=True)
+    _one_line(proc, "needs onnxruntime")
+    assert not (tmp_path / "m.onnx").exists()
+
+
+def test_export_benchmark_measures_three_variants():
+    from depthnav.deploy.bench_export import format_report, run_benchmark
+
+    bench = run_benchmark("compact", repeats=3, batch=8)
+    assert set(bench.rows) == {"eager", "torchscript file", "torch.export file"}
+    assert all(lat > 0 and thr > 0 for lat, thr in bench.rows.values())
+    assert "batch-1 ms" in format_report(bench)
