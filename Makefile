@@ -33,6 +33,8 @@ demo: install
 	$(DEPTHNAV) train --config configs/train_tiny.yaml --data $(DEMO_DIR)/train.h5 --val $(DEMO_DIR)/test.h5 \
 	  --out $(DEMO_DIR)/run --arch compact --head collision_free --epochs 3 --overwrite
 	$(DEPTHNAV) evaluate --checkpoint $(DEMO_DIR)/run/best.pt --data $(DEMO_DIR)/test.h5 --json $(DEMO_DIR)/eval.json
+	$(DEPTHNAV) export --checkpoint $(DEMO_DIR)/run/best.pt --out $(DEMO_DIR)/model.pt --overwrite
+	$(DEPTHNAV) predict $(DEMO_DIR)/test.h5:0 --model $(DEMO_DIR)/model.pt --goal 8,0 --png $(DEMO_DIR)/predict.png
 
 test: install
 	$(PY) -m pytest -q

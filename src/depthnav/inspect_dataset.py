@@ -12,6 +12,7 @@ import numpy as np
 from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, STATS, label_key,
                               open_dataset, stored_config)
 from depthnav.errors import DepthnavError
+from depthnav.figures import pyplot, save_figure
 from depthnav.labels import collision_free
 
 HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
@@ -38,7 +39,6 @@ class Summary:
 def summarize(path: Path) -> Summary:
     """Read a dataset's metadata and label statistics (not its images)."""
     with open_dataset(path) as f:
-        cfg = stored_config(f)
         threshold = float(f["labels"].attrs["collision_free_threshold"])
         attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()
                  if k not in ("config", "provenance")}
@@ -119,8 +119,7 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
     top-down view of the scene with both checkers' free stretches."""
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.patches import Circle
 
     with open_dataset(path) as f:
@@ -174,9 +173,4 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
                      "world checker's last free pose (red x), field of view (dashed)" % threshold,
                      fontsize=9)
     fig.tight_layout()
-    try:
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise DepthnavError(f"cannot write {out} ({exc.strerror}); choose a writable --png path") from None
-    finally:
-        plt.close(fig)
+    save_figure(fig, out, dpi=110)

@@ -1,4 +1,3 @@
-import json
 import subprocess
 import sys
 
@@ -11,7 +10,6 @@ from conftest import run_cli, train_config
 from depthnav.deploy.export import export
 from depthnav.deploy.predict import (gaussian_goal_bias, load_model, predict, read_depth,
                                      to_goal_angles)
-from depthnav.errors import DepthnavError
 from depthnav.learn.train import train
 
 FORMATS = [("torchscript", ".pt"), ("export", ".pt2"), ("onnx", ".onnx")]

@@ -1,14 +1,11 @@
 import json
-import shutil
 
 import h5py
 import numpy as np
 import pytest
 import torch
 
-from conftest import TINY, run_cli, tiny_config, train_config
-from depthnav.errors import DepthnavError
-from depthnav.generate import generate
+from conftest import TINY, run_cli, train_config
 from depthnav.learn.checkpoint import load_checkpoint, model_from_checkpoint
 from depthnav.learn.train import train
 

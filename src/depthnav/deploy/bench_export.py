@@ -8,7 +8,6 @@ or dataset needed); the files are written, then loaded back as a user would.
 from __future__ import annotations
 
 import tempfile
-import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ import torch
 from depthnav.config import TrainConfig
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import build_model
+from depthnav.timing import median_seconds
 
 
 @dataclass
@@ -28,17 +28,6 @@ class ExportBench:
     threads: int
     rows: dict[str, tuple[float, float]] = field(default_factory=dict)
     """Variant -> (batch-1 latency ms, batch-64 images/s)."""
-
-
-def _time(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, repeats: int) -> float:
-    with torch.no_grad():
-        fn(x)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            fn(x)
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> ExportBench:
@@ -61,8 +50,8 @@ def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> 
         variants["torch.export file"] = torch.export.load(str(ep_path)).module()
         result = ExportBench(arch, torch.get_num_threads())
         for name, fn in variants.items():
-            latency = _time(fn, one, repeats) * 1000.0
-            throughput = batch / _time(fn, many, max(3, repeats // 10))
+            latency = median_seconds(fn, one, repeats) * 1000.0
+            throughput = batch / median_seconds(fn, many, max(3, repeats // 10))
             result.rows[name] = (latency, throughput)
     return result
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from depthnav.deploy.predict import Prediction
-from depthnav.errors import DepthnavError
+from depthnav.figures import pyplot, save_figure
 from depthnav.inspect_dataset import project_floor_points
 
 RAY_LENGTHS = np.linspace(0.5, 5.0, 40)
@@ -20,8 +20,7 @@ RAY_LENGTHS = np.linspace(0.5, 5.0, 40)
 def draw_prediction(p: Prediction, depth: np.ndarray, meta: dict[str, Any], out: Path) -> None:
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     cam = SimpleNamespace(**meta["camera"])
     panels = [("raw confidence", p.confidence)]
@@ -52,9 +51,4 @@ def draw_prediction(p: Prediction, depth: np.ndarray, meta: dict[str, Any], out:
         ax.set_ylim(cam.height - 0.5, -0.5)
         ax.set_title(f"{title}\n(green = confident, numbers = ranks, cyan = goal)", fontsize=9)
     fig.colorbar(matplotlib.cm.ScalarMappable(cmap=cmap), ax=axes[0].tolist(), fraction=0.03, label="confidence")
-    try:
-        fig.savefig(out, dpi=120)
-    except OSError as exc:
-        raise DepthnavError(f"cannot write {out} ({exc.strerror}); choose a writable --png path") from None
-    finally:
-        plt.close(fig)
+    save_figure(fig, out, dpi=120)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_
 from depthnav.learn.data import DepthDataset, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
+from depthnav.timing import median_seconds
 
 TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
               "top5_precision", "top7_precision", "top1_any_free", "top3_any_free", "top5_any_free",
@@ -32,17 +32,6 @@ class EvalReport:
     columns: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Column name -> metrics (the baseline first, then each checkpoint)."""
     info: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-
-def _latency_ms(model: torch.nn.Module, image: torch.Tensor, repeats: int = 20) -> float:
-    with torch.no_grad():
-        model(image)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            model(image)
-            times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times))
 
 
 def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256) -> EvalReport:
@@ -75,7 +64,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256) -> Eval
                 outputs.append(scores(model(depth), cfg.head).numpy())
         metrics = head_metrics(cfg.head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
         first = next(iter(loader))[0][:1]
-        metrics["latency_ms_batch1"] = _latency_ms(model, first)
+        metrics["latency_ms_batch1"] = 1000.0 * median_seconds(model, first, 20)
         name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
         report.columns[name] = metrics
         report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
