@@ -214,6 +214,61 @@ def predict(
         typer.echo(f"drawn to {png}")
 
 
+@app.command()
+@user_errors
+def navigate(
+    model: list[Path] = typer.Option([], help="Exported model file(s), one per head: collision_free "
+                                     "for the learned planners, best_angle for naive."),
+    planners: str = typer.Option("all", help="all, or a comma list of exhaustive, dwa, learned_to_goal, "
+                                 "learned_gaussian, naive."),
+    barrels: Optional[str] = typer.Option(None, help="Barrel counts, e.g. 3,5,7."),
+    scenes: Optional[int] = typer.Option(None, help="Scenes per barrel count."),
+    out: Path = typer.Option(..., help="Results directory."),
+    k: Optional[str] = typer.Option(None, help="Candidate-count sweep on the denser forest, e.g. 2,3,5,7."),
+    episode: Optional[int] = typer.Option(None, help="After the run, draw this episode top-down."),
+    workers: int = typer.Option(1, help="Worker processes; the results do not depend on it."),
+    seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
+    config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/navigate.yaml when present)."),
+    force: bool = typer.Option(False, help="Use a model trained for another sensor (warns)."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --out."),
+    set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
+) -> None:
+    """Closed-loop barrel-forest benchmark: learned informed sampling against exhaustive search."""
+    import json
+
+    from depthnav.config import NavigateConfig, load_config
+    from depthnav.navigate import runner
+    from depthnav.navigate.plots import episode_plot, success_chart
+
+    overrides = list(set_)
+    for key, value in (("barrels", barrels), ("scenes", scenes), ("seed", seed)):
+        if value is not None:
+            overrides.append(f"{key}={value}")
+    cfg = load_config(NavigateConfig, _config_path(config, Path("configs/navigate.yaml")), overrides)
+    ks = [int(v) for v in k.split(",")] if k else None
+    models, warned = runner.check_models(cfg, model, force)
+    chosen, notes = runner.resolve_planners(planners, models)
+    for line in warned + notes:
+        typer.echo(line, err=True)
+    rows = runner.run_navigation(cfg, models, chosen, out, workers, ks, overwrite)
+    summary = runner.summarize(rows)
+    typer.echo(runner.format_summary(summary))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    success_chart(summary, out / "success.png")
+    typer.echo(f"episodes: {out / 'episodes.csv'}; summary: {out / 'summary.json'}; chart: {out / 'success.png'}")
+    if episode is not None:
+        specs = runner.episode_specs(cfg, chosen, ks)
+        if not 0 <= episode < len(specs):
+            raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")
+        spec = specs[episode]
+        run = runner.EpisodeRunner(cfg, models)
+        _, result = run.run(spec, record=True)
+        png = out / f"episode_{episode}.png"
+        episode_plot(cfg, runner.scene_barrels(cfg, spec), result,
+                     f"episode {episode}: {spec.planner} ({spec.knowledge}), {spec.barrels} barrels, scene {spec.scene}", png)
+        typer.echo(f"episode {episode} drawn to {png}")
+
+
 @bench_app.command("generate")
 @user_errors
 def bench_generate(

@@ -63,5 +63,5 @@ def format_report(b: ExportBench) -> str:
         lines.append(f"  {name:<20}{lat:>12.2f}{thr:>16.1f}")
     eager = b.rows["eager"]
     worst = max(lat / eager[0] for lat, _ in b.rows.values())
-    lines.append(f"  slowest file latency / eager: {worst:.2f} (target <= 1.00, within noise)")
+    lines.append(f"  slowest file latency / eager: {worst:.2f} (target <= 1.00)")
     return "\n".join(lines)

@@ -101,8 +101,9 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
         if data is not None:
             raise DepthnavError(f"--data {path} is not a dataset with {ckpt['image_size'][1]}x"
                                 f"{ckpt['image_size'][0]} depth images; give the held-out file")
-    raise DepthnavError("no held-out images to verify the export with: the run's validation file is "
-                        "gone; pass --data with a dataset from `depthnav generate --split test`")
+    raise DepthnavError("no held-out images to verify the export with: the checkpoint names no "
+                        "validation file that still exists; pass --data with a dataset from "
+                        "`depthnav generate --split test`")
 
 
 def _check_out(out: Path, fmt: str, overwrite: bool) -> None:

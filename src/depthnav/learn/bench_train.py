@@ -107,9 +107,10 @@ def format_report(b: TrainBench) -> str:
         f"  training samples/s, real data path (HDF5 + DataLoader): {b.real_samples_per_s:8.1f}",
         f"  training samples/s, synthetic tensors in memory:        {b.synthetic_samples_per_s:8.1f}",
         f"  data path cost: {100 * b.data_path_cost:.1f} % (target <= 5 %)",
-        f"  backbone feature caching (once): {b.feature_cache_samples_per_s:.1f} samples/s",
-        f"  epoch of {b.epoch_samples} samples: full fine-tuning {b.full_epoch_s:.1f} s, "
-        f"--freeze-backbone after caching {b.frozen_epoch_s:.2f} s "
-        f"({b.full_epoch_s / b.frozen_epoch_s:.0f}x faster; target >= 10x)",
     ]
+    if b.arch == "alexnet":  # the compact network has no pretrained backbone to freeze
+        lines += [f"  backbone feature caching (once): {b.feature_cache_samples_per_s:.1f} samples/s",
+                  f"  epoch of {b.epoch_samples} samples: full fine-tuning {b.full_epoch_s:.1f} s, "
+                  f"--freeze-backbone after caching {b.frozen_epoch_s:.2f} s "
+                  f"({b.full_epoch_s / b.frozen_epoch_s:.0f}x faster; target >= 10x)"]
     return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Closed-loop navigation: barrel forests, local planners and the benchmark that compares them."""

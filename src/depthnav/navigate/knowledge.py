@@ -1,0 +1,113 @@
+"""What a planner knows about obstacles: the current depth image only (perception space, PiPS),
+or a Cartesian cost map that remembers every obstacle point the sensor has seen."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from depthnav.collision import PerceptionChecker, checked_radius
+from depthnav.config import CameraConfig, ForestConfig, LabelConfig, PlannerConfig, RobotConfig
+from depthnav.sensor import pixel_rays
+
+
+def to_world(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """Poses (..., 3) in the frame of ``pose`` -> world frame."""
+    x, y, th = pose
+    c, s = np.cos(th), np.sin(th)
+    out = np.empty_like(poses)
+    out[..., 0] = x + c * poses[..., 0] - s * poses[..., 1]
+    out[..., 1] = y + s * poses[..., 0] + c * poses[..., 1]
+    out[..., 2] = poses[..., 2] + th
+    return out
+
+
+def to_local(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """World poses (..., 3) -> the frame of ``pose``."""
+    x, y, th = pose
+    c, s = np.cos(th), np.sin(th)
+    dx, dy = poses[..., 0] - x, poses[..., 1] - y
+    out = np.empty_like(poses)
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy
+    out[..., 2] = poses[..., 2] - th
+    return out
+
+
+class PerceptionKnowledge:
+    """PiPS checks against the latest depth image, taken at the robot's pose then."""
+
+    kind = "perception"
+
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, labels: LabelConfig) -> None:
+        self.robot, self.camera, self.labels = robot, camera, labels
+        self.depth: np.ndarray | None = None
+        self.pose = (0.0, 0.0, 0.0)
+
+    def observe(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
+        self.depth, self.pose = depth, pose
+
+    def collides(self, world_poses: np.ndarray) -> np.ndarray:
+        """(..., P) bool for world poses (..., P, 3)."""
+        assert self.depth is not None
+        local = to_local(world_poses, self.pose)
+        return PerceptionChecker(local, self.robot, self.camera, self.labels).check(self.depth)
+
+
+class CostMapKnowledge:
+    """An occupancy grid over the world: obstacle points (inside the robot's height band) seen in
+    any depth image so far, inflated by the checked radius."""
+
+    kind = "costmap"
+
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, forest: ForestConfig,
+                 planner: PlannerConfig) -> None:
+        self.robot, self.camera = robot, camera
+        self.res = planner.costmap_resolution
+        self.x0, self.y0 = forest.world_x[0] - 1.0, forest.world_y[0] - 1.0
+        self.nx = int(np.ceil((forest.world_x[1] - forest.world_x[0] + 2.0) / self.res))
+        self.ny = int(np.ceil((forest.world_y[1] - forest.world_y[0] + 2.0) / self.res))
+        self.occupied = np.zeros((self.nx, self.ny), bool)
+        self.inflated = np.zeros((self.nx, self.ny), bool)
+        self.rays = pixel_rays(camera)
+        r = int(np.ceil(checked_radius(robot) / self.res))
+        ox, oy = np.mgrid[-r:r + 1, -r:r + 1]
+        keep = (ox * ox + oy * oy) * self.res ** 2 <= (checked_radius(robot) + self.res / 2) ** 2
+        self.offsets = np.stack([ox[keep], oy[keep]], axis=1)
+
+    def observe(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
+        valid = np.isfinite(depth)
+        s = depth[valid].astype(np.float64)
+        rays = self.rays[valid]
+        z = self.camera.mount_z + s * rays[:, 2]
+        band = (z >= self.robot.floor_tolerance) & (z <= self.robot.height)
+        local = np.zeros((int(band.sum()), 3))
+        local[:, 0] = self.camera.mount_x + s[band] * rays[band, 0]
+        local[:, 1] = s[band] * rays[band, 1]
+        world = to_world(local, pose)
+        ix = np.floor((world[:, 0] - self.x0) / self.res).astype(int)
+        iy = np.floor((world[:, 1] - self.y0) / self.res).astype(int)
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        new = np.zeros_like(self.occupied)
+        new[ix[inside], iy[inside]] = True
+        new &= ~self.occupied
+        self.occupied |= new
+        cx, cy = np.nonzero(new)
+        for dx, dy in self.offsets:
+            px, py = cx + dx, cy + dy
+            ok = (px >= 0) & (px < self.nx) & (py >= 0) & (py < self.ny)
+            self.inflated[px[ok], py[ok]] = True
+
+    def collides(self, world_poses: np.ndarray) -> np.ndarray:
+        ix = np.floor((world_poses[..., 0] - self.x0) / self.res).astype(int)
+        iy = np.floor((world_poses[..., 1] - self.y0) / self.res).astype(int)
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        out = np.zeros(world_poses.shape[:-1], bool)
+        out[inside] = self.inflated[ix[inside], iy[inside]]
+        return out
+
+
+def make_knowledge(kind: str, robot: RobotConfig, camera: CameraConfig, labels: LabelConfig,
+                   forest: ForestConfig, planner: PlannerConfig):
+    if kind == "perception":
+        return PerceptionKnowledge(robot, camera, labels)
+    return CostMapKnowledge(robot, camera, forest, planner)

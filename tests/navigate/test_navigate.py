@@ -1,0 +1,153 @@
+import csv
+
+import numpy as np
+import pytest
+
+from conftest import run_cli, train_config
+from depthnav.config import NavigateConfig, load_config
+from depthnav.deploy.export import export
+from depthnav.errors import DepthnavError
+from depthnav.learn.train import train
+from depthnav.navigate.episode import StuckDetector, run_episode
+from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
+from depthnav.navigate.planners import LocalPlanner
+from depthnav.navigate.runner import EpisodeRunner, EpisodeSpec, check_models, resolve_planners, run_navigation
+from depthnav.navigate.world import sample_forest, scene_rng
+from depthnav.sensor import GLDepthRenderer
+
+CFG = NavigateConfig()
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory, tiny_dataset, tiny_val):
+    """Exported compact models for both heads the planners use."""
+    root = tmp_path_factory.mktemp("nav_models")
+    out = {}
+    for head in ("collision_free", "best_angle"):
+        train(train_config(head=head, arch="compact", epochs=1), tiny_dataset, tiny_val, root / head, progress=False)
+        export(root / head / "best.pt", root / f"{head}.pt", "torchscript")
+        out[head] = root / f"{head}.pt"
+    return out
+
+
+def test_forests_keep_the_spacing_and_the_spawn_zone():
+    for dense in (False, True):
+        for scene in range(20):
+            b = sample_forest(CFG.forest, CFG.robot, 7, scene_rng(0, "dense" if dense else "sparse", 7, scene), dense)
+            d = np.hypot(b[:, None, 0] - b[None, :, 0], b[:, None, 1] - b[None, :, 1])
+            assert d[~np.eye(7, dtype=bool)].min() >= 1.0
+            xr = CFG.forest.dense_spawn_x if dense else CFG.forest.spawn_x
+            assert b[:, 0].min() >= xr[0] and b[:, 0].max() <= xr[1]
+    a = sample_forest(CFG.forest, CFG.robot, 5, scene_rng(3, "sparse", 5, 1))
+    assert np.array_equal(a, sample_forest(CFG.forest, CFG.robot, 5, scene_rng(3, "sparse", 5, 1)))
+    with pytest.raises(DepthnavError, match="cannot place"):
+        sample_forest(CFG.forest, CFG.robot, 60, scene_rng(0, "dense", 60, 0), True)
+
+
+def test_costmap_remembers_what_it_saw():
+    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 1)
+    barrel = np.array([[3.0, 0.0, 0.229, 0.737]])
+    costmap = CostMapKnowledge(CFG.robot, CFG.camera, CFG.forest, CFG.planner)
+    costmap.observe(renderer.render(barrel, (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
+    near = np.array([[[2.6, 0.0, 0.0], [3.0, 1.5, 0.0], [1.0, 0.0, 0.0]]])
+    assert costmap.collides(near).tolist() == [[True, False, False]]
+    # Turned away, the robot no longer sees the barrel: the cost map still knows it, PiPS does not.
+    away = (0.0, 0.0, np.pi / 2)
+    depth = renderer.render(barrel, away)
+    costmap.observe(depth, away)
+    pips = PerceptionKnowledge(CFG.robot, CFG.camera, CFG.labels)
+    pips.observe(depth, away)
+    assert costmap.collides(near)[0, 0] and not pips.collides(near)[0, 0]
+
+
+def test_stuck_detector():
+    d = StuckDetector(5.0, 0.05)
+    assert not any(d.add(t * 0.1, np.array([0.001 * t, 0.0, 0.0])) for t in range(50))
+    assert d.add(5.0, np.array([0.049, 0.0, 0.0]))
+    moving = StuckDetector(5.0, 0.05)
+    assert not any(moving.add(t * 0.1, np.array([0.05 * t, 0.0, 0.0])) for t in range(100))
+
+
+@pytest.mark.parametrize("name, knowledge", [("exhaustive", "perception"), ("exhaustive", "costmap"),
+                                             ("dwa", "costmap"), ("dwa", "perception")])
+def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
+    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 0)
+    from depthnav.navigate.knowledge import make_knowledge
+
+    k = make_knowledge(knowledge, CFG.robot, CFG.camera, CFG.labels, CFG.forest, CFG.planner)
+    result = run_episode(CFG, LocalPlanner(name, CFG, k), renderer, np.zeros((0, 4)), record=True)
+    assert result.outcome == "SUCCEEDED"
+    assert 7.6 < result.path_length < 9.0 and result.time < 30
+    assert result.trajectories_checked == 200 * result.replannings
+    assert result.path is not None and np.hypot(*(result.path[-1, :2] - [8.0, 0.0])) <= 0.3
+
+
+def test_exhaustive_search_avoids_a_barrel_dead_ahead():
+    barrels = np.array([[3.0, 0.0, 0.229, 0.737]])
+    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 1)
+    for knowledge in (PerceptionKnowledge(CFG.robot, CFG.camera, CFG.labels),
+                      CostMapKnowledge(CFG.robot, CFG.camera, CFG.forest, CFG.planner)):
+        result = run_episode(CFG, LocalPlanner("exhaustive", CFG, knowledge), renderer, barrels, record=True)
+        assert result.outcome == "SUCCEEDED", knowledge.kind
+        clearance = np.hypot(result.path[:, 0] - 3.0, result.path[:, 1]).min()
+        assert clearance > 0.229 + 0.178 + 0.02  # it went round, with the safety margin
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
+    cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]"])
+    heads = {"collision_free": models["collision_free"], "best_angle": models["best_angle"]}
+    planners = ["exhaustive", "learned_gaussian", "naive"]
+    one = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
+    two = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
+    timing = {k for k in one[0] if k.endswith("_ms_per_replanning")}
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in timing} for r in rows]  # noqa: E731
+    assert strip(one) == strip(two)
+    assert len(one) == 2 * (2 + 2 + 1)  # two knowledge kinds each, naive once
+    with open(tmp_path / "one" / "episodes.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == len(one)
+    learned = [r for r in one if r["planner"] == "learned_gaussian"]
+    assert all(r["checked_per_replanning"] <= cfg.planner.k for r in learned)
+    assert all(r["trajectories_checked"] == 0 for r in one if r["planner"] == "naive")
+
+
+def test_navigate_cli_end_to_end(tmp_path, models):
+    out = tmp_path / "nav"
+    proc = run_cli("navigate", "--model", str(models["collision_free"]), "--model", str(models["best_angle"]),
+                   "--planners", "all", "--barrels", "3", "--scenes", "1", "--out", str(out), "--episode", "0",
+                   "--set", "planner.exhaustive_angles=40", "--set", "planner.dwa_turn_rates=4")
+    assert proc.returncode == 0, proc.stderr
+    for text in ("exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive", "95% CI"):
+        assert text in proc.stdout
+    for name in ("episodes.csv", "summary.json", "success.png", "episode_0.png", "config.yaml"):
+        assert (out / name).is_file()
+    sweep = run_cli("navigate", "--model", str(models["collision_free"]), "--planners", "learned_gaussian",
+                    "--barrels", "5", "--scenes", "1", "--k", "2,3", "--out", str(tmp_path / "sweep"))
+    assert sweep.returncode == 0, sweep.stderr
+    assert "dense" in sweep.stdout and sweep.stdout.count("learned_gaussian") == 4
+
+
+def _one_line(proc, pattern):
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and pattern in lines[0], proc.stderr
+
+
+def test_bad_navigate_input(tmp_path, models):
+    cf, best = str(models["collision_free"]), str(models["best_angle"])
+    base = ["navigate", "--scenes", "1", "--barrels", "3", "--out"]
+    _one_line(run_cli(*base, str(tmp_path / "a"), "--model", cf, "--planners", "teb"), "unknown planner 'teb'")
+    _one_line(run_cli(*base, str(tmp_path / "b"), "--model", cf, "--planners", "naive"), "needs a best_angle model")
+    _one_line(run_cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
+              "needs a collision_free model")
+    _one_line(run_cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
+              "trained for another sensor")
+    forced = run_cli(*base, str(tmp_path / "e"), "--model", cf, "--planners", "learned_to_goal",
+                     "--set", "camera.fx=100", "--set", "camera.fy=100", "--force")
+    assert forced.returncode == 0 and "warning:" in forced.stderr
+    _one_line(run_cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
+                      "--planners", "exhaustive"), "cannot place")
+    (tmp_path / "g").mkdir()
+    _one_line(run_cli(*base, str(tmp_path / "g"), "--planners", "exhaustive"), "already exists")
+    note = run_cli(*base, str(tmp_path / "h"), "--model", cf, "--planners", "all",
+                   "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2")
+    assert note.returncode == 0 and "note: skipping planner naive" in note.stderr
