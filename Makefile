@@ -35,6 +35,8 @@ demo: install
 	$(DEPTHNAV) evaluate --checkpoint $(DEMO_DIR)/run/best.pt --data $(DEMO_DIR)/test.h5 --json $(DEMO_DIR)/eval.json
 	$(DEPTHNAV) export --checkpoint $(DEMO_DIR)/run/best.pt --out $(DEMO_DIR)/model.pt --overwrite
 	$(DEPTHNAV) predict $(DEMO_DIR)/test.h5:0 --model $(DEMO_DIR)/model.pt --goal 8,0 --png $(DEMO_DIR)/predict.png
+	$(DEPTHNAV) navigate --model $(DEMO_DIR)/model.pt --planners exhaustive,learned_to_goal,learned_gaussian \
+	  --barrels 3,5 --scenes 2 --out $(DEMO_DIR)/navigate --workers 2 --episode 0 --overwrite
 
 test: install
 	$(PY) -m pytest -q
@@ -45,6 +47,8 @@ bench: install
 	$(DEPTHNAV) bench train --arch compact --batch-size 256
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
+	$(DEPTHNAV) bench navigate --arch compact
+	$(DEPTHNAV) bench navigate --arch alexnet --scenes 2
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

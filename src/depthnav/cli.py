@@ -319,5 +319,18 @@ def bench_export(
     typer.echo(format_report(run_benchmark(arch, repeats)))
 
 
+@bench_app.command("navigate")
+@user_errors
+def bench_navigate(
+    arch: str = typer.Option("compact", help="Architecture of the learned planners' models."),
+    barrels: int = typer.Option(5, help="Barrels per scene."),
+    scenes: int = typer.Option(3, help="Episodes per planner and knowledge."),
+) -> None:
+    """Planning ms per replanning of every planner: inference, trajectory generation, checking."""
+    from depthnav.navigate.bench_navigate import format_report, run_benchmark
+
+    typer.echo(format_report(run_benchmark(arch, barrels, scenes)))
+
+
 if __name__ == "__main__":
     app()

@@ -75,8 +75,10 @@ class EpisodeRunner:
 
         self.cfg = cfg
         self.renderer = make_renderer("gl", cfg.robot, cfg.camera, max(cfg.barrels + [0]))
-        self.renderer_raycast: Any = None
         self.models = {head: load_model(path) for head, path in models.items()}
+        h, w = cfg.camera.height, cfg.camera.width
+        for model in self.models.values():  # one-time kernel set-up is not planning time
+            model.run(np.full((1, h, w), 2.0, np.float32))
 
     def run(self, spec: EpisodeSpec, record: bool = False) -> tuple[EpisodeSpec, EpisodeResult]:
         cfg = self.cfg

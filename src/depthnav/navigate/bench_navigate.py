@@ -1,0 +1,83 @@
+"""The navigation benchmark: planning time per replanning of every planner, split into model
+inference, trajectory generation and collision checking, all measured in the same run.
+
+Timing does not depend on the weights, so the models are freshly initialised networks of the
+chosen architecture behind the same wrapper the exported files hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from depthnav.config import NavigateConfig, TrainConfig
+from depthnav.deploy.predict import LoadedModel
+from depthnav.deploy.wrapper import DeployedModel
+from depthnav.learn.checkpoint import build_model
+from depthnav.navigate.episode import run_episode
+from depthnav.navigate.knowledge import make_knowledge
+from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, LocalPlanner
+from depthnav.navigate.runner import EpisodeRunner, EpisodeSpec, KNOWLEDGE, scene_barrels
+
+
+@dataclass
+class NavBench:
+    arch: str
+    barrels: int
+    scenes: int
+    rows: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
+
+
+def _fresh_model(cfg: NavigateConfig, head: str, arch: str) -> LoadedModel:
+    torch.manual_seed(0)
+    h, w = cfg.camera.height, cfg.camera.width
+    stats = (np.full((h, w), 2.5), np.full((h, w), 1.0), np.ones((h, w)))
+    net = build_model(TrainConfig(arch=arch, head=head, weights="none"), *stats,  # type: ignore[arg-type]
+                      cfg.trajectory.n_angles, None)
+    wrapper = DeployedModel(net).eval()
+    angles = np.linspace(-cfg.trajectory.max_angle, cfg.trajectory.max_angle, cfg.trajectory.n_angles)
+    meta = {"head": head, "angles": angles.tolist(), "image_size": [h, w], "camera": vars(cfg.camera)}
+
+    def run(depth: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return wrapper(torch.from_numpy(np.ascontiguousarray(depth, np.float32))).numpy()
+
+    run(np.full((1, h, w), 2.0, np.float32))  # warm-up: one-time kernel set-up is not planning time
+    return LoadedModel(None, meta, run)  # type: ignore[arg-type]
+
+
+def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:
+    cfg = NavigateConfig(barrels=[barrels], scenes=scenes)
+    models = {head: _fresh_model(cfg, head, arch) for head in ("collision_free", "best_angle")}
+    runner = EpisodeRunner(cfg, {})
+    bench = NavBench(arch, barrels, scenes)
+    for name in PLANNERS:
+        for kind in (("perception",) if name == "naive" else KNOWLEDGE):
+            totals = {"inference": 0.0, "generation": 0.0, "checking": 0.0, "total": 0.0, "checked": 0.0}
+            replans = 0
+            for scene in range(scenes):
+                spec = EpisodeSpec(0, name, kind, "sparse", barrels, scene, cfg.planner.k)
+                knowledge = make_knowledge(kind, cfg.robot, cfg.camera, cfg.labels, cfg.forest, cfg.planner)
+                planner = LocalPlanner(name, cfg, knowledge, models.get(NEEDS_HEAD.get(name, "")))
+                result = run_episode(cfg, planner, runner.renderer, scene_barrels(cfg, spec))
+                for key in ("inference", "generation", "checking"):
+                    totals[key] += result.timings[key]
+                totals["total"] += result.planning_seconds
+                totals["checked"] += result.trajectories_checked
+                replans += result.replannings
+            bench.rows[(name, "none" if name == "naive" else kind)] = {
+                k: (1000.0 * v / max(replans, 1) if k != "checked" else v / max(replans, 1)) for k, v in totals.items()}
+    return bench
+
+
+def format_report(b: NavBench) -> str:
+    lines = [f"navigation benchmark: {b.arch} models, {b.barrels} barrels, {b.scenes} scenes; ms per replanning",
+             f"  {'planner':<18}{'knowledge':<11}{'checked':>8}{'inference':>11}{'generation':>12}"
+             f"{'checking':>10}{'total*':>9}"]
+    for (name, kind), r in b.rows.items():
+        lines.append(f"  {name:<18}{kind:<11}{r['checked']:>8.1f}{r['inference']:>11.2f}{r['generation']:>12.2f}"
+                     f"{r['checking']:>10.2f}{r['total']:>9.2f}")
+    lines.append("  * total also holds rendering the depth image and updating the cost map")
+    return "\n".join(lines)
