@@ -151,3 +151,15 @@ def test_bad_navigate_input(tmp_path, models):
     note = run_cli(*base, str(tmp_path / "h"), "--model", cf, "--planners", "all",
                    "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2")
     assert note.returncode == 0 and "note: skipping planner naive" in note.stderr
+
+
+def test_navigation_benchmark_splits_planning_time():
+    from depthnav.navigate.bench_navigate import format_report, run_benchmark
+
+    bench = run_benchmark("compact", barrels=3, scenes=1)
+    assert set(name for name, _ in bench.rows) == {"exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive"}
+    for (name, kind), row in bench.rows.items():
+        assert row["total"] >= row["generation"] > 0
+        assert (row["inference"] > 0) == name.startswith(("learned", "naive"))
+        assert row["checked"] == (0 if name == "naive" else 200 if name in ("exhaustive", "dwa") else row["checked"])
+    assert "ms per replanning" in format_report(bench)

@@ -19,7 +19,7 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
     names = sorted({(s["planner"], s["knowledge"], s["k"]) for s in summary})
     counts = sorted({s["barrels"] for s in summary})
     lookup = {(s["planner"], s["knowledge"], s["k"], s["barrels"]): s for s in summary}
-    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(names) * len(counts) / 2), 4.5))
+    fig, ax = plt.subplots(figsize=(max(7, 0.5 * len(names) * len(counts) + 3), 4.5))
     width = 0.8 / max(len(names), 1)
     for i, name in enumerate(names):
         xs, ys, lo, hi = [], [], [], []
@@ -36,7 +36,7 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
     ax.set_xticks(range(len(counts)), [f"{b} barrels" for b in counts])
     ax.set_ylabel("success rate (%), 95% CI")
     ax.set_ylim(0, 105)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("barrel forest: success rate by planner")
     fig.tight_layout()
     save_figure(fig, out)
