@@ -11,7 +11,7 @@ from depthnav.learn.train import train
 from depthnav.navigate.episode import StuckDetector, run_episode
 from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
 from depthnav.navigate.planners import LocalPlanner
-from depthnav.navigate.runner import EpisodeRunner, EpisodeSpec, check_models, resolve_planners, run_navigation
+from depthnav.navigate.runner import run_navigation
 from depthnav.navigate.world import sample_forest, scene_rng
 from depthnav.sensor import GLDepthRenderer
 

@@ -27,7 +27,8 @@ META_FILE = "depthnav.json"
 class LoadedModel:
     """An exported model and its metadata, callable on (B, H, W) float32 numpy depth."""
 
-    path: Path
+    path: Path | None
+    """The file it came from (None for an in-memory model, as in the benchmarks)."""
     meta: dict[str, Any]
     run: Callable[[np.ndarray], np.ndarray]
 

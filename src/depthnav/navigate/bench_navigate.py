@@ -45,7 +45,7 @@ def _fresh_model(cfg: NavigateConfig, head: str, arch: str) -> LoadedModel:
             return wrapper(torch.from_numpy(np.ascontiguousarray(depth, np.float32))).numpy()
 
     run(np.full((1, h, w), 2.0, np.float32))  # warm-up: one-time kernel set-up is not planning time
-    return LoadedModel(None, meta, run)  # type: ignore[arg-type]
+    return LoadedModel(None, meta, run)
 
 
 def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:

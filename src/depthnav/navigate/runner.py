@@ -12,7 +12,7 @@ import math
 import multiprocessing as mp
 import shutil
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
