@@ -105,6 +105,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     assert len(one) == 2 * (2 + 2 + 1)  # two knowledge kinds each, naive once
     with open(tmp_path / "one" / "episodes.csv") as fh:
         assert len(list(csv.DictReader(fh))) == len(one)
+    assert not (tmp_path / "one" / "episodes.csv.partial").exists()
     learned = [r for r in one if r["planner"] == "learned_gaussian"]
     assert all(r["checked_per_replanning"] <= cfg.planner.k for r in learned)
     assert all(r["trajectories_checked"] == 0 for r in one if r["planner"] == "naive")

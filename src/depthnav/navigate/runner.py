@@ -205,18 +205,23 @@ def run_navigation(cfg: NavigateConfig, models: dict[str, Path], planners: list[
         pool = mp.get_context("spawn").Pool(workers, initializer=_init,
                                             initargs=(dump_yaml(cfg), {h: str(p) for h, p in models.items()}))
         results = pool.imap(_run, specs)
+    # Rows are appended as episodes finish (in episode order) to a .partial file, renamed when
+    # the run is complete: a killed run keeps what it finished and leaves nothing that looks done.
+    partial = out / "episodes.csv.partial"
     try:
-        for spec, result in results:
-            rows.append(_row(cfg, spec, result))
-            bar.update(1)
+        with open(partial, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+            writer.writeheader()
+            for spec, result in results:
+                rows.append(_row(cfg, spec, result))
+                writer.writerow(rows[-1])
+                fh.flush()
+                bar.update(1)
     finally:
         bar.close()
         if pool is not None:
             pool.terminate()
-    with open(out / "episodes.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
+    partial.replace(out / "episodes.csv")
     return rows
 
 
