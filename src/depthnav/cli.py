@@ -37,8 +37,8 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
-            typer.echo("interrupted: the finished blocks are kept; rerun the same command (or add "
-                       "--resume) to finish", err=True)
+            typer.echo("interrupted: generate keeps its finished blocks and train its last checkpoint; "
+                       "rerun with --resume to finish", err=True)
             raise typer.Exit(130) from None
 
     return wrapper
