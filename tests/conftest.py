@@ -21,6 +21,20 @@ def tiny_config(**overrides: object) -> GenerateConfig:
     return load_config(GenerateConfig, TINY, [f"{k.replace('__', '.')}={v}" for k, v in overrides.items()])
 
 
+def assert_one_line_error(proc: subprocess.CompletedProcess, pattern: str, after_progress: bool = False) -> None:
+    """The process failed with exactly one 'error: ...' line on stderr containing ``pattern`` and no
+    traceback. With ``after_progress``, progress-bar lines may precede the error line."""
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
+    if after_progress:  # a run that was under way: only its progress bar came first
+        assert all("batch/s" in line for line in lines[:-1]), proc.stderr
+        lines = lines[-1:]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: "), proc.stderr
+    assert pattern in lines[0], lines[0]
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 30-sample train file made by the real pipeline (gl renderer, one worker)."""

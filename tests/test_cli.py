@@ -5,16 +5,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import TINY, run_cli
-
-
-def _assert_one_line_error(proc, pattern):
-    assert proc.returncode != 0
-    assert "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: ")
-    assert pattern in lines[0], lines[0]
+from conftest import TINY, assert_one_line_error, run_cli
 
 
 @pytest.mark.parametrize("extra, pattern", [
@@ -31,7 +22,7 @@ def _assert_one_line_error(proc, pattern):
 def test_bad_generate_input(tmp_path, extra, pattern):
     out = tmp_path / "out.h5"
     proc = run_cli("generate", "--config", str(TINY), "--out", str(out), *extra)
-    _assert_one_line_error(proc, pattern)
+    assert_one_line_error(proc, pattern)
     assert not out.exists() and not (tmp_path / "out.h5.partial").exists()
 
 
@@ -43,25 +34,25 @@ def test_unwritable_and_missing_output_directories(tmp_path):
         proc = run_cli("generate", "--config", str(TINY), "--out", str(locked / "x.h5"))
         if proc.returncode == 0:  # root ignores permission bits: use a path under a file instead
             proc = run_cli("generate", "--config", str(TINY), "--out", str(TINY / "x.h5"))
-            _assert_one_line_error(proc, "does not exist")
+            assert_one_line_error(proc, "does not exist")
         else:
-            _assert_one_line_error(proc, "not writable")
+            assert_one_line_error(proc, "not writable")
     finally:
         locked.chmod(0o700)
     proc = run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "no" / "such" / "x.h5"))
-    _assert_one_line_error(proc, "does not exist")
+    assert_one_line_error(proc, "does not exist")
 
 
 def test_existing_output_needs_overwrite(tmp_path, tiny_dataset):
     proc = run_cli("generate", "--config", str(TINY), "--out", str(tiny_dataset))
-    _assert_one_line_error(proc, "already exists; pass --overwrite")
+    assert_one_line_error(proc, "already exists; pass --overwrite")
     proc = run_cli("generate", "--config", str(TINY), "--out", str(tiny_dataset), "--resume")
-    _assert_one_line_error(proc, "already complete")
+    assert_one_line_error(proc, "already complete")
 
 
 def test_missing_config_file(tmp_path):
     proc = run_cli("generate", "--config", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o.h5"))
-    _assert_one_line_error(proc, "does not exist")
+    assert_one_line_error(proc, "does not exist")
 
 
 @pytest.mark.parametrize("kind", ["corrupt", "foreign", "truncated"])
@@ -77,20 +68,20 @@ def test_inspect_and_resume_refuse_bad_files(tmp_path, tiny_dataset, kind):
     else:
         bad.write_bytes(tiny_dataset.read_bytes()[:5000])
         pattern = "bad.h5"
-    _assert_one_line_error(run_cli("inspect", str(bad)), pattern)
-    _assert_one_line_error(run_cli("generate", "--config", str(TINY), "--out", str(bad), "--resume"), pattern)
+    assert_one_line_error(run_cli("inspect", str(bad)), pattern)
+    assert_one_line_error(run_cli("generate", "--config", str(TINY), "--out", str(bad), "--resume"), pattern)
     assert bad.exists()  # a refused resume leaves the user's file alone
 
 
 def test_resume_with_nothing_to_resume(tmp_path):
     proc = run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "n.h5"), "--resume")
-    _assert_one_line_error(proc, "nothing to resume")
+    assert_one_line_error(proc, "nothing to resume")
 
 
 def test_missing_opengl_backend_names_the_alternatives(tmp_path):
     out = tmp_path / "gl.h5"
     proc = run_cli("generate", "--config", str(TINY), "--out", str(out), env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
-    _assert_one_line_error(proc, "OpenGL rendering is unavailable")
+    assert_one_line_error(proc, "OpenGL rendering is unavailable")
     assert "--renderer raycast" in proc.stderr and "osmesa" in proc.stderr
     assert not out.exists()
     ok = run_cli("generate", "--config", str(TINY), "--samples", "4", "--out", str(out), "--renderer", "raycast",

@@ -26,6 +26,7 @@ from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter
 from depthnav.errors import DepthnavError
 from depthnav.labels import label_from_collisions
 from depthnav.partial import PartialRun, partial_dir
+from depthnav.paths import require_writable
 from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles
 from depthnav.sensor import make_renderer
@@ -164,10 +165,7 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
             return partial
     elif resume:
         raise DepthnavError(f"nothing to resume for {out} (no {partial.root}); run without --resume")
-    if not out.parent.is_dir():
-        raise DepthnavError(f"directory {out.parent} does not exist; create it or choose another --out")
-    if not os.access(out.parent, os.W_OK):
-        raise DepthnavError(f"directory {out.parent} is not writable; choose another --out")
+    require_writable(out, "--out")
     partial.create(_manifest(cfg))
     return partial
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import run_cli, train_config
+from conftest import assert_one_line_error, run_cli, train_config
 from depthnav.deploy.export import export
 from depthnav.deploy.predict import (gaussian_goal_bias, load_model, predict, read_depth,
                                      to_goal_angles)
@@ -107,12 +107,6 @@ def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20000
 
 
-def _one_line(proc, pattern):
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and pattern in lines[0], proc.stderr
-
-
 def test_bad_export_and_predict_input(tmp_path, runs, tiny_val):
     from PIL import Image
 
@@ -120,30 +114,30 @@ def test_bad_export_and_predict_input(tmp_path, runs, tiny_val):
     export(runs["best_angle"], model, "torchscript")
     foreign_ckpt = tmp_path / "x.pt"
     torch.save({"weights": torch.zeros(1)}, foreign_ckpt)
-    _one_line(run_cli("export", "--checkpoint", str(foreign_ckpt), "--out", str(tmp_path / "y.pt")),
+    assert_one_line_error(run_cli("export", "--checkpoint", str(foreign_ckpt), "--out", str(tmp_path / "y.pt")),
               "not a depthnav checkpoint")
-    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(model)), "already exists")
-    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "no" / "m.pt")),
+    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(model)), "already exists")
+    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "no" / "m.pt")),
               "does not exist")
-    _one_line(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "m.onnx"),
+    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "m.onnx"),
                       "--format", "tflite"), "unknown --format")
     not_model = tmp_path / "not_model.pt"
     not_model.write_bytes(b"hello")
-    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(not_model)), "not a depthnav model file")
+    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(not_model)), "not a depthnav model file")
     scripted = tmp_path / "plain.pt"
     torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(scripted))
-    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(scripted)), "not a depthnav model file")
+    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(scripted)), "not a depthnav model file")
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((100, 140), np.float32))
-    _one_line(run_cli("predict", str(wrong), "--model", str(model)), "is 140x100 but the model takes 140x120")
+    assert_one_line_error(run_cli("predict", str(wrong), "--model", str(model)), "is 140x100 but the model takes 140x120")
     ints = tmp_path / "ints.npy"
     np.save(ints, np.zeros((120, 140), np.int32))
-    _one_line(run_cli("predict", str(ints), "--model", str(model)), "must be float depth in metres")
+    assert_one_line_error(run_cli("predict", str(ints), "--model", str(model)), "must be float depth in metres")
     eight = tmp_path / "eight.png"
     Image.fromarray(np.zeros((120, 140), np.uint8)).save(eight)
-    _one_line(run_cli("predict", str(eight), "--model", str(model)), "not 16-bit")
-    _one_line(run_cli("predict", f"{tiny_val}:999", "--model", str(model)), "index 999 is out of range")
-    _one_line(run_cli("predict", f"{tiny_val}:0", "--model", str(model), "--png", str(tmp_path / "no" / "x.png")),
+    assert_one_line_error(run_cli("predict", str(eight), "--model", str(model)), "not 16-bit")
+    assert_one_line_error(run_cli("predict", f"{tiny_val}:999", "--model", str(model)), "index 999 is out of range")
+    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(model), "--png", str(tmp_path / "no" / "x.png")),
               "does not exist")
 
 
@@ -152,7 +146,7 @@ def test_missing_onnx_packages_are_named(tmp_path, runs):
             "from depthnav.cli import app; app()")
     proc = subprocess.run([sys.executable, "-c", code, "export", "--checkpoint", str(runs["collision_free"]),
                            "--out", str(tmp_path / "m.onnx"), "--format", "onnx"], capture_output=True, text=True)
-    _one_line(proc, "needs onnxruntime")
+    assert_one_line_error(proc, "needs onnxruntime")
     assert not (tmp_path / "m.onnx").exists()
 
 

@@ -6,21 +6,10 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import TINY, run_cli, tiny_config
+from conftest import TINY, assert_one_line_error, run_cli, tiny_config
 from depthnav.generate import generate
 
 TRAIN_TINY = TINY.parent / "train_tiny.yaml"
-
-
-def _one_line(proc, pattern, after_progress=False):
-    assert proc.returncode != 0
-    assert "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    if after_progress:  # a run that was under way: only its progress bar came first
-        assert all("batch/s" in line for line in lines[:-1]), proc.stderr
-        lines = lines[-1:]
-    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
-    assert pattern in lines[0], lines[0]
 
 
 def _train(data, val, out, *extra, env=None):
@@ -41,7 +30,7 @@ def test_dataset_without_the_labels_asked_for(tmp_path, tiny_dataset, tiny_val):
     shutil.copy(tiny_dataset, copy)
     with h5py.File(copy, "a") as f:
         del f["labels/world"]
-    _one_line(_train(copy, tiny_val, tmp_path / "r", "--labels", "world"), "has no 'world' labels")
+    assert_one_line_error(_train(copy, tiny_val, tmp_path / "r", "--labels", "world"), "has no 'world' labels")
     assert not (tmp_path / "r").exists()
 
 
@@ -50,17 +39,17 @@ def test_schema_version_mismatch(tmp_path, tiny_dataset, tiny_val):
     shutil.copy(tiny_val, copy)
     with h5py.File(copy, "a") as f:
         f.attrs["schema_version"] = 2
-    _one_line(_train(tiny_dataset, copy, tmp_path / "r"), "schema version 2")
+    assert_one_line_error(_train(tiny_dataset, copy, tmp_path / "r"), "schema version 2")
 
 
 def test_image_size_mismatch(tmp_path, tiny_dataset):
     small = tmp_path / "small.h5"
     generate(tiny_config(samples=4, split="test", camera__width=100, camera__cx=49.5), small, progress=False)
-    _one_line(_train(tiny_dataset, small, tmp_path / "r"), "image sizes differ")
+    assert_one_line_error(_train(tiny_dataset, small, tmp_path / "r"), "image sizes differ")
 
 
 def test_same_scenes_for_train_and_val(tmp_path, tiny_dataset):
-    _one_line(_train(tiny_dataset, tiny_dataset, tmp_path / "r"), "has the same scenes")
+    assert_one_line_error(_train(tiny_dataset, tiny_dataset, tmp_path / "r"), "has the same scenes")
 
 
 def test_empty_dataset(tmp_path, tiny_dataset, tiny_val):
@@ -80,33 +69,33 @@ def test_empty_dataset(tmp_path, tiny_dataset, tiny_val):
                 dst[name].attrs[key] = value
 
         src.visititems(copy_empty)
-    _one_line(_train(empty, tiny_val, tmp_path / "r"), "holds no samples")
+    assert_one_line_error(_train(empty, tiny_val, tmp_path / "r"), "holds no samples")
 
 
 def test_existing_run_directory(tiny_dataset, tiny_val, compact_run):
-    _one_line(_train(tiny_dataset, tiny_val, compact_run), "already exists; pass --resume")
+    assert_one_line_error(_train(tiny_dataset, tiny_val, compact_run), "already exists; pass --resume")
 
 
 def test_resume_with_another_head(tiny_dataset, tiny_val, compact_run):
-    _one_line(_train(tiny_dataset, tiny_val, compact_run, "--resume", "--head", "best_angle"),
+    assert_one_line_error(_train(tiny_dataset, tiny_val, compact_run, "--resume", "--head", "best_angle"),
               "trained with --head collision_free")
 
 
 def test_corrupt_and_foreign_checkpoints(tmp_path, tiny_val, compact_run):
     broken = tmp_path / "broken.pt"
     broken.write_bytes((compact_run / "best.pt").read_bytes()[:3000])
-    _one_line(run_cli("evaluate", "--checkpoint", str(broken), "--data", str(tiny_val)), "corrupt or truncated")
+    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(broken), "--data", str(tiny_val)), "corrupt or truncated")
     import torch
 
     foreign = tmp_path / "foreign.pt"
     torch.save({"state_dict": {}}, foreign)
-    _one_line(run_cli("evaluate", "--checkpoint", str(foreign), "--data", str(tiny_val)), "not a depthnav checkpoint")
+    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(foreign), "--data", str(tiny_val)), "not a depthnav checkpoint")
 
 
 def test_missing_imagenet_weights_offline(tmp_path, tiny_dataset, tiny_val):
     proc = run_cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
                    "--out", str(tmp_path / "r"), env={"TORCH_HOME": str(tmp_path / "empty")})
-    _one_line(proc, "alexnet-owt-7be5be79.pth")
+    assert_one_line_error(proc, "alexnet-owt-7be5be79.pth")
     assert "--weights none" in proc.stderr and not (tmp_path / "r").exists()
 
 
@@ -116,6 +105,6 @@ def test_nan_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_pat
     shutil.copytree(compact_run, run)
     good = (run / "last.pt").read_bytes()
     proc = _train(tiny_dataset, tiny_val, run, "--resume", "--epochs", "3", "--lr", "1e30")
-    _one_line(proc, "the loss became", after_progress=True)
+    assert_one_line_error(proc, "the loss became", after_progress=True)
     assert "at epoch 1 step" in proc.stderr and "last good checkpoint" in proc.stderr
     assert (run / "last.pt").read_bytes() == good

@@ -3,7 +3,7 @@ import csv
 import numpy as np
 import pytest
 
-from conftest import run_cli, train_config
+from conftest import assert_one_line_error, run_cli, train_config
 from depthnav.config import NavigateConfig, load_config
 from depthnav.deploy.export import export
 from depthnav.errors import DepthnavError
@@ -127,28 +127,22 @@ def test_navigate_cli_end_to_end(tmp_path, models):
     assert "dense" in sweep.stdout and sweep.stdout.count("learned_gaussian") == 4
 
 
-def _one_line(proc, pattern):
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and pattern in lines[0], proc.stderr
-
-
 def test_bad_navigate_input(tmp_path, models):
     cf, best = str(models["collision_free"]), str(models["best_angle"])
     base = ["navigate", "--scenes", "1", "--barrels", "3", "--out"]
-    _one_line(run_cli(*base, str(tmp_path / "a"), "--model", cf, "--planners", "teb"), "unknown planner 'teb'")
-    _one_line(run_cli(*base, str(tmp_path / "b"), "--model", cf, "--planners", "naive"), "needs a best_angle model")
-    _one_line(run_cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
+    assert_one_line_error(run_cli(*base, str(tmp_path / "a"), "--model", cf, "--planners", "teb"), "unknown planner 'teb'")
+    assert_one_line_error(run_cli(*base, str(tmp_path / "b"), "--model", cf, "--planners", "naive"), "needs a best_angle model")
+    assert_one_line_error(run_cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
               "needs a collision_free model")
-    _one_line(run_cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
+    assert_one_line_error(run_cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
               "trained for another sensor")
     forced = run_cli(*base, str(tmp_path / "e"), "--model", cf, "--planners", "learned_to_goal",
                      "--set", "camera.fx=100", "--set", "camera.fy=100", "--force")
     assert forced.returncode == 0 and "warning:" in forced.stderr
-    _one_line(run_cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
+    assert_one_line_error(run_cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
                       "--planners", "exhaustive"), "cannot place")
     (tmp_path / "g").mkdir()
-    _one_line(run_cli(*base, str(tmp_path / "g"), "--planners", "exhaustive"), "already exists")
+    assert_one_line_error(run_cli(*base, str(tmp_path / "g"), "--planners", "exhaustive"), "already exists")
     note = run_cli(*base, str(tmp_path / "h"), "--model", cf, "--planners", "all",
                    "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2")
     assert note.returncode == 0 and "note: skipping planner naive" in note.stderr

@@ -34,6 +34,7 @@ import torch
 from depthnav.dataset import DEPTH
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.errors import DepthnavError
+from depthnav.paths import require_writable
 from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_from_checkpoint
 from depthnav.provenance import provenance
 
@@ -111,10 +112,7 @@ def _check_out(out: Path, fmt: str, overwrite: bool) -> None:
         raise DepthnavError(f"--out {out} should end in {FORMATS[fmt]} for --format {fmt}")
     if out.exists() and not overwrite:
         raise DepthnavError(f"{out} already exists; pass --overwrite to replace it")
-    if not out.parent.is_dir():
-        raise DepthnavError(f"directory {out.parent} does not exist; create it or choose another --out")
-    if not os.access(out.parent, os.W_OK):
-        raise DepthnavError(f"directory {out.parent} is not writable; choose another --out")
+    require_writable(out, "--out")
 
 
 def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | None = None,

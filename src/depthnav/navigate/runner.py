@@ -7,6 +7,7 @@ k), so results do not depend on the number of workers.
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import multiprocessing as mp
@@ -83,7 +84,7 @@ class EpisodeRunner:
     def run(self, spec: EpisodeSpec, record: bool = False) -> tuple[EpisodeSpec, EpisodeResult]:
         cfg = self.cfg
         if spec.k != cfg.planner.k:
-            cfg = from_dict(NavigateConfig, yaml.safe_load(dump_yaml(cfg)))
+            cfg = copy.deepcopy(cfg)
             cfg.planner.k = spec.k
         barrels = scene_barrels(cfg, spec)
         renderer = self._renderer_for(len(barrels))
