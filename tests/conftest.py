@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from depthnav.config import GenerateConfig, load_config
-from depthnav.generate import generate
+from depthnav.generate.stage import generate
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "generate_tiny.yaml"

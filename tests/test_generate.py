@@ -10,8 +10,8 @@ import pytest
 from conftest import ROOT, TINY, run_cli, tiny_config
 from depthnav.dataset import CHECKERS, DEPTH, OBSTACLES, per_sample_keys, open_dataset, stored_config
 from depthnav.errors import DepthnavError
-from depthnav.generate import generate
-from depthnav.partial import partial_dir
+from depthnav.generate.stage import generate
+from depthnav.generate.partial import partial_dir
 from depthnav.sensor import GLDepthRenderer
 
 
@@ -95,8 +95,8 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, tin
     work = partial_dir(out)
     out.unlink()
     generate_partial = tiny_config(samples=30)
-    from depthnav.generate import SampleGenerator, _manifest
-    from depthnav.partial import PartialRun
+    from depthnav.generate.stage import SampleGenerator, _manifest
+    from depthnav.generate.partial import PartialRun
 
     run = PartialRun(work)
     run.create(_manifest(generate_partial))
@@ -148,7 +148,7 @@ def test_existing_output_is_refused_unless_overwrite(tmp_path):
 
 def test_generation_does_not_import_torch(tmp_path):
     code = ("import sys; from pathlib import Path; from depthnav.cli import app; "
-            "from depthnav.generate import generate; from depthnav.config import GenerateConfig; "
+            "from depthnav.generate.stage import generate; from depthnav.config import GenerateConfig; "
             f"generate(GenerateConfig(samples=3, block_size=3), Path(r'{tmp_path / 't.h5'}'), progress=False); "
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -156,7 +156,7 @@ def test_generation_does_not_import_torch(tmp_path):
 
 
 def test_generate_benchmark_reports_every_stage():
-    from depthnav.bench_generate import format_report, run_benchmark
+    from depthnav.generate.bench import format_report, run_benchmark
 
     report = run_benchmark(40, "raycast", TINY)
     assert set(report.render_only) == {1, 2} and set(report.end_to_end) == {1, 2}

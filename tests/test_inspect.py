@@ -4,7 +4,8 @@ import h5py
 import numpy as np
 
 from conftest import run_cli
-from depthnav.inspect_dataset import project_floor_points, summarize
+from depthnav.camera import project_floor_points
+from depthnav.generate.inspect import summarize
 from depthnav.config import CameraConfig
 
 

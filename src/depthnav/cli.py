@@ -8,6 +8,7 @@ from typing import Any, Callable, Optional
 
 import typer
 
+from depthnav.config.loader import collect_overrides
 from depthnav.errors import DepthnavError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -17,6 +18,7 @@ app.add_typer(bench_app, name="bench")
 
 DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
 DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
+DEFAULT_NAVIGATE_CONFIG = Path("configs/navigate.yaml")
 
 
 def _config_path(given: Optional[Path], default: Path) -> Optional[Path]:
@@ -37,8 +39,9 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
-            typer.echo("interrupted: generate keeps its finished blocks and train its last checkpoint; "
-                       "rerun with --resume to finish", err=True)
+            typer.echo("interrupted: generate keeps its finished blocks and train its last checkpoint "
+                       "(rerun them with --resume); navigate keeps its finished rows in "
+                       "OUT/episodes.csv.partial", err=True)
             raise typer.Exit(130) from None
 
     return wrapper
@@ -62,20 +65,10 @@ def generate(
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
 ) -> None:
     """Build scenes, render depth, label the 51 departure angles and write one HDF5 file."""
-    from depthnav.config import GenerateConfig, load_config
-    from depthnav.generate import generate as run_generate
+    from depthnav.generate.stage import run
 
-    overrides = list(set_)
-    for key, value in (("samples", samples), ("seed", seed), ("split", split), ("renderer", renderer)):
-        if value is not None:
-            overrides.append(f"{key}={value}")
-    cfg = load_config(GenerateConfig, _config_path(config, DEFAULT_GENERATE_CONFIG), overrides)
-    result = run_generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite,
-                          progress=True)
-    rate = result.samples / max(result.seconds, 1e-9)
-    typer.echo(f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
-               f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)")
-    typer.echo(f"summary: depthnav inspect {result.out}")
+    overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer)
+    typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite))
 
 
 @app.command()
@@ -87,21 +80,9 @@ def inspect(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
 ) -> None:
     """Summarise a dataset: counts, config, label statistics per checker, checker disagreement."""
-    import json
+    from depthnav.generate.inspect import run
 
-    from depthnav.inspect_dataset import draw_sample, format_summary, summarize
-
-    summary = summarize(file)
-    typer.echo(format_summary(summary))
-    if json_out is not None:
-        try:
-            json_out.write_text(json.dumps(summary.as_dict(), indent=2, default=str))
-        except OSError as exc:
-            raise DepthnavError(f"cannot write {json_out} ({exc.strerror}); choose a writable --json path") from None
-        typer.echo(f"summary written to {json_out}")
-    if png is not None:
-        draw_sample(file, index, png)
-        typer.echo(f"sample {index} drawn to {png}")
+    typer.echo(run(file, png, index, json_out))
 
 
 @app.command()
@@ -128,24 +109,12 @@ def train(
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set dropout=0.3"),
 ) -> None:
     """Fine-tune a network on a dataset, evaluating on the held-out file after every epoch."""
-    from depthnav.config import TrainConfig, load_config
-    from depthnav.learn.train import BEST, train as run_train
+    from depthnav.learn.train import run
 
-    overrides = list(set_)
-    for key, value in (("head", head), ("arch", arch), ("labels", labels), ("weights", weights),
-                       ("epochs", epochs), ("batch_size", batch_size), ("lr", lr), ("seed", seed),
-                       ("device", device)):
-        if value is not None:
-            overrides.append(f"{key}={value}")
-    if freeze_backbone:
-        overrides.append("freeze_backbone=true")
-    cfg = load_config(TrainConfig, _config_path(config, DEFAULT_TRAIN_CONFIG), overrides)
-    result = run_train(cfg, data, val, out, resume=resume, overwrite=overwrite)
-    if result.history:
-        last = result.history[-1]
-        typer.echo(f"trained {result.epochs_run} epochs: train loss {last['train_loss']:.4f}, val loss "
-                   f"{last['val_loss']:.4f} (best {result.best_val_loss:.4f})")
-    typer.echo(f"checkpoints in {out} (best: {out / BEST}); TensorBoard: tensorboard --logdir {out / 'tb'}")
+    overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
+                                  batch_size=batch_size, lr=lr, seed=seed, device=device,
+                                  freeze_backbone=freeze_backbone)
+    typer.echo(run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite))
 
 
 @app.command()
@@ -154,15 +123,13 @@ def evaluate(
     checkpoint: list[Path] = typer.Option(..., help="Checkpoint(s); several are compared side by side."),
     data: Path = typer.Option(..., help="Held-out file from `depthnav generate --split test`."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the metrics as JSON."),
+    force: bool = typer.Option(False, help="Evaluate on data generated for another robot, camera, "
+                               "trajectory or labels than the model's (warns, recorded in the JSON)."),
 ) -> None:
     """Metrics of checkpoints on a dataset beside the training set's per-angle prior."""
-    from depthnav.learn.evaluate import evaluate as run_evaluate, format_table, write_json
+    from depthnav.learn.evaluate import run_evaluate
 
-    report = run_evaluate(checkpoint, data)
-    typer.echo(format_table(report))
-    if json_out is not None:
-        write_json(report, json_out)
-        typer.echo(f"metrics written to {json_out}")
+    typer.echo(run_evaluate(checkpoint, data, json_out, force))
 
 
 @app.command()
@@ -176,15 +143,9 @@ def export(
     overwrite: bool = typer.Option(False, help="Replace an existing --out."),
 ) -> None:
     """Write a self-contained model that takes raw metric depth, and verify it in a fresh process."""
-    from depthnav.deploy.export import DEPRECATION_NOTE, TOLERANCE, export as run_export
+    from depthnav.deploy.export import run
 
-    result = run_export(checkpoint, out, format, data, overwrite)
-    typer.echo(f"wrote {result.out} ({result.format})")
-    typer.echo(f"verified on {result.samples} held-out images from {result.source}: eager vs converted "
-               f"max |diff| {result.max_diff_scripted:.1e}, eager vs reloaded in a fresh process "
-               f"{result.max_diff_reloaded:.1e} (tolerance {TOLERANCE:g})")
-    if result.format == "torchscript":
-        typer.echo(DEPRECATION_NOTE)
+    typer.echo(run(checkpoint, out, format, data, overwrite))
 
 
 @app.command()
@@ -200,25 +161,17 @@ def predict(
     png: Optional[Path] = typer.Option(None, help="Draw the rays coloured by confidence to this PNG."),
 ) -> None:
     """Rank the departure angles of one depth image with an exported model."""
-    from depthnav.deploy.predict import format_prediction, parse_goal, predict as run_predict
-    from depthnav.paths import require_writable
+    from depthnav.deploy.predict import run_predict
 
-    if png is not None:
-        require_writable(png, "--png")
-    prediction, depth, loaded = run_predict(model, input, top_k, parse_goal(goal) if goal else None, sigma)
-    typer.echo(format_prediction(prediction))
-    if png is not None:
-        from depthnav.deploy.draw import draw_prediction
-
-        draw_prediction(prediction, depth, loaded.meta, png)
-        typer.echo(f"drawn to {png}")
+    typer.echo(run_predict(model, input, top_k, goal, sigma, png))
 
 
 @app.command()
 @user_errors
 def navigate(
     model: list[Path] = typer.Option([], help="Exported model file(s), one per head: collision_free "
-                                     "for the learned planners, best_angle for naive."),
+                                     "for the learned planners, best_angle for naive. The robot, camera "
+                                     "and trajectories come from them."),
     planners: str = typer.Option("all", help="all, or a comma list of exhaustive, dwa, learned_to_goal, "
                                  "learned_gaussian, naive."),
     barrels: Optional[str] = typer.Option(None, help="Barrel counts, e.g. 3,5,7."),
@@ -228,45 +181,20 @@ def navigate(
     episode: Optional[int] = typer.Option(None, help="After the run, draw this episode top-down."),
     workers: int = typer.Option(1, help="Worker processes; the results do not depend on it."),
     seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
+    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL) or raycast "
+                                           "(mj_multiRay, no OpenGL needed)."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/navigate.yaml when present)."),
-    force: bool = typer.Option(False, help="Use a model trained for another sensor (warns)."),
+    force: bool = typer.Option(False, help="Allow --set of robot.*, camera.*, trajectory.* or labels.* "
+                               "keys that the model fixes (warns, recorded in provenance.json)."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
 ) -> None:
     """Closed-loop barrel-forest benchmark: learned informed sampling against exhaustive search."""
-    import json
+    from depthnav.navigate.runner import navigate as run
 
-    from depthnav.config import NavigateConfig, load_config
-    from depthnav.navigate import runner
-    from depthnav.navigate.plots import episode_plot, success_chart
-
-    overrides = list(set_)
-    for key, value in (("barrels", barrels), ("scenes", scenes), ("seed", seed)):
-        if value is not None:
-            overrides.append(f"{key}={value}")
-    cfg = load_config(NavigateConfig, _config_path(config, Path("configs/navigate.yaml")), overrides)
-    ks = [int(v) for v in k.split(",")] if k else None
-    models, warned = runner.check_models(cfg, model, force)
-    chosen, notes = runner.resolve_planners(planners, models)
-    for line in warned + notes:
-        typer.echo(line, err=True)
-    rows = runner.run_navigation(cfg, models, chosen, out, workers, ks, overwrite)
-    summary = runner.summarize(rows)
-    typer.echo(runner.format_summary(summary))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    success_chart(summary, out / "success.png")
-    typer.echo(f"episodes: {out / 'episodes.csv'}; summary: {out / 'summary.json'}; chart: {out / 'success.png'}")
-    if episode is not None:
-        specs = runner.episode_specs(cfg, chosen, ks)
-        if not 0 <= episode < len(specs):
-            raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")
-        spec = specs[episode]
-        run = runner.EpisodeRunner(cfg, models)
-        _, result = run.run(spec, record=True)
-        png = out / f"episode_{episode}.png"
-        episode_plot(cfg, runner.scene_barrels(cfg, spec), result,
-                     f"episode {episode}: {spec.planner} ({spec.knowledge}), {spec.barrels} barrels, scene {spec.scene}", png)
-        typer.echo(f"episode {episode} drawn to {png}")
+    overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer)
+    typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
+                   k, episode, force, overwrite))
 
 
 @bench_app.command("generate")
@@ -277,7 +205,7 @@ def bench_generate(
     config: Optional[Path] = typer.Option(None, help="YAML config (default: paper defaults)."),
 ) -> None:
     """End-to-end samples/s at 1 and 2 workers, each stage's share, beside a render-only loop."""
-    from depthnav.bench_generate import format_report, run_benchmark
+    from depthnav.generate.bench import format_report, run_benchmark
 
     typer.echo(format_report(run_benchmark(samples, renderer, config)))
 
@@ -297,7 +225,7 @@ def bench_train(
     import tempfile
 
     from depthnav.config import GenerateConfig, load_config
-    from depthnav.generate import generate as run_generate
+    from depthnav.generate.stage import generate as run_generate
     from depthnav.learn.bench_train import format_report, run_benchmark
 
     with tempfile.TemporaryDirectory() as tmp:

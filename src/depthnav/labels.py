@@ -24,6 +24,16 @@ class AngleLabels:
     distance: np.ndarray
 
 
+def first_collision(collides: np.ndarray) -> np.ndarray:
+    """(n,) int index of each trajectory's first colliding pose, n_poses when it never collides.
+
+    Args:
+        collides: (n, n_poses) bool, True where the pose collides.
+    """
+    collides = np.asarray(collides, dtype=bool)
+    return np.where(collides.any(axis=1), collides.argmax(axis=1), collides.shape[1])
+
+
 def label_from_collisions(collides: np.ndarray, poses: np.ndarray) -> AngleLabels:
     """Truncate each trajectory at its first colliding pose.
 
@@ -31,9 +41,8 @@ def label_from_collisions(collides: np.ndarray, poses: np.ndarray) -> AngleLabel
         collides: (n_angles, n_poses) bool, True where the pose collides.
         poses: (n_angles, n_poses, 3) poses (x, y, heading).
     """
-    n_angles, n_poses = collides.shape
-    first = np.where(collides.any(axis=1), collides.argmax(axis=1), n_poses)
-    last = first - 1
+    n_angles = collides.shape[0]
+    last = first_collision(collides) - 1
     pose = poses[np.arange(n_angles), np.maximum(last, 0)].copy()
     pose[last < 0] = 0.0
     distance = np.hypot(pose[:, 0], pose[:, 1])

@@ -15,6 +15,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from depthnav.camera import pixel_rays
 from depthnav.config import CameraConfig, RobotConfig
 from depthnav.errors import DepthnavError
 from depthnav.scene import ROBOT_GROUP, build_model, check_gl_intrinsics, place_obstacles
@@ -33,21 +34,6 @@ class DepthRenderer(Protocol):
     def close(self) -> None:
         """Release the renderer's resources (an OpenGL context for gl)."""
         ...
-
-
-def pixel_rays(camera: CameraConfig) -> np.ndarray:
-    """Each pixel's ray in the robot frame, scaled so its forward (x) component is 1.
-
-    Returns:
-        (height, width, 3) float64: (1, -(u - cx) / fx, -(v - cy) / fy) for row v, column u, so a
-        point at z-depth s along the ray is ``camera_origin + s * ray``.
-    """
-    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
-    rays = np.empty((camera.height, camera.width, 3))
-    rays[..., 0] = 1.0
-    rays[..., 1] = -(u - camera.cx) / camera.fx
-    rays[..., 2] = -(v - camera.cy) / camera.fy
-    return rays
 
 
 def apply_range(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:

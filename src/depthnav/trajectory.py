@@ -16,9 +16,14 @@ from depthnav.config import RobotConfig, TrajectoryConfig
 STATE_SIZE = 8
 
 
+def angle_grid(max_angle: float, n: int) -> np.ndarray:
+    """(n,) float64 angles evenly spaced over [-max_angle, max_angle], radians, ends included."""
+    return np.linspace(-max_angle, max_angle, n)
+
+
 def departure_angles(cfg: TrajectoryConfig) -> np.ndarray:
-    """(n_angles,) float64 departure angles over [-max_angle, max_angle], radians, ends included."""
-    return np.linspace(-cfg.max_angle, cfg.max_angle, cfg.n_angles)
+    """(n_angles,) float64 departure angles of the dataset's family, radians."""
+    return angle_grid(cfg.max_angle, cfg.n_angles)
 
 
 def initial_state(cfg: TrajectoryConfig, n: int) -> np.ndarray:

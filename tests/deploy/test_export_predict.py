@@ -8,8 +8,9 @@ import torch
 
 from conftest import assert_one_line_error, run_cli, train_config
 from depthnav.deploy.export import export
-from depthnav.deploy.predict import (gaussian_goal_bias, load_model, predict, read_depth,
-                                     to_goal_angles)
+from depthnav.deploy.modelfile import load_model
+from depthnav.deploy.predict import predict, read_depth
+from depthnav.goal import gaussian_goal_bias, to_goal_angles
 from depthnav.learn.train import train
 
 FORMATS = [("torchscript", ".pt"), ("export", ".pt2"), ("onnx", ".onnx")]

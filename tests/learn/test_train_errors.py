@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import TINY, assert_one_line_error, run_cli, tiny_config
-from depthnav.generate import generate
+from depthnav.generate.stage import generate
 
 TRAIN_TINY = TINY.parent / "train_tiny.yaml"
 

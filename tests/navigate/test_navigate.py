@@ -4,18 +4,20 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error, run_cli, train_config
-from depthnav.config import NavigateConfig, load_config
+from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.deploy.export import export
 from depthnav.errors import DepthnavError
 from depthnav.learn.train import train
 from depthnav.navigate.episode import StuckDetector, run_episode
 from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
 from depthnav.navigate.planners import LocalPlanner
+from depthnav.navigate.models import ModelSetup
 from depthnav.navigate.runner import run_navigation
 from depthnav.navigate.world import sample_forest, scene_rng
 from depthnav.sensor import GLDepthRenderer
 
 CFG = NavigateConfig()
+WORLD = GenerateConfig()
 
 
 @pytest.fixture(scope="module")
@@ -33,21 +35,21 @@ def models(tmp_path_factory, tiny_dataset, tiny_val):
 def test_forests_keep_the_spacing_and_the_spawn_zone():
     for dense in (False, True):
         for scene in range(20):
-            b = sample_forest(CFG.forest, CFG.robot, 7, scene_rng(0, "dense" if dense else "sparse", 7, scene), dense)
+            b = sample_forest(CFG.forest, WORLD.robot, 7, scene_rng(0, "dense" if dense else "sparse", 7, scene), dense)
             d = np.hypot(b[:, None, 0] - b[None, :, 0], b[:, None, 1] - b[None, :, 1])
             assert d[~np.eye(7, dtype=bool)].min() >= 1.0
             xr = CFG.forest.dense_spawn_x if dense else CFG.forest.spawn_x
             assert b[:, 0].min() >= xr[0] and b[:, 0].max() <= xr[1]
-    a = sample_forest(CFG.forest, CFG.robot, 5, scene_rng(3, "sparse", 5, 1))
-    assert np.array_equal(a, sample_forest(CFG.forest, CFG.robot, 5, scene_rng(3, "sparse", 5, 1)))
+    a = sample_forest(CFG.forest, WORLD.robot, 5, scene_rng(3, "sparse", 5, 1))
+    assert np.array_equal(a, sample_forest(CFG.forest, WORLD.robot, 5, scene_rng(3, "sparse", 5, 1)))
     with pytest.raises(DepthnavError, match="cannot place"):
-        sample_forest(CFG.forest, CFG.robot, 60, scene_rng(0, "dense", 60, 0), True)
+        sample_forest(CFG.forest, WORLD.robot, 60, scene_rng(0, "dense", 60, 0), True)
 
 
 def test_costmap_remembers_what_it_saw():
-    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 1)
+    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 1)
     barrel = np.array([[3.0, 0.0, 0.229, 0.737]])
-    costmap = CostMapKnowledge(CFG.robot, CFG.camera, CFG.forest, CFG.planner)
+    costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest, CFG.planner)
     costmap.observe(renderer.render(barrel, (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
     near = np.array([[[2.6, 0.0, 0.0], [3.0, 1.5, 0.0], [1.0, 0.0, 0.0]]])
     assert costmap.collides(near).tolist() == [[True, False, False]]
@@ -55,7 +57,7 @@ def test_costmap_remembers_what_it_saw():
     away = (0.0, 0.0, np.pi / 2)
     depth = renderer.render(barrel, away)
     costmap.observe(depth, away)
-    pips = PerceptionKnowledge(CFG.robot, CFG.camera, CFG.labels)
+    pips = PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels)
     pips.observe(depth, away)
     assert costmap.collides(near)[0, 0] and not pips.collides(near)[0, 0]
 
@@ -71,11 +73,11 @@ def test_stuck_detector():
 @pytest.mark.parametrize("name, knowledge", [("exhaustive", "perception"), ("exhaustive", "costmap"),
                                              ("dwa", "costmap"), ("dwa", "perception")])
 def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
-    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 0)
+    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 0)
     from depthnav.navigate.knowledge import make_knowledge
 
-    k = make_knowledge(knowledge, CFG.robot, CFG.camera, CFG.labels, CFG.forest, CFG.planner)
-    result = run_episode(CFG, LocalPlanner(name, CFG, k), renderer, np.zeros((0, 4)), record=True)
+    k = make_knowledge(knowledge, WORLD, CFG.forest, CFG.planner)
+    result = run_episode(CFG, WORLD, LocalPlanner(name, CFG, WORLD, k), renderer, np.zeros((0, 4)), record=True)
     assert result.outcome == "SUCCEEDED"
     assert 7.6 < result.path_length < 9.0 and result.time < 30
     assert result.trajectories_checked == 200 * result.replannings
@@ -84,10 +86,11 @@ def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
 
 def test_exhaustive_search_avoids_a_barrel_dead_ahead():
     barrels = np.array([[3.0, 0.0, 0.229, 0.737]])
-    renderer = GLDepthRenderer(CFG.robot, CFG.camera, 1)
-    for knowledge in (PerceptionKnowledge(CFG.robot, CFG.camera, CFG.labels),
-                      CostMapKnowledge(CFG.robot, CFG.camera, CFG.forest, CFG.planner)):
-        result = run_episode(CFG, LocalPlanner("exhaustive", CFG, knowledge), renderer, barrels, record=True)
+    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 1)
+    for knowledge in (PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels),
+                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest, CFG.planner)):
+        result = run_episode(CFG, WORLD, LocalPlanner("exhaustive", CFG, WORLD, knowledge), renderer, barrels,
+                             record=True)
         assert result.outcome == "SUCCEEDED", knowledge.kind
         clearance = np.hypot(result.path[:, 0] - 3.0, result.path[:, 1]).min()
         assert clearance > 0.229 + 0.178 + 0.02  # it went round, with the safety margin
@@ -95,7 +98,7 @@ def test_exhaustive_search_avoids_a_barrel_dead_ahead():
 
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]"])
-    heads = {"collision_free": models["collision_free"], "best_angle": models["best_angle"]}
+    heads = ModelSetup(WORLD, {"collision_free": models["collision_free"], "best_angle": models["best_angle"]})
     planners = ["exhaustive", "learned_gaussian", "naive"]
     one = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
     two = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
@@ -135,10 +138,11 @@ def test_bad_navigate_input(tmp_path, models):
     assert_one_line_error(run_cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
               "needs a collision_free model")
     assert_one_line_error(run_cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
-              "trained for another sensor")
+              "camera.fx, camera.fy comes from the model")
     forced = run_cli(*base, str(tmp_path / "e"), "--model", cf, "--planners", "learned_to_goal",
                      "--set", "camera.fx=100", "--set", "camera.fy=100", "--force")
-    assert forced.returncode == 0 and "warning:" in forced.stderr
+    assert forced.returncode == 0 and "warning: overriding the model's camera.fx=100" in forced.stderr
+    assert "camera.fx=100 (model: 138.565)" in (tmp_path / "e" / "provenance.json").read_text()
     assert_one_line_error(run_cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
                       "--planners", "exhaustive"), "cannot place")
     (tmp_path / "g").mkdir()

@@ -13,13 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import torch
 
-from depthnav.config import TrainConfig
+from depthnav.config import GenerateConfig
 from depthnav.deploy.wrapper import DeployedModel
-from depthnav.learn.checkpoint import build_model
-from depthnav.timing import median_seconds
+from depthnav.learn.checkpoint import untrained_model
+from depthnav.learn.timing import median_seconds
 
 
 @dataclass
@@ -32,9 +31,9 @@ class ExportBench:
 
 def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> ExportBench:
     torch.manual_seed(0)
-    h, w = 120, 140
-    stats = (np.full((h, w), 2.5), np.full((h, w), 1.0), np.ones((h, w)))
-    wrapper = DeployedModel(build_model(TrainConfig(arch=arch, weights="none"), *stats, 51, None)).eval()  # type: ignore[arg-type]
+    world = GenerateConfig()
+    h, w = world.camera.height, world.camera.width
+    wrapper = DeployedModel(untrained_model(arch, "collision_free", world)).eval()
     one = torch.rand(1, h, w) * 4.6 + 0.4
     many = torch.rand(batch, h, w) * 4.6 + 0.4
     variants: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"eager": wrapper}

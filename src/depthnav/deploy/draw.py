@@ -4,25 +4,23 @@ departure angle, coloured by confidence, raw beside goal-biased (the paper's fig
 from __future__ import annotations
 
 from pathlib import Path
-from types import SimpleNamespace
-from typing import Any
-
 import numpy as np
 
+from depthnav.camera import angle_columns, project_floor_points
+from depthnav.config import CameraConfig
 from depthnav.deploy.predict import Prediction
 from depthnav.figures import pyplot, save_figure
-from depthnav.inspect_dataset import project_floor_points
 
 RAY_LENGTHS = np.linspace(0.5, 5.0, 40)
 """Floor points along each ray, metres from the robot."""
 
 
-def draw_prediction(p: Prediction, depth: np.ndarray, meta: dict[str, Any], out: Path) -> None:
+def draw_prediction(p: Prediction, depth: np.ndarray, cam: CameraConfig, out: Path) -> None:
+    """Draw ``p`` over the (H, W) depth image (metres) seen by camera ``cam`` to the PNG ``out``."""
     import matplotlib
 
     plt = pyplot()
 
-    cam = SimpleNamespace(**meta["camera"])
     panels = [("raw confidence", p.confidence)]
     if p.biased is not None:
         panels.append((f"Gaussian goal bias (sigma {p.sigma:g} rad)", p.biased / max(p.biased.max(), 1e-12)))
@@ -46,7 +44,7 @@ def draw_prediction(p: Prediction, depth: np.ndarray, meta: dict[str, Any], out:
             ax.annotate(str(rank + 1), (u, v), color="white", fontsize=7, ha="center", va="bottom")
         if p.goal is not None:
             g = np.arctan2(p.goal[1], p.goal[0])
-            ax.axvline(cam.cx - cam.fx * np.tan(g), color="cyan", linestyle="--", linewidth=1)
+            ax.axvline(float(angle_columns(np.array([g]), cam)[0]), color="cyan", linestyle="--", linewidth=1)
         ax.set_xlim(-0.5, cam.width - 0.5)
         ax.set_ylim(cam.height - 0.5, -0.5)
         ax.set_title(f"{title}\n(green = confident, numbers = ranks, cyan = goal)", fontsize=9)

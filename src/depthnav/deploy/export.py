@@ -9,8 +9,8 @@ Formats:
 - ``onnx`` (``.onnx``): the dynamo ONNX exporter, dynamic batch, (B, H, W); needs the optional
   extra ``depthnav[onnx]`` (onnx, onnxscript, onnxruntime).
 
-Every file carries ``depthnav.json`` metadata (TorchScript and torch.export extra files, ONNX
-metadata_props). After writing, the eager model, the in-memory converted model and the file
+Every file carries ``depthnav.json`` metadata (:mod:`depthnav.deploy.modelfile`), the training
+data's generation config included. After writing, the eager model, the in-memory converted model and the file
 reloaded in a fresh Python process that imports only the runtime (torch, or onnxruntime) are run
 on the same held-out images and must agree to 1e-5.
 """
@@ -34,13 +34,12 @@ import torch
 from depthnav.dataset import DEPTH
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.errors import DepthnavError
-from depthnav.paths import require_writable
-from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_from_checkpoint
+from depthnav.paths import prepare_output
+from depthnav.deploy.modelfile import META_FILE, world_metadata
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
 from depthnav.provenance import provenance
 
 FORMATS = {"torchscript": ".pt", "export": ".pt2", "onnx": ".onnx"}
-META_FILE = "depthnav.json"
-META_FORMAT = "depthnav.model"
 TOLERANCE = 1e-5
 DEPRECATION_NOTE = ("note: TorchScript is deprecated in torch 2.14; its FutureWarnings are "
                     "silenced here (the file works as before)")
@@ -73,22 +72,19 @@ class ExportResult:
 
 
 def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
-    """What travels inside the model file."""
+    """What travels inside the model file (the keys are listed in the README's "Model files")."""
     cfg = checkpoint_config(ckpt)
-    h, w = ckpt["image_size"]
-    return {
-        "format": META_FORMAT, "version": 1, "file_format": fmt, "head": cfg.head, "arch": cfg.arch,
-        "angles": ckpt["angles"].tolist(), "image_size": [int(h), int(w)], "camera": ckpt["camera"],
-        "labels": cfg.labels, "threshold": float(ckpt["threshold"]),
-        "schema_version": int(ckpt["dataset"]["schema_version"]), "training_metrics": ckpt["metrics"],
-        "config": ckpt["config"], "dataset": ckpt["dataset"], "checkpoint_epoch": int(ckpt["epoch"]),
-        "training_provenance": ckpt["provenance"], "provenance": provenance(torch=str(torch.__version__)),
+    meta = world_metadata(checkpoint_world(ckpt), cfg.head, cfg.arch)
+    h, w = meta["image_size"]
+    meta.update({
+        "file_format": fmt, "labels": cfg.labels, "schema_version": int(ckpt["dataset"]["schema_version"]),
+        "training_metrics": ckpt["metrics"], "config": ckpt["config"], "dataset": ckpt["dataset"],
+        "checkpoint_epoch": int(ckpt["epoch"]), "training_provenance": ckpt["provenance"],
+        "provenance": provenance(torch=str(torch.__version__)),
         "input": (f"float32 metres, NaN allowed, shaped (B, {h}, {w})"
                   + (f" or (B, 1, {h}, {w})" if fmt == "torchscript" else "")),
-        "output": {"collision_free": "(B, A) probability that each angle is collision-free",
-                   "best_angle": "(B, A) softmax over the angles",
-                   "regression": "(B,) departure angle, radians"}[cfg.head],
-    }
+    })
+    return meta
 
 
 def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> tuple[torch.Tensor, str]:
@@ -110,9 +106,7 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
 def _check_out(out: Path, fmt: str, overwrite: bool) -> None:
     if out.suffix != FORMATS[fmt]:
         raise DepthnavError(f"--out {out} should end in {FORMATS[fmt]} for --format {fmt}")
-    if out.exists() and not overwrite:
-        raise DepthnavError(f"{out} already exists; pass --overwrite to replace it")
-    require_writable(out, "--out")
+    prepare_output(out, overwrite=overwrite)
 
 
 def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | None = None,
@@ -141,6 +135,18 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
                             f"(> {TOLERANCE}); the file was not written")
     os.replace(tmp, out)
     return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
+
+
+def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: bool) -> str:
+    """`depthnav export`: write and verify the file; returns the lines to print."""
+    r = export(checkpoint, out, fmt, data, overwrite)
+    lines = [f"wrote {r.out} ({r.format})",
+             f"verified on {r.samples} held-out images from {r.source}: eager vs converted max |diff| "
+             f"{r.max_diff_scripted:.1e}, eager vs reloaded in a fresh process {r.max_diff_reloaded:.1e} "
+             f"(tolerance {TOLERANCE:g})"]
+    if r.format == "torchscript":
+        lines.append(DEPRECATION_NOTE)
+    return "\n".join(lines)
 
 
 def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, meta: str) -> torch.Tensor:

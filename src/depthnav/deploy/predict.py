@@ -1,98 +1,21 @@
 """`depthnav predict`: run an exported model on one depth image and rank the departure angles.
 
 Inputs: a ``.npy`` depth image in metres, a 16-bit PNG in millimetres (0 = no return), or
-``FILE.h5:INDEX`` from a depthnav dataset. Goal rules (the paper's), with the goal (x, y) in the
-robot frame, metres, and its direction g = atan2(y, x):
-- to-goal: the model's top k plus the grid angle nearest g;
-- Gaussian goal bias: confidence x exp(-(a - g)^2 / (2 sigma^2)), then the top k.
+``FILE.h5:INDEX`` from a depthnav dataset, of the size the model's camera gives. With a goal, the
+paper's goal rules of :mod:`depthnav.goal` are applied too.
 """
 
 from __future__ import annotations
 
-import json
-import math
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
+from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
-
-META_FILE = "depthnav.json"
-
-
-@dataclass
-class LoadedModel:
-    """An exported model and its metadata, callable on (B, H, W) float32 numpy depth."""
-
-    path: Path | None
-    """The file it came from (None for an in-memory model, as in the benchmarks)."""
-    meta: dict[str, Any]
-    run: Callable[[np.ndarray], np.ndarray]
-
-    @property
-    def angles(self) -> np.ndarray:
-        return np.asarray(self.meta["angles"])
-
-
-def load_model(path: Path) -> LoadedModel:
-    """Load a file written by `depthnav export` (any format), or raise a one-line error."""
-    path = Path(path)
-    if not path.is_file():
-        raise DepthnavError(f"model file {path} does not exist; write one with `depthnav export`")
-    not_ours = DepthnavError(f"{path} is not a depthnav model file; give one written by `depthnav export`")
-    try:
-        if path.suffix == ".onnx":
-            return _load_onnx(path, not_ours)
-        import torch
-
-        extra = {META_FILE: ""}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)
-            if path.suffix == ".pt2":
-                module = torch.export.load(str(path), extra_files=extra).module()
-            else:
-                module = torch.jit.load(str(path), _extra_files=extra)
-    except DepthnavError:
-        raise
-    except Exception:
-        raise not_ours from None
-    meta = _parse_meta(extra[META_FILE], not_ours)
-
-    def run(depth: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return module(torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))).numpy()
-
-    return LoadedModel(path, meta, run)
-
-
-def _load_onnx(path: Path, not_ours: DepthnavError) -> LoadedModel:
-    try:
-        import onnx
-        import onnxruntime as ort
-    except ImportError:
-        raise DepthnavError("ONNX models need onnx and onnxruntime; pip install 'depthnav[onnx]'") from None
-    try:
-        props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
-        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    except Exception:
-        raise not_ours from None
-    meta = _parse_meta(props.get(META_FILE, ""), not_ours)
-    name = session.get_inputs()[0].name
-    return LoadedModel(path, meta, lambda d: session.run(None, {name: np.ascontiguousarray(d, np.float32)})[0])
-
-
-def _parse_meta(text: str, not_ours: DepthnavError) -> dict[str, Any]:
-    try:
-        meta = json.loads(text)
-    except ValueError:
-        raise not_ours from None
-    if not isinstance(meta, dict) or meta.get("format") != "depthnav.model":
-        raise not_ours
-    return meta
-
+from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, parse_goal, to_goal_angles
+from depthnav.paths import require_writable
 
 def read_depth(spec: str, image_size: tuple[int, int]) -> np.ndarray:
     """The (H, W) float32 depth image in metres named by ``spec`` (.npy, 16-bit .png, FILE.h5:I)."""
@@ -156,32 +79,6 @@ def _read_png_mm(path: Path) -> np.ndarray:
     return depth
 
 
-def goal_direction(goal: tuple[float, float]) -> float:
-    """Direction of the goal from the robot, radians."""
-    return math.atan2(goal[1], goal[0])
-
-
-def to_goal_angles(confidence: np.ndarray, angles: np.ndarray, goal: tuple[float, float], k: int) -> list[int]:
-    """The top k angle indices plus the index nearest the goal direction (if not already in)."""
-    top = list(np.argsort(-confidence, kind="stable")[:k])
-    nearest = int(np.argmin(np.abs(angles - goal_direction(goal))))
-    return top + ([nearest] if nearest not in top else [])
-
-
-def gaussian_goal_bias(confidence: np.ndarray, angles: np.ndarray, goal: tuple[float, float],
-                       sigma: float) -> np.ndarray:
-    """Confidences weighted by a Gaussian (std ``sigma`` radians) centred on the goal direction."""
-    return confidence * np.exp(-((angles - goal_direction(goal)) ** 2) / (2.0 * sigma * sigma))
-
-
-def parse_goal(text: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise DepthnavError(f"--goal {text!r} must be X,Y in metres in the robot frame, e.g. --goal 8,1.5") from None
-    return x, y
-
-
 @dataclass
 class Prediction:
     """What `predict` found for one image."""
@@ -206,11 +103,11 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     """Rank the angles of one image; returns the prediction, the depth image and the model."""
     if top_k < 1:
         raise DepthnavError(f"--top-k must be at least 1; got {top_k}")
-    if sigma <= 0:
-        raise DepthnavError(f"--sigma must be positive (radians); got {sigma}")
+    if not 0 < sigma < float("inf"):
+        raise DepthnavError(f"--sigma must be a positive number of radians; got {sigma}")
     model = load_model(model_path)
-    h, w = model.meta["image_size"]
-    depth = read_depth(spec, (h, w))
+    camera = model.world.camera
+    depth = read_depth(spec, (camera.height, camera.width))
     out = model.run(depth[None])[0]
     head, angles = model.meta["head"], model.angles
     if head == "regression":
@@ -220,11 +117,11 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     conf = np.asarray(out, dtype=np.float64)
     k = min(top_k, len(angles))
     pred = Prediction(str(model_path), spec, head, angles, conf, None,
-                      list(np.argsort(-conf, kind="stable")[:k]), goal, sigma=sigma)
+                      most_confident(conf, k), goal, sigma=sigma)
     if goal is not None:
         pred.to_goal = to_goal_angles(conf, angles, goal, k)
         pred.biased = gaussian_goal_bias(conf, angles, goal, sigma)
-        pred.biased_top = list(np.argsort(-pred.biased, kind="stable")[:k])
+        pred.biased_top = most_confident(pred.biased, k)
     return pred, depth, model
 
 
@@ -251,3 +148,18 @@ def format_prediction(p: Prediction) -> str:
         lines += [f"    {r + 1}. {p.angles[i]:+.3f} rad  biased {p.biased[i]:.3f}  raw {p.confidence[i]:.3f}"
                   for r, i in enumerate(p.biased_top)]
     return "\n".join(lines)
+
+
+def run_predict(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
+                png: Path | None) -> str:
+    """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given."""
+    if png is not None:
+        require_writable(png, "--png")
+    prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal else None, sigma)
+    report = format_prediction(prediction)
+    if png is not None:
+        from depthnav.deploy.draw import draw_prediction
+
+        draw_prediction(prediction, depth, model.world.camera, png)
+        report += f"\ndrawn to {png}"
+    return report

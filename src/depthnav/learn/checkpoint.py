@@ -2,9 +2,10 @@
 
 A checkpoint is a dict saved with ``torch.save`` holding only tensors and plain Python values
 (so it loads with ``weights_only=True``): the model and optimiser state, the epoch, the CPU RNG
-state, the resolved TrainConfig (YAML), the training file's normalisation stats, the angle grid,
-the label choice and threshold, the training-set prior (the trivial baseline), validation metrics
-and provenance.
+state, the resolved TrainConfig (YAML), the training file's full generation config (YAML: the
+robot, camera, scene, trajectory and labels the model was trained for), its normalisation stats,
+the angle grid, the label choice and threshold, the training-set prior (the trivial baseline),
+validation metrics and provenance.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import numpy as np
 import torch
 import yaml
 
-from depthnav.config import TrainConfig, from_dict
+from depthnav.config import GenerateConfig, TrainConfig, from_dict
 from depthnav.errors import DepthnavError
 from depthnav.learn.model import DepthNavNet
 from depthnav.learn.preprocess import Preprocess
 
 FORMAT = "depthnav.checkpoint"
-VERSION = 1
+VERSION = 2
+"""Version 2 added ``generation``, the training data's generation config."""
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
@@ -52,7 +54,13 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def checkpoint_config(ckpt: dict[str, Any]) -> TrainConfig:
+    """The resolved training config stored in a checkpoint."""
     return from_dict(TrainConfig, yaml.safe_load(ckpt["config"]))
+
+
+def checkpoint_world(ckpt: dict[str, Any]) -> GenerateConfig:
+    """The generation config of the data the checkpoint was trained on."""
+    return from_dict(GenerateConfig, yaml.safe_load(ckpt["generation"]))
 
 
 def model_from_checkpoint(ckpt: dict[str, Any]) -> DepthNavNet:
@@ -63,6 +71,16 @@ def model_from_checkpoint(ckpt: dict[str, Any]) -> DepthNavNet:
                         stats["valid_fraction"].numpy(), len(ckpt["angles"]), None)
     model.load_state_dict(ckpt["model"])
     return model.eval()
+
+
+def untrained_model(arch: str, head: str, world: GenerateConfig) -> DepthNavNet:
+    """A freshly initialised network for ``world``'s camera and angle grid, normalising with
+    placeholder stats (mean 2.5 m, std 1 m, every pixel valid): for benchmarks, whose timings do
+    not depend on the weights or the stats."""
+    h, w = world.camera.height, world.camera.width
+    cfg = TrainConfig(arch=arch, head=head, weights="none")  # type: ignore[arg-type]
+    return build_model(cfg, np.full((h, w), 2.5), np.ones((h, w)), np.ones((h, w)),
+                       world.trajectory.n_angles, None).eval()
 
 
 def build_model(cfg: TrainConfig, mean: np.ndarray, std: np.ndarray, valid_fraction: np.ndarray,

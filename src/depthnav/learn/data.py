@@ -14,7 +14,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset
+from depthnav.config import GenerateConfig, world_differences
+from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset, stored_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
 
@@ -38,6 +39,8 @@ class DatasetMeta:
     valid_fraction: np.ndarray
     distance: np.ndarray
     """(N, A) the chosen checker's free distance per angle, metres."""
+    world: GenerateConfig
+    """The file's resolved generation config (robot, camera, scene, trajectory, labels)."""
 
 
 def read_meta(path: Path, labels: str) -> DatasetMeta:
@@ -56,7 +59,7 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
             schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
             split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
             mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
-            distance=f[key][:])
+            distance=f[key][:], world=stored_config(f))
 
 
 def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
@@ -70,6 +73,11 @@ def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
     if not np.allclose(train.angles, val.angles):
         raise DepthnavError(f"{train.path} and {val.path} use different angle grids; generate both "
                             "with the same trajectory config")
+    differ = world_differences(train.world, val.world)
+    if differ:
+        raise DepthnavError(f"{train.path} and {val.path} were generated for different worlds "
+                            f"({'; '.join(differ[:4])}); generate both with the same robot, camera, "
+                            "trajectory and labels")
     if (train.seed, train.split) == (val.seed, val.split):
         raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
                             f"{val.split}); make the held-out file with --split test")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -14,11 +15,14 @@ import torch
 from torch.utils.data import DataLoader
 
 from depthnav.errors import DepthnavError
-from depthnav.learn.checkpoint import checkpoint_config, load_checkpoint, model_from_checkpoint
+from depthnav.paths import require_writable
+from depthnav.config import world_differences
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
 from depthnav.learn.data import DepthDataset, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
-from depthnav.timing import median_seconds
+from depthnav.learn.timing import median_seconds
+from depthnav.trajectory import departure_angles
 
 TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
               "top5_precision", "top7_precision", "top1_any_free", "top3_any_free", "top5_any_free",
@@ -32,10 +36,15 @@ class EvalReport:
     columns: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Column name -> metrics (the baseline first, then each checkpoint)."""
     info: dict[str, dict[str, Any]] = field(default_factory=dict)
+    forced: list[str] = field(default_factory=list)
+    """World mismatches accepted with --force."""
 
 
-def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256) -> EvalReport:
-    """Evaluate each checkpoint on ``data`` (CPU); the baseline comes from the first one's prior."""
+def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: bool = False) -> EvalReport:
+    """Evaluate each checkpoint on ``data`` (CPU); the baseline comes from the first one's prior.
+
+    The robot, camera, trajectory family and labels come from each checkpoint; data generated for
+    another world is refused unless ``force`` (then a warning is printed and recorded)."""
     if not checkpoints:
         raise DepthnavError("give at least one --checkpoint")
     report = EvalReport(str(data))
@@ -43,15 +52,20 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256) -> Eval
         ckpt = load_checkpoint(path)
         cfg = checkpoint_config(ckpt)
         meta = read_meta(data, cfg.labels)
-        if list(meta.image_size) != list(ckpt["image_size"]):
-            raise DepthnavError(f"{data} has {meta.image_size[1]}x{meta.image_size[0]} images but "
-                                f"{path} was trained on {ckpt['image_size'][1]}x{ckpt['image_size'][0]}; "
-                                "evaluate on data from the same camera")
-        angles = ckpt["angles"].numpy()
-        if not np.allclose(meta.angles, angles):
-            raise DepthnavError(f"{data} and {path} use different angle grids; evaluate on data "
-                                "generated with the same trajectory config")
-        threshold, tie = float(ckpt["threshold"]), float(ckpt["tie_tolerance"])
+        world = checkpoint_world(ckpt)
+        differ = world_differences(world, meta.world)
+        if differ:
+            message = (f"{data} was generated for another world than {path} was trained for "
+                       f"({'; '.join(differ[:4])})")
+            shapes_differ = (list(meta.image_size) != [world.camera.height, world.camera.width]
+                             or len(meta.angles) != world.trajectory.n_angles)
+            if not force or shapes_differ:
+                raise DepthnavError(message + "; evaluate on data generated with the model's settings"
+                                    + ("" if shapes_differ else ", or pass --force"))
+            print(f"warning: {message}; evaluated anyway (--force)", file=sys.stderr)
+            report.forced.append(message)
+        angles = departure_angles(world.trajectory)
+        threshold, tie = world.labels.collision_free_threshold, float(ckpt["tie_tolerance"])
         if i == 0:
             base = baseline_outputs(cfg.head, ckpt["prior"], meta.n_samples)
             report.columns["baseline (train prior)"] = head_metrics(cfg.head, base, meta.distance,
@@ -89,7 +103,20 @@ def format_table(report: EvalReport) -> str:
 
 def write_json(report: EvalReport, path: Path) -> None:
     try:
-        path.write_text(json.dumps({"data": report.data, "columns": report.columns, "info": report.info},
+        path.write_text(json.dumps({"data": report.data, "columns": report.columns, "info": report.info,
+                                    "forced_world_mismatches": report.forced},
                                    indent=2, default=float))
     except OSError as exc:
         raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --json path") from None
+
+
+def run_evaluate(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool) -> str:
+    """`depthnav evaluate`: the table to print (and the JSON written when asked)."""
+    if json_out is not None:
+        require_writable(json_out, "--json")
+    report = evaluate(checkpoints, data, force=force)
+    text = format_table(report)
+    if json_out is not None:
+        write_json(report, json_out)
+        text += f"\nmetrics written to {json_out}"
+    return text

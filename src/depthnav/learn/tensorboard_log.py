@@ -14,7 +14,8 @@ import h5py
 import numpy as np
 from torch.utils.tensorboard import SummaryWriter
 
-from depthnav.config import TrainConfig, to_dict
+from depthnav.camera import angle_columns
+from depthnav.config import CameraConfig, TrainConfig, to_dict
 from depthnav.dataset import DEPTH
 from depthnav.learn.data import DatasetMeta
 
@@ -23,17 +24,17 @@ SCALARS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision",
            "angle_mae", "mae", "best_top1_accuracy", "best_angle_mae")
 
 
-def draw_angles(depth: np.ndarray, truth: np.ndarray, predicted: np.ndarray, camera: dict[str, float],
+def draw_angles(depth: np.ndarray, truth: np.ndarray, predicted: np.ndarray, camera: CameraConfig,
                 angles: np.ndarray) -> np.ndarray:
     """A (3, H + 12, W) uint8 picture: the depth image (grey, NaN black), then two strips where
     each angle's cell sits at the image column it heads towards: true per-angle value on top
     (green = free / best, red = not), predicted value below (brightness = confidence)."""
     h, w = depth.shape
-    grey = np.nan_to_num(1.0 - (depth - camera["min_range"]) / (camera["max_range"] - camera["min_range"]),
+    grey = np.nan_to_num(1.0 - (depth - camera.min_range) / (camera.max_range - camera.min_range),
                          nan=0.0).clip(0, 1)
     img = np.zeros((3, h + 12, w), np.float32)
     img[:, :h] = grey
-    cols = np.clip(np.round(camera["cx"] - camera["fx"] * np.tan(angles)).astype(int), 0, w - 1)
+    cols = np.clip(np.round(angle_columns(angles, camera)).astype(int), 0, w - 1)
     for j, u in enumerate(cols):
         img[:, h:h + 6, max(u - 1, 0):u + 2] = np.array([0.1, 0.9, 0.1] if truth[j] else [0.9, 0.1, 0.1])[:, None, None]
         img[:, h + 6:, max(u - 1, 0):u + 2] = float(predicted[j])
@@ -73,7 +74,7 @@ class RunLogger:
         pictures = []
         for i in range(n):
             truth, pred = self._per_angle(outputs[i], targets[i], angles)
-            pictures.append(draw_angles(self._images[i], truth, pred, val.camera, angles))
+            pictures.append(draw_angles(self._images[i], truth, pred, val.world.camera, angles))
         w.add_images("images/val_true_top_pred_bottom", np.stack(pictures), step, dataformats="NCHW")
 
     def _per_angle(self, output: Any, target: Any, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

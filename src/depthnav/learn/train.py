@@ -8,7 +8,6 @@ resumed run ends with the same weights as an uninterrupted one.
 from __future__ import annotations
 
 import math
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,13 +18,14 @@ import torch
 from torch.utils.data import DataLoader, TensorDataset
 from tqdm import tqdm
 
-from depthnav.config import TrainConfig, dump_yaml
+from depthnav.config import TrainConfig, dump_yaml, load_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.checkpoint import build_model, checkpoint_config, load_checkpoint, save_checkpoint
 from depthnav.learn.data import DatasetMeta, DepthDataset, check_compatible, read_meta, targets_for
 from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
+from depthnav.paths import prepare_output
 from depthnav.provenance import provenance
 
 LAST, BEST = "last.pt", "best.pt"
@@ -48,25 +48,13 @@ def pick_device(choice: str) -> torch.device:
     return torch.device(choice)
 
 
-def _resume_checkpoint(out: Path, resume: bool, overwrite: bool) -> dict[str, Any] | None:
+def _resume_checkpoint(out: Path, resume: bool) -> dict[str, Any] | None:
     """The checkpoint to resume from, or None for a fresh run (checks only; changes nothing)."""
-    if resume:
-        if not (out / LAST).is_file():
-            raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
-        return load_checkpoint(out / LAST)
-    if out.exists() and not overwrite:
-        raise DepthnavError(f"run directory {out} already exists; pass --resume to continue it, "
-                            "--overwrite to replace it, or choose another --out")
-    return None
-
-
-def _fresh_run_dir(out: Path) -> None:
-    if out.exists():
-        shutil.rmtree(out)
-    try:
-        out.mkdir(parents=True)
-    except OSError as exc:
-        raise DepthnavError(f"cannot create run directory {out} ({exc.strerror}); choose another --out") from None
+    if not resume:
+        return None
+    if not (out / LAST).is_file():
+        raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
+    return load_checkpoint(out / LAST)
 
 
 def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
@@ -121,7 +109,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
     check_compatible(train_meta, val_meta)
     out = Path(out)
-    ckpt = _resume_checkpoint(out, resume, overwrite)
+    ckpt = _resume_checkpoint(out, resume)
     if ckpt is not None:
         cfg = _check_resume(cfg, ckpt)
     device = pick_device(cfg.device)
@@ -130,7 +118,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     if cfg.arch == "alexnet" and ckpt is None:
         state = load_alexnet_weights(cfg.weights)
     if ckpt is None:
-        _fresh_run_dir(out)  # only once every input has been checked
+        prepare_output(out, overwrite=overwrite, directory=True, resumable=True)  # inputs checked first
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
                         len(train_meta.angles), state).to(device)
@@ -245,6 +233,7 @@ def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainCon
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
         "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
+        "generation": dump_yaml(meta.world),
         "head": cfg.head, "arch": cfg.arch, "labels": cfg.labels,
         "threshold": meta.threshold, "tie_tolerance": cfg.tie_tolerance,
         "angles": torch.from_numpy(np.asarray(meta.angles, dtype=np.float64)),
@@ -267,3 +256,17 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return value
+
+
+def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: Path, resume: bool,
+        overwrite: bool) -> str:
+    """`depthnav train`: load the config, train, and return the lines to print."""
+    cfg = load_config(TrainConfig, config, overrides)
+    result = train(cfg, data, val, out, resume=resume, overwrite=overwrite)
+    lines = []
+    if result.history:
+        last = result.history[-1]
+        lines.append(f"trained {result.epochs_run} epochs: train loss {last['train_loss']:.4f}, val loss "
+                     f"{last['val_loss']:.4f} (best {result.best_val_loss:.4f})")
+    lines.append(f"checkpoints in {out} (best: {out / BEST}); TensorBoard: tensorboard --logdir {out / 'tb'}")
+    return "\n".join(lines)

@@ -9,17 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 
-from depthnav.config import NavigateConfig, TrainConfig
-from depthnav.deploy.predict import LoadedModel
+from depthnav.config import GenerateConfig, NavigateConfig
+from depthnav.deploy.modelfile import LoadedModel, in_memory_model, world_metadata
 from depthnav.deploy.wrapper import DeployedModel
-from depthnav.learn.checkpoint import build_model
+from depthnav.learn.checkpoint import untrained_model
 from depthnav.navigate.episode import run_episode
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, LocalPlanner
-from depthnav.navigate.runner import EpisodeRunner, EpisodeSpec, KNOWLEDGE, scene_barrels
+from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec, scene_barrels
 
 
 @dataclass
@@ -30,28 +29,18 @@ class NavBench:
     rows: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
 
 
-def _fresh_model(cfg: NavigateConfig, head: str, arch: str) -> LoadedModel:
+def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
     torch.manual_seed(0)
-    h, w = cfg.camera.height, cfg.camera.width
-    stats = (np.full((h, w), 2.5), np.full((h, w), 1.0), np.ones((h, w)))
-    net = build_model(TrainConfig(arch=arch, head=head, weights="none"), *stats,  # type: ignore[arg-type]
-                      cfg.trajectory.n_angles, None)
-    wrapper = DeployedModel(net).eval()
-    angles = np.linspace(-cfg.trajectory.max_angle, cfg.trajectory.max_angle, cfg.trajectory.n_angles)
-    meta = {"head": head, "angles": angles.tolist(), "image_size": [h, w], "camera": vars(cfg.camera)}
-
-    def run(depth: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return wrapper(torch.from_numpy(np.ascontiguousarray(depth, np.float32))).numpy()
-
-    run(np.full((1, h, w), 2.0, np.float32))  # warm-up: one-time kernel set-up is not planning time
-    return LoadedModel(None, meta, run)
+    model = in_memory_model(DeployedModel(untrained_model(arch, head, world)).eval(),
+                            world_metadata(world, head, arch))
+    model.warm_up()
+    return model
 
 
 def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:
-    cfg = NavigateConfig(barrels=[barrels], scenes=scenes)
-    models = {head: _fresh_model(cfg, head, arch) for head in ("collision_free", "best_angle")}
-    runner = EpisodeRunner(cfg, {})
+    cfg, world = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
+    models = {head: _fresh_model(world, head, arch) for head in ("collision_free", "best_angle")}
+    runner = EpisodeRunner(cfg, world, {})
     bench = NavBench(arch, barrels, scenes)
     for name in PLANNERS:
         for kind in (("perception",) if name == "naive" else KNOWLEDGE):
@@ -59,9 +48,9 @@ def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> N
             replans = 0
             for scene in range(scenes):
                 spec = EpisodeSpec(0, name, kind, "sparse", barrels, scene, cfg.planner.k)
-                knowledge = make_knowledge(kind, cfg.robot, cfg.camera, cfg.labels, cfg.forest, cfg.planner)
-                planner = LocalPlanner(name, cfg, knowledge, models.get(NEEDS_HEAD.get(name, "")))
-                result = run_episode(cfg, planner, runner.renderer, scene_barrels(cfg, spec))
+                knowledge = make_knowledge(kind, world, cfg.forest, cfg.planner)
+                planner = LocalPlanner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")))
+                result = run_episode(cfg, world, planner, runner.renderer, scene_barrels(cfg, world, spec))
                 for key in ("inference", "generation", "checking"):
                     totals[key] += result.timings[key]
                 totals["total"] += result.planning_seconds

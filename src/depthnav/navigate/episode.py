@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from depthnav.collision import WorldChecker
-from depthnav.config import NavigateConfig, RobotConfig
+from depthnav.config import GenerateConfig, NavigateConfig, RobotConfig
 from depthnav.navigate.planners import LocalPlanner
 
 OUTCOMES = ("SUCCEEDED", "COLLISION", "STUCK", "TIMED_OUT")
@@ -36,11 +36,16 @@ class EpisodeResult:
     """Each replanning's candidate poses, when recorded."""
 
 
-def run_episode(cfg: NavigateConfig, planner: LocalPlanner, renderer: Any, barrels: np.ndarray,
-                record: bool = False) -> EpisodeResult:
-    """Drive from the origin towards the goal until an outcome."""
-    dt = cfg.trajectory.pose_dt
-    bumper = WorldChecker(RobotConfig(**{**vars(cfg.robot), "safety_expansion": 0.0,
+def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanner, renderer: Any,
+                barrels: np.ndarray, record: bool = False) -> EpisodeResult:
+    """Drive from the origin towards the goal until an outcome.
+
+    Args:
+        world: the models' generation config (the robot's footprint and the pose step).
+        barrels: (n, 4) obstacles (x, y, radius, height), metres, world frame.
+    """
+    dt = world.trajectory.pose_dt
+    bumper = WorldChecker(RobotConfig(**{**vars(world.robot), "safety_expansion": 0.0,
                                          "floor_tolerance": 0.0}))
     goal = np.asarray(cfg.forest.goal, dtype=float)
     knowledge = planner.knowledge
@@ -77,7 +82,7 @@ def run_episode(cfg: NavigateConfig, planner: LocalPlanner, renderer: Any, barre
         if plan is None or index >= len(plan.poses) - 1:
             if plan is None and cfg.recovery:
                 pose[2] += cfg.recovery_turn  # rotate in place, then look again
-                t += cfg.recovery_turn / cfg.robot.max_turn_rate
+                t += cfg.recovery_turn / world.robot.max_turn_rate
             elif plan is None:
                 t += dt  # no safe candidate: stand still and look again
             if plan is None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
-from depthnav.config import CameraConfig, ForestConfig, LabelConfig, PlannerConfig, RobotConfig
-from depthnav.sensor import pixel_rays
+from depthnav.config import CameraConfig, ForestConfig, GenerateConfig, LabelConfig, PlannerConfig, RobotConfig
 
 
 def to_world(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -106,8 +106,9 @@ class CostMapKnowledge:
         return out
 
 
-def make_knowledge(kind: str, robot: RobotConfig, camera: CameraConfig, labels: LabelConfig,
-                   forest: ForestConfig, planner: PlannerConfig):
+def make_knowledge(kind: str, world: GenerateConfig, forest: ForestConfig,
+                   planner: PlannerConfig) -> PerceptionKnowledge | CostMapKnowledge:
+    """``perception`` (PiPS on the latest image) or ``costmap`` knowledge for ``world``'s robot and camera."""
     if kind == "perception":
-        return PerceptionKnowledge(robot, camera, labels)
-    return CostMapKnowledge(robot, camera, forest, planner)
+        return PerceptionKnowledge(world.robot, world.camera, world.labels)
+    return CostMapKnowledge(world.robot, world.camera, forest, planner)

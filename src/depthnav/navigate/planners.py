@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from depthnav.config import NavigateConfig
-from depthnav.deploy.predict import gaussian_goal_bias, to_goal_angles
+from depthnav.config import GenerateConfig, NavigateConfig
+from depthnav.goal import gaussian_goal_bias, most_confident, to_goal_angles
+from depthnav.labels import first_collision
 from depthnav.navigate.knowledge import to_world
-from depthnav.trajectory import initial_state, integrate
+from depthnav.trajectory import angle_grid, initial_state, integrate
 
 PLANNERS = ("exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive")
 NEEDS_HEAD = {"learned_to_goal": "collision_free", "learned_gaussian": "collision_free", "naive": "best_angle"}
@@ -45,12 +46,16 @@ def wrap(angle: np.ndarray | float) -> np.ndarray | float:
 
 
 class LocalPlanner:
-    """One planner (``name`` in PLANNERS) using ``knowledge`` and, for learned ones, ``model``."""
+    """One planner (``name`` in PLANNERS) using ``knowledge`` and, for learned ones, ``model``.
 
-    def __init__(self, name: str, cfg: NavigateConfig, knowledge: Any, model: Any = None) -> None:
+    ``world`` is the generation config the models carry: the robot's limits and the trajectory
+    family (integrated at planner.integration_dt) come from it."""
+
+    def __init__(self, name: str, cfg: NavigateConfig, world: GenerateConfig, knowledge: Any,
+                 model: Any = None) -> None:
         self.name, self.cfg, self.knowledge, self.model = name, cfg, knowledge, model
-        traj = cfg.trajectory
-        self.n_poses = int(round(traj.horizon / traj.pose_dt)) + 1
+        self.robot, traj = world.robot, world.trajectory
+        self.pose_dt, self.max_angle = traj.pose_dt, traj.max_angle
         self.traj_cfg = type(traj)(**{**vars(traj), "integration_dt": cfg.planner.integration_dt})
         self.goal = np.asarray(cfg.forest.goal, dtype=float)
         self.path_heading = math.atan2(self.goal[1], self.goal[0])
@@ -60,17 +65,17 @@ class LocalPlanner:
                       w: float) -> tuple[np.ndarray, np.ndarray]:
         state0 = initial_state(self.traj_cfg, len(angles))
         state0[:, 3], state0[:, 4] = v, w
-        states = integrate(self.traj_cfg, self.cfg.robot, angles, state0)
+        states = integrate(self.traj_cfg, self.robot, angles, state0)
         return to_world(states[..., :3], pose), states[..., 3:5]
 
     def _dwa_arcs(self, pose: tuple[float, float, float], v: float, w: float) -> tuple[np.ndarray, np.ndarray]:
-        r, p = self.cfg.robot, self.cfg.planner
+        r, p = self.robot, self.cfg.planner
         vs = np.linspace(max(0.05, v - r.max_accel * p.dwa_window), min(r.max_speed, v + r.max_accel * p.dwa_window),
                          p.dwa_speeds)
         ws = np.linspace(max(-r.max_turn_rate, w - r.max_turn_accel * p.dwa_window),
                          min(r.max_turn_rate, w + r.max_turn_accel * p.dwa_window), p.dwa_turn_rates)
         vv, ww = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-        t = np.arange(int(round(p.dwa_horizon / self.cfg.trajectory.pose_dt)) + 1) * self.cfg.trajectory.pose_dt
+        t = np.arange(int(round(p.dwa_horizon / self.pose_dt)) + 1) * self.pose_dt
         th = ww[:, None] * t[None, :]
         safe_w = np.where(np.abs(ww) < 1e-9, 1.0, ww)[:, None]
         x = np.where(np.abs(ww[:, None]) < 1e-9, vv[:, None] * t, vv[:, None] * np.sin(th) / safe_w)
@@ -93,7 +98,7 @@ class LocalPlanner:
             chosen = to_goal_angles(np.asarray(out), angles, local_goal, k)
         else:
             biased = gaussian_goal_bias(np.asarray(out), angles, local_goal, self.cfg.planner.sigma)
-            chosen = list(np.argsort(-biased, kind="stable")[:k])
+            chosen = most_confident(biased, k)
         return angles[np.asarray(chosen, dtype=int)], spent
 
     # -- planning ---------------------------------------------------------------------------
@@ -103,8 +108,7 @@ class LocalPlanner:
         if self.name in NEEDS_HEAD:
             angles, timings["inference"] = self._model_angles(depth, pose)
         elif self.name == "exhaustive":
-            m = self.cfg.trajectory.max_angle
-            angles = np.linspace(-m, m, self.cfg.planner.exhaustive_angles)
+            angles = angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles)
         t0 = time.perf_counter()
         if self.name == "dwa":
             poses, vel = self._dwa_arcs(pose, v, w)
@@ -119,7 +123,7 @@ class LocalPlanner:
             t0 = time.perf_counter()
             collides = self.knowledge.collides(poses)
             timings["checking"] = time.perf_counter() - t0
-            first = np.where(collides.any(axis=1), collides.argmax(axis=1), p)
+            first = first_collision(collides)
             checked = n
         step = np.linalg.norm(np.diff(poses[..., :2], axis=1), axis=-1)
         run = np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
-from depthnav.generate import STAGES, generate, sample_rng
+from depthnav.generate.stage import STAGES, generate, sample_rng
 from depthnav.scene import sample_obstacles
 from depthnav.sensor import make_renderer
 

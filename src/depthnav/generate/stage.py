@@ -20,13 +20,13 @@ import yaml
 from tqdm import tqdm
 
 from depthnav.collision import PerceptionChecker, WorldChecker
-from depthnav.config import GenerateConfig, dump_yaml, from_dict
+from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
                               open_dataset, per_sample_keys, deflate_chunk)
 from depthnav.errors import DepthnavError
 from depthnav.labels import label_from_collisions
-from depthnav.partial import PartialRun, partial_dir
-from depthnav.paths import require_writable
+from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.paths import prepare_output
 from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles
 from depthnav.sensor import make_renderer
@@ -140,20 +140,16 @@ def _manifest(cfg: GenerateConfig) -> dict[str, object]:
 
 
 def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> PartialRun:
-    """Decide what to do with an existing output or partial run; return the partial run to fill."""
+    """Decide what to do with an existing output or partial run; return the partial run to fill.
+
+    An existing ``out`` is only replaced at the very end (the assembled file is renamed over it),
+    so an interrupted ``--overwrite`` keeps the old file."""
     partial = PartialRun(partial_dir(out))
-    if out.is_dir():
-        raise DepthnavError(f"--out {out} is a directory; give a file path such as {out / 'train.h5'}")
-    if out.exists():
-        if overwrite:
-            out.unlink()
-        elif resume:
-            open_dataset(out).close()  # a foreign or damaged file fails here with its reason
-            raise DepthnavError(f"{out} is already complete; nothing to resume "
-                                "(pass --overwrite to regenerate it)")
-        else:
-            raise DepthnavError(f"{out} already exists; pass --overwrite to replace it "
-                                "or choose another --out")
+    if resume and out.is_file() and not overwrite:
+        open_dataset(out).close()  # a foreign or damaged file fails here with its reason
+        raise DepthnavError(f"{out} is already complete; nothing to resume "
+                            "(pass --overwrite to regenerate it)")
+    prepare_output(out, overwrite=overwrite)
     if partial.exists:
         if overwrite:
             partial.remove()
@@ -165,7 +161,6 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
             return partial
     elif resume:
         raise DepthnavError(f"nothing to resume for {out} (no {partial.root}); run without --resume")
-    require_writable(out, "--out")
     partial.create(_manifest(cfg))
     return partial
 
@@ -224,6 +219,17 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         bar.close()
     timings["assemble"] = assembler.seconds
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
+
+
+def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool,
+        overwrite: bool) -> str:
+    """`depthnav generate`: load the config, generate, and return the lines to print."""
+    cfg = load_config(GenerateConfig, config, overrides)
+    result = generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite, progress=True)
+    rate = result.samples / max(result.seconds, 1e-9)
+    return (f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
+            f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)\n"
+            f"summary: depthnav inspect {result.out}")
 
 
 class _Assembler:

@@ -11,8 +11,10 @@ import numpy as np
 
 from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, STATS, label_key,
                               open_dataset, stored_config)
+from depthnav.camera import project_floor_points
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
+from depthnav.paths import require_writable
 from depthnav.labels import collision_free
 
 HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
@@ -95,24 +97,6 @@ def format_summary(s: Summary) -> str:
     return "\n".join(lines)
 
 
-def project_floor_points(points: np.ndarray, camera: Any) -> np.ndarray:
-    """Image coordinates (u, v) of floor points (x, y) seen from the start pose's camera.
-
-    Args:
-        points: (..., 2) floor points, metres, robot start frame.
-
-    Returns:
-        (..., 2) float pixel coordinates (column u, row v); NaN behind the camera.
-    """
-    depth = points[..., 0] - camera.mount_x
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = camera.cx - camera.fx * points[..., 1] / depth
-        v = camera.cy + camera.fy * camera.mount_z / depth
-    uv = np.stack([u, v], axis=-1)
-    uv[depth <= 0] = np.nan
-    return uv
-
-
 def draw_sample(path: Path, index: int, out: Path) -> None:
     """The paper's training-sample figure for sample ``index``: the depth image with each
     trajectory's collision-free poses (perception labels) projected into it in green, beside a
@@ -174,3 +158,23 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
                      fontsize=9)
     fig.tight_layout()
     save_figure(fig, out, dpi=110)
+
+
+def run(file: Path, png: Path | None, index: int, json_out: Path | None) -> str:
+    """`depthnav inspect`: the summary to print; also the JSON and the picture when asked."""
+    if json_out is not None:
+        require_writable(json_out, "--json")
+    if png is not None:
+        require_writable(png, "--png")
+    summary = summarize(file)
+    lines = [format_summary(summary)]
+    if json_out is not None:
+        try:
+            json_out.write_text(json.dumps(summary.as_dict(), indent=2, default=str))
+        except OSError as exc:
+            raise DepthnavError(f"cannot write {json_out} ({exc.strerror}); choose a writable --json path") from None
+        lines.append(f"summary written to {json_out}")
+    if png is not None:
+        draw_sample(file, index, png)
+        lines.append(f"sample {index} drawn to {png}")
+    return "\n".join(lines)

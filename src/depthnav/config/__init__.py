@@ -1,0 +1,22 @@
+"""Configuration: the loader and one module of dataclasses per stage.
+
+Every number the pipeline uses lives in these dataclasses with its unit, so nothing is a literal
+in code. The names are re-exported here, so ``from depthnav.config import GenerateConfig`` works
+whichever module holds them.
+"""
+
+from depthnav.config.generate import (WORLD_SECTIONS, CameraConfig, GenerateConfig, LabelConfig,
+                                      RobotConfig, SceneConfig, TrajectoryConfig, validate_world,
+                                      world_differences, world_of)
+from depthnav.config.loader import (Point, Range, collect_overrides, dump_yaml, from_dict,
+                                    load_config, merge_overrides, parse_override, read_yaml, to_dict)
+from depthnav.config.navigate import ForestConfig, NavigateConfig, PlannerConfig
+from depthnav.config.train import PreprocessConfig, TrainConfig
+
+__all__ = [
+    "WORLD_SECTIONS", "CameraConfig", "GenerateConfig", "LabelConfig", "RobotConfig", "SceneConfig",
+    "TrajectoryConfig", "validate_world", "world_differences", "world_of", "Point", "Range",
+    "collect_overrides", "dump_yaml", "from_dict", "load_config", "merge_overrides", "parse_override",
+    "read_yaml", "to_dict", "ForestConfig", "NavigateConfig", "PlannerConfig", "PreprocessConfig",
+    "TrainConfig",
+]

@@ -1,0 +1,246 @@
+"""The generation stage's config: robot, camera, scene, trajectory family and labels.
+
+Defaults are the paper's and the reference facts (TurtleBot 2, simulated Kinect decimated to
+140x120, three trash cans 1-5 m ahead); ``configs/generate.yaml`` spells them out. The robot,
+camera, trajectory and label sections (:data:`WORLD_SECTIONS`) travel with every dataset,
+checkpoint and exported model: they are the world a model was trained for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
+from depthnav.errors import ConfigError
+
+WORLD_SECTIONS = ("robot", "camera", "trajectory", "labels")
+"""The generation config's sections a trained model depends on (the scene does not: a model
+trained on three cans is used among any number of barrels)."""
+
+
+@dataclass
+class RobotConfig:
+    """The robot's solid model and limits (TurtleBot 2 / Kobuki)."""
+
+    radius: float = 0.178
+    """Radius of the robot's cylinder, metres."""
+    height: float = 0.48
+    """Height of the robot's cylinder above the floor, metres."""
+    safety_expansion: float = 0.02
+    """Added to the radius for collision checks, metres."""
+    floor_tolerance: float = 0.03
+    """The checked solid starts this far above the floor so the floor never collides, metres."""
+    max_speed: float = 0.7
+    """Linear speed limit, m/s."""
+    max_turn_rate: float = math.pi
+    """Angular speed limit, rad/s (180 deg/s)."""
+    max_accel: float = 0.55
+    """Linear acceleration limit, m/s^2."""
+    max_turn_accel: float = 1.78
+    """Angular acceleration limit, rad/s^2."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("radius", "height", "max_speed", "max_turn_rate", "max_accel", "max_turn_accel"):
+            positive(self, name, prefix)
+        for name in ("safety_expansion", "floor_tolerance"):
+            non_negative(self, name, prefix)
+        if self.floor_tolerance >= self.height:
+            raise ConfigError(f"{prefix}floor_tolerance ({self.floor_tolerance}) must be below "
+                              f"{prefix}height ({self.height})")
+
+
+@dataclass
+class CameraConfig:
+    """The depth sensor: pinhole intrinsics of the decimated image, mount and range.
+
+    Pixel (row v, column u) looks along the ray (1, -(u - cx) / fx, -(v - cy) / fy) in the robot
+    frame (x forward, y left, z up) from the optical centre; depth is z-depth (distance along the
+    optical axis), as a Kinect reports it.
+    """
+
+    width: int = 140
+    """Image width, pixels."""
+    height: int = 120
+    """Image height, pixels."""
+    fx: float = 138.565
+    """Horizontal focal length, pixels (554.26 / 4)."""
+    fy: float = 138.565
+    """Vertical focal length, pixels (554.26 / 4)."""
+    cx: float = 69.5
+    """Principal point column, pixels, 0-indexed pixel centres ((width - 1) / 2)."""
+    cy: float = 59.5
+    """Principal point row, pixels, 0-indexed pixel centres ((height - 1) / 2)."""
+    mount_x: float = -0.087
+    """Optical centre ahead of the base centre, metres (negative: behind)."""
+    mount_z: float = 0.297
+    """Optical centre above the floor, metres."""
+    min_range: float = 0.4
+    """Nearer returns are NaN, metres."""
+    max_range: float = 5.0
+    """Farther returns (and no return) are NaN, metres."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("width", "height", "fx", "fy", "mount_z", "min_range"):
+            positive(self, name, prefix)
+        if self.max_range <= self.min_range:
+            raise ConfigError(f"{prefix}max_range ({self.max_range}) must exceed "
+                              f"{prefix}min_range ({self.min_range})")
+
+
+@dataclass
+class SceneConfig:
+    """How each sample's obstacles (trash cans) are drawn, in the robot's start frame."""
+
+    n_cans: int = 3
+    """Number of cans per scene."""
+    can_radius: Range = (0.229, 0.229)
+    """Uniform range of can radii, metres (equal ends: a fixed size)."""
+    can_height: Range = (0.737, 0.737)
+    """Uniform range of can heights, metres."""
+    x_range: Range = (1.0, 5.0)
+    """Uniform range of can centres ahead of the robot, metres."""
+    y_range: Range = (-3.0, 3.0)
+    """Uniform range of can centres to the robot's left, metres."""
+    min_spacing: float = 0.0
+    """Smallest gap between two cans' surfaces, metres (0: they may touch, never overlap)."""
+    robot_clearance: float = 0.1
+    """Smallest gap between a can and the robot's safety-expanded starting footprint, metres."""
+    max_attempts: int = 10000
+    """Rejection-sampling draws per scene before it is declared infeasible."""
+
+    def validate(self, prefix: str) -> None:
+        non_negative(self, "n_cans", prefix)
+        positive(self, "max_attempts", prefix)
+        non_negative(self, "min_spacing", prefix)
+        non_negative(self, "robot_clearance", prefix)
+        for name in ("can_radius", "can_height"):
+            check_range(self, name, prefix, positive=True)
+        for name in ("x_range", "y_range"):
+            check_range(self, name, prefix, positive=False)
+
+
+@dataclass
+class TrajectoryConfig:
+    """The departure-angle trajectory family (near-identity controller on a unicycle)."""
+
+    n_angles: int = 51
+    """Departure angles, evenly spaced over [-max_angle, max_angle], ends included."""
+    max_angle: float = 0.4
+    """Largest departure angle, radians."""
+    speed: float = 0.5
+    """Speed of the desired point along the departure line, m/s."""
+    initial_speed: float = 0.0
+    """Robot's linear speed at t = 0, m/s (0: from rest)."""
+    horizon: float = 10.0
+    """Trajectory duration, seconds."""
+    pose_dt: float = 0.1
+    """Time between stored poses, seconds (horizon / pose_dt + 1 poses)."""
+    integration_dt: float = 0.01
+    """Fixed RK4 step, seconds; must divide pose_dt (0.01 s: within 0.01 mm of DOP853 at 1e-11)."""
+    c_p: float = 1.0
+    """Position gain of the nose-point controller, 1/s^2."""
+    c_d: float = 5.0
+    """Velocity gain of the nose-point controller, 1/s."""
+    c_lambda: float = 1.0
+    """Decay rate of the nose offset lambda, 1/s."""
+    epsilon: float = 0.01
+    """Asymptotic nose offset, metres."""
+    lambda0: float = 0.15
+    """Initial nose offset, metres."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("n_angles", "speed", "horizon", "pose_dt", "integration_dt", "c_p", "c_d",
+                     "c_lambda", "epsilon", "lambda0"):
+            positive(self, name, prefix)
+        non_negative(self, "max_angle", prefix)
+        non_negative(self, "initial_speed", prefix)
+        steps = self.pose_dt / self.integration_dt
+        if abs(steps - round(steps)) > 1e-9:
+            raise ConfigError(f"{prefix}integration_dt ({self.integration_dt}) must divide "
+                              f"{prefix}pose_dt ({self.pose_dt})")
+        poses = self.horizon / self.pose_dt
+        if abs(poses - round(poses)) > 1e-9:
+            raise ConfigError(f"{prefix}pose_dt ({self.pose_dt}) must divide "
+                              f"{prefix}horizon ({self.horizon})")
+
+
+@dataclass
+class LabelConfig:
+    """How collision checks become labels."""
+
+    collision_free_threshold: float = 4.0
+    """An angle is collision-free when its last free pose is at least this far away, metres."""
+    min_check_x: float = 0.05
+    """Perception checks skip poses with x at or below this, metres (the paper's rule)."""
+
+    def validate(self, prefix: str) -> None:
+        positive(self, "collision_free_threshold", prefix)
+
+
+@dataclass
+class GenerateConfig:
+    """Everything `depthnav generate` needs; the data-affecting part is stored in every file."""
+
+    samples: int = 10000
+    """Number of samples (scenes) in the dataset."""
+    seed: int = 0
+    """Run seed; each sample's generator is spawned from (seed, split, index)."""
+    split: Literal["train", "test"] = "train"
+    """Which split: the same seed gives disjoint scenes for train and test."""
+    renderer: Literal["gl", "raycast"] = "gl"
+    """Depth renderer: MuJoCo's offscreen OpenGL renderer, or mj_multiRay ray casting (no OpenGL)."""
+    block_size: int = 50
+    """Samples per work unit; also the unit of resumption. Part of the data's identity."""
+    compression_level: int = 3
+    """gzip level (0-9) of the depth images. Measured on these images: level 3 compresses in half
+    the time of level 4 for files about 30% larger (roughly 2 kB per image)."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    labels: LabelConfig = field(default_factory=LabelConfig)
+
+    def validate(self) -> None:
+        positive(self, "samples", "")
+        non_negative(self, "seed", "")
+        positive(self, "block_size", "")
+        if not 0 <= self.compression_level <= 9:
+            raise ConfigError(f"compression_level ({self.compression_level}) must be in 0..9")
+        self.robot.validate("robot.")
+        self.camera.validate("camera.")
+        self.scene.validate("scene.")
+        self.trajectory.validate("trajectory.")
+        self.labels.validate("labels.")
+        validate_world(self)
+
+
+def validate_world(cfg: Any) -> None:
+    """Checks across the world sections of ``cfg`` (a GenerateConfig): the PiPS check needs the
+    camera inside the checked solid's height band."""
+    robot, camera = cfg.robot, cfg.camera
+    if not robot.floor_tolerance < camera.mount_z < robot.height:
+        raise ConfigError(f"camera.mount_z ({camera.mount_z}) must lie inside the robot's checked height "
+                          f"band (robot.floor_tolerance {robot.floor_tolerance} to robot.height "
+                          f"{robot.height}); lower the camera or raise robot.height")
+
+
+def world_of(cfg: GenerateConfig) -> dict[str, Any]:
+    """The world sections of a generation config as plain dicts."""
+    full = to_dict(cfg)
+    return {section: full[section] for section in WORLD_SECTIONS}
+
+
+def world_differences(a: GenerateConfig, b: GenerateConfig) -> list[str]:
+    """Dotted keys of the world sections where ``a`` and ``b`` differ, as ``key a vs b``."""
+    out = []
+    wa, wb = world_of(a), world_of(b)
+    for section in WORLD_SECTIONS:
+        for key, value in wa[section].items():
+            other = wb[section].get(key)
+            same = (math.isclose(value, other, rel_tol=1e-9, abs_tol=1e-12)
+                    if isinstance(value, float) and isinstance(other, (int, float)) else value == other)
+            if not same:
+                out.append(f"{section}.{key} {value!r} vs {other!r}")
+    return out

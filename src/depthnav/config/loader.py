@@ -1,0 +1,222 @@
+"""The config loader: typed dataclasses from YAML, with ``key.sub=value`` overrides.
+
+Loading is strict: an unknown key, a value of the wrong type or an invalid value raises
+:class:`~depthnav.errors.ConfigError` naming the dotted key (``scene.x_range``), one line, so the
+command line prints it without a traceback. Each stage's dataclasses live in their own module
+(:mod:`~depthnav.config.generate`, :mod:`~depthnav.config.train`, :mod:`~depthnav.config.navigate`)
+and each has a ``validate()`` that holds every check a user can trigger.
+
+Two kinds of pair: a :data:`Range` ``[low, high]`` (a scalar means a fixed value, ``low == high``)
+and a :data:`Point` ``[x, y]`` (a scalar is refused: ``goal=8`` is not a point).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+from depthnav.errors import ConfigError
+
+Range = tuple[float, float]
+"""A uniform range [low, high]; a scalar in YAML or --set means [value, value]."""
+
+POINT = "point"
+Point = Annotated[tuple[float, float], POINT]
+"""A point (x, y) in metres; both coordinates must be given."""
+
+T = TypeVar("T")
+
+
+def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
+    """Build dataclass ``cls`` from a nested dict, converting each value by the field's type.
+
+    Raises ConfigError naming the dotted key for unknown keys and unconvertible values.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a mapping, got {data!r}")
+    hints = get_type_hints(cls, include_extras=True)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in fields:
+            raise ConfigError(f"unknown config key '{prefix}{key}' (known keys here: "
+                              f"{', '.join(sorted(fields))})")
+        kwargs[key] = _convert(hints[key], value, f"{prefix}{key}")
+    return cls(**kwargs)
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as plain nested dicts and lists, ready for YAML or JSON."""
+    return _listify(dataclasses.asdict(cfg))
+
+
+def _listify(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _listify(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_listify(v) for v in value]
+    return value
+
+
+def dump_yaml(cfg: Any) -> str:
+    """The config as YAML text (the form stored in every artifact)."""
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False, default_flow_style=None)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``"scene.n_cans=5"`` into (["scene", "n_cans"], 5), the value parsed as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"override '{text}' must look like key.sub=value (e.g. scene.n_cans=5)")
+    key, raw = text.split("=", 1)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.strip().split("."), value
+
+
+def merge_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``key.sub=value`` overrides to a nested dict (in place) and return it."""
+    for text in overrides:
+        path, value = parse_override(text)
+        node = data
+        for part in path[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"override '{text}': '{part}' is not a section")
+            node = child
+        node[path[-1]] = value
+    return data
+
+
+def collect_overrides(sets: list[str], **named: Any) -> list[str]:
+    """The ``--set`` overrides followed by ``key=value`` for each named option that was given
+    (None means not given; True becomes ``true``), so a named flag wins over a --set."""
+    out = list(sets)
+    for key, value in named.items():
+        if value is None or value is False:
+            continue
+        out.append(f"{key}={'true' if value is True else value}")
+    return out
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    """The mapping in a YAML config file, or a one-line ConfigError saying what is wrong."""
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist; pass one from configs/ "
+                          "(e.g. configs/generate.yaml)")
+    try:
+        loaded = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        first = str(exc).splitlines()[0]
+        raise ConfigError(f"config file {path} is not valid YAML ({first})") from None
+    data = loaded or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping of keys to values")
+    return data
+
+
+def load_config(cls: type[T], path: Path | None, overrides: list[str] | None = None) -> T:
+    """Load ``cls`` from a YAML file (or its defaults when ``path`` is None), apply overrides,
+    validate, and return it."""
+    data = read_yaml(path) if path is not None else {}
+    merge_overrides(data, overrides or [])
+    cfg = from_dict(cls, data)
+    validate = getattr(cfg, "validate", None)
+    if validate is not None:
+        validate()
+    return cfg
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    origin = get_origin(tp)
+    if origin is Annotated:
+        inner, *extras = get_args(tp)
+        if POINT in extras:
+            if not isinstance(value, (list, tuple)) or len(value) != 2:
+                raise ConfigError(f"{key} must be a point [x, y] in metres; got {value!r}")
+        return _convert(inner, value, key)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value if value is not None else {}, f"{key}.")
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{key} must be one of {', '.join(map(str, choices))}; got {value!r}")
+        return value
+    if origin is list:
+        if isinstance(value, str):
+            value = [v for v in value.split(",") if v.strip()]  # "3,5,7" from the command line
+        if isinstance(value, (int, float)):
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} must be a list like [3, 5, 7]; got {value!r}")
+        return [_convert(get_args(tp)[0], v, key) for v in value]
+    if origin is tuple:
+        args = get_args(tp)
+        if isinstance(value, (int, float, str)) and len(args) == 2:
+            value = [value, value]  # a scalar range means a fixed value
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ConfigError(f"{key} must be a list of {len(args)} values like [low, high]; "
+                              f"got {value!r}")
+        return tuple(_convert(a, v, key) for a, v in zip(args, value))
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(args[0], value, key)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{key} must be true or false; got {value!r}")
+    if tp is int:
+        if isinstance(value, bool):
+            raise ConfigError(f"{key} must be an integer; got {value!r}")
+        try:
+            as_float = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} must be an integer; got {value!r}") from None
+        if not as_float.is_integer():
+            raise ConfigError(f"{key} must be an integer; got {value!r}")
+        return int(as_float)
+    if tp is float:
+        if isinstance(value, bool):
+            raise ConfigError(f"{key} must be a number; got {value!r}")
+        try:
+            result = float(value)  # YAML reads 1e-3 as a string
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} must be a number; got {value!r}") from None
+        if not math.isfinite(result):
+            raise ConfigError(f"{key} must be finite; got {value!r}")
+        return result
+    if tp is str:
+        return str(value)
+    return value
+
+
+def positive(cfg: Any, name: str, prefix: str) -> None:
+    """Refuse ``cfg.name`` unless it is > 0."""
+    value = getattr(cfg, name)
+    if not value > 0:
+        raise ConfigError(f"{prefix}{name} must be positive; got {value}")
+
+
+def non_negative(cfg: Any, name: str, prefix: str) -> None:
+    """Refuse ``cfg.name`` when it is < 0."""
+    value = getattr(cfg, name)
+    if value < 0:
+        raise ConfigError(f"{prefix}{name} must not be negative; got {value}")
+
+
+def check_range(cfg: Any, name: str, prefix: str, positive: bool) -> None:
+    """Refuse an empty range (low > high), and with ``positive`` one that reaches 0 or below."""
+    low, high = getattr(cfg, name)
+    if low > high:
+        raise ConfigError(f"{prefix}{name} [{low}, {high}] is empty; give [low, high] with low <= high")
+    if positive and low <= 0:
+        raise ConfigError(f"{prefix}{name} [{low}, {high}] must be positive")

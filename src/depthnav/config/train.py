@@ -1,0 +1,78 @@
+"""The training stage's config: network, head, optimiser and preprocessing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from depthnav.config.loader import non_negative, positive
+from depthnav.errors import ConfigError
+
+
+@dataclass
+class PreprocessConfig:
+    """How raw metric depth becomes network input (baked into exported models)."""
+
+    fill: float = 5.0
+    """Depth given to NaN pixels before normalisation, metres (no return: as far as the range)."""
+    min_std: float = 0.01
+    """Floor on the per-pixel std used for normalisation, metres (pixels that never vary)."""
+    input_size: int = 227
+    """Side of the square AlexNet input, pixels (the compact network keeps 140x120)."""
+
+    def validate(self, prefix: str) -> None:
+        positive(self, "min_std", prefix)
+        positive(self, "input_size", prefix)
+
+
+@dataclass
+class TrainConfig:
+    """Everything `depthnav train` needs; stored in every checkpoint."""
+
+    head: Literal["regression", "best_angle", "collision_free"] = "collision_free"
+    """Output mapping: departure-angle regression, best-angle classes, or 51 binary classifiers."""
+    arch: Literal["alexnet", "compact"] = "alexnet"
+    """The paper's ImageNet AlexNet, or a small network trained from scratch at 140x120."""
+    labels: Literal["perception", "world"] = "perception"
+    """Which checker's distances become targets (the paper's: perception)."""
+    weights: str = "imagenet"
+    """AlexNet initial weights: imagenet (torch hub cache), none (random), or a state-dict path."""
+    epochs: int = 35
+    """Training epochs (the paper's loss levelled off after about 35)."""
+    batch_size: int = 600
+    """Training batch size (the paper's)."""
+    eval_batch_size: int = 256
+    """Batch size for evaluation and feature caching."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    weight_decay: float = 0.0
+    """Adam weight decay."""
+    neck_width: int = 1024
+    """Width of the layer before the head (the paper's '1024xK' last layer)."""
+    dropout: float = 0.5
+    """Dropout before the neck and the head (as in AlexNet's classifier)."""
+    freeze_backbone: bool = False
+    """Train only the neck and head on cached backbone features (fast on CPU)."""
+    tie_tolerance: float = 0.05
+    """Distances within this of the greatest count as tied for the best angle, metres."""
+    seed: int = 0
+    """Seed of initialisation, shuffling and dropout."""
+    num_workers: int = 0
+    """DataLoader worker processes (each opens the HDF5 file itself)."""
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    """auto: CUDA with mixed precision when present, else CPU."""
+    log_images: int = 4
+    """Validation images drawn to TensorBoard each epoch."""
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+
+    def validate(self) -> None:
+        for name in ("epochs", "batch_size", "eval_batch_size", "lr", "neck_width"):
+            positive(self, name, "")
+        for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images"):
+            non_negative(self, name, "")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"dropout must be in [0, 1); got {self.dropout}")
+        if self.freeze_backbone and self.arch != "alexnet":
+            raise ConfigError("freeze_backbone needs arch alexnet (the compact network has no "
+                              "pretrained backbone); drop --freeze-backbone or use --arch alexnet")
+        self.preprocess.validate("preprocess.")

@@ -1,0 +1,154 @@
+"""The model-file format: what travels inside every exported file, and the one loader.
+
+Every file written by `depthnav export` (TorchScript ``.pt``, torch.export ``.pt2``, ONNX
+``.onnx``) carries a JSON document named ``depthnav.json`` (TorchScript and torch.export extra
+files, ONNX metadata_props) whose ``format`` is ``depthnav.model``. Its ``generation`` entry is
+the full resolved generation config of the training data (robot, camera, scene, trajectory,
+labels), so whoever uses the model (predict, navigate) takes the robot, the sensor and the
+trajectory family from it. The README's "Model files" section lists every key.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from depthnav.config import GenerateConfig, from_dict, to_dict
+from depthnav.errors import ConfigError, DepthnavError
+from depthnav.trajectory import departure_angles
+
+META_FILE = "depthnav.json"
+META_FORMAT = "depthnav.model"
+META_VERSION = 2
+"""Version 2 added ``generation``; files of version 1 must be exported again."""
+
+OUTPUTS = {"collision_free": "(B, A) probability that each angle is collision-free",
+           "best_angle": "(B, A) softmax over the angles",
+           "regression": "(B,) departure angle, radians"}
+
+
+def world_metadata(world: GenerateConfig, head: str, arch: str) -> dict[str, Any]:
+    """The metadata that follows from the training data's world and the network's head."""
+    cam = world.camera
+    return {"format": META_FORMAT, "version": META_VERSION, "head": head, "arch": arch,
+            "angles": departure_angles(world.trajectory).tolist(), "image_size": [cam.height, cam.width],
+            "camera": to_dict(cam), "threshold": float(world.labels.collision_free_threshold),
+            "generation": to_dict(world), "output": OUTPUTS[head]}
+
+
+def model_world(meta: dict[str, Any]) -> GenerateConfig:
+    """The generation config a model file carries."""
+    return from_dict(GenerateConfig, meta["generation"])
+
+
+@dataclass
+class LoadedModel:
+    """An exported model and its metadata, callable on (B, H, W) float32 numpy depth."""
+
+    path: Path | None
+    """The file it came from (None for an in-memory model, as in the benchmarks)."""
+    meta: dict[str, Any]
+    run: Callable[[np.ndarray], np.ndarray]
+
+    @property
+    def angles(self) -> np.ndarray:
+        return np.asarray(self.meta["angles"])
+
+    @property
+    def head(self) -> str:
+        return str(self.meta["head"])
+
+    @property
+    def world(self) -> GenerateConfig:
+        return model_world(self.meta)
+
+    def warm_up(self) -> None:
+        """One call on a constant image: one-time kernel set-up is then not counted as latency."""
+        h, w = self.meta["image_size"]
+        self.run(np.full((1, h, w), 2.0, np.float32))
+
+
+def in_memory_model(module: Any, meta: dict[str, Any]) -> LoadedModel:
+    """A torch module (a DeployedModel) used as if loaded from a file with ``meta``."""
+    import torch
+
+    def run(depth: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return module(torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))).numpy()
+
+    return LoadedModel(None, meta, run)
+
+
+def load_model(path: Path) -> LoadedModel:
+    """Load a file written by `depthnav export` (any format), or raise a one-line error."""
+    path = Path(path)
+    if not path.is_file():
+        raise DepthnavError(f"model file {path} does not exist; write one with `depthnav export`")
+    not_ours = DepthnavError(f"{path} is not a depthnav model file; give one written by `depthnav export`")
+    if path.suffix == ".onnx":
+        module, text = _load_onnx(path, not_ours)
+    else:
+        module, text = _load_torch(path, not_ours)
+    meta = _parse_meta(path, text, not_ours)
+    if path.suffix == ".onnx":
+        return LoadedModel(path, meta, module)
+    loaded = in_memory_model(module, meta)
+    loaded.path = path
+    return loaded
+
+
+def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
+    try:
+        import torch
+    except ImportError:
+        raise DepthnavError("model files need torch; pip install 'depthnav[learn]'") from None
+    extra = {META_FILE: ""}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            if path.suffix == ".pt2":
+                module = torch.export.load(str(path), extra_files=extra).module()
+            else:
+                module = torch.jit.load(str(path), _extra_files=extra)
+    except Exception:  # torch raises many types for files that are not its own
+        raise not_ours from None
+    return module, extra[META_FILE]
+
+
+def _load_onnx(path: Path, not_ours: DepthnavError) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
+    try:
+        import onnx
+        import onnxruntime as ort
+    except ImportError:
+        raise DepthnavError("ONNX models need onnx and onnxruntime; pip install 'depthnav[onnx]'") from None
+    try:
+        props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception:
+        raise not_ours from None
+    name = session.get_inputs()[0].name
+    return (lambda d: session.run(None, {name: np.ascontiguousarray(d, np.float32)})[0]), props.get(META_FILE, "")
+
+
+def _parse_meta(path: Path, text: str, not_ours: DepthnavError) -> dict[str, Any]:
+    try:
+        meta = json.loads(text)
+    except ValueError:
+        raise not_ours from None
+    if not isinstance(meta, dict) or meta.get("format") != META_FORMAT:
+        raise not_ours
+    if meta.get("version") != META_VERSION or "generation" not in meta:
+        raise DepthnavError(f"{path} has model format version {meta.get('version')}, this depthnav reads "
+                            f"{META_VERSION} (it carries the training world); export it again with "
+                            "`depthnav export`")
+    try:
+        model_world(meta)
+    except ConfigError as exc:
+        raise DepthnavError(f"{path} carries a generation config this depthnav cannot read ({exc}); "
+                            "export it again with `depthnav export`") from None
+    return meta

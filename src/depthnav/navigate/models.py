@@ -1,0 +1,125 @@
+"""Which model files drive which planners, and the world they carry.
+
+The robot, camera, trajectory family and labels of a navigation run come from its model files
+(the generation config each carries), one model per planner head; two models trained for
+different worlds are refused. Without a model (exhaustive and DWA only) the paper's defaults
+are used. A ``--set`` of a world key (robot.*, camera.*, trajectory.*, labels.*) is free without
+a model; with one it is refused unless forced, and a forced override is printed as a warning and
+recorded in the results' provenance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from depthnav.config import (WORLD_SECTIONS, GenerateConfig, NavigateConfig, from_dict, merge_overrides,
+                             parse_override, to_dict, world_differences)
+from depthnav.errors import DepthnavError
+from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS
+
+
+@dataclass
+class ModelSetup:
+    """The models of a run and the world they were trained for."""
+
+    world: GenerateConfig
+    models: dict[str, Path] = field(default_factory=dict)
+    """Head -> model file."""
+    forced: list[str] = field(default_factory=list)
+    """World overrides applied with --force against the models' settings."""
+
+
+def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """(navigation overrides, world overrides): world keys start with a WORLD_SECTIONS name."""
+    nav, world = [], []
+    for text in overrides:
+        path, _ = parse_override(text)
+        (world if path[0] in WORLD_SECTIONS else nav).append(text)
+    return nav, world
+
+
+def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -> tuple[ModelSetup, list[str]]:
+    """The run's models and world, and the warning lines to print.
+
+    Raises:
+        DepthnavError: a regression model, two models for one head, two models for different
+            worlds, or a world override of a model's setting without ``force``.
+    """
+    from depthnav.deploy.modelfile import load_model
+
+    setup = ModelSetup(GenerateConfig())
+    first: tuple[Path, GenerateConfig] | None = None
+    for path in paths:
+        model = load_model(path)
+        head = model.head
+        if head == "regression":
+            raise DepthnavError(f"{path} is a regression model; the planners use collision_free "
+                                "(learned planners) and best_angle (naive) models")
+        if head in setup.models:
+            raise DepthnavError(f"two --model files have head {head} ({setup.models[head]} and {path}); "
+                                "give one per head")
+        world = model.world
+        if first is None:
+            first = (Path(path), world)
+        else:
+            differ = world_differences(first[1], world)
+            if differ:
+                raise DepthnavError(f"{first[0]} and {path} were trained for different worlds "
+                                    f"({'; '.join(differ[:4])}); give models trained on the same robot, "
+                                    "camera and trajectories")
+        setup.models[head] = Path(path)
+    if first is not None:
+        setup.world = first[1]
+    warnings: list[str] = []
+    if world_overrides:
+        data = to_dict(setup.world)
+        if first is not None:
+            keys = ", ".join(o.split("=", 1)[0] for o in world_overrides)
+            if not force:
+                raise DepthnavError(f"{keys} comes from the model ({first[0]}); drop the --set, or pass "
+                                    "--force to override the model's setting")
+            for text in world_overrides:
+                path, value = parse_override(text)
+                node = data
+                for part in path[:-1]:
+                    node = node.get(part, {}) if isinstance(node, dict) else {}
+                old = node.get(path[-1]) if isinstance(node, dict) else None
+                setup.forced.append(f"{'.'.join(path)}={value!r} (model: {old!r})")
+            warnings.append("warning: overriding the model's " + "; ".join(setup.forced)
+                            + " (--force); recorded in provenance.json")
+        world = from_dict(GenerateConfig, merge_overrides(data, world_overrides))
+        world.validate()
+        setup.world = world
+    return setup, warnings
+
+
+def check_planner_steps(cfg: NavigateConfig, world: GenerateConfig) -> None:
+    """The planners integrate at planner.integration_dt, which must divide the pose step."""
+    steps = world.trajectory.pose_dt / cfg.planner.integration_dt
+    if abs(steps - round(steps)) > 1e-9:
+        raise DepthnavError(f"planner.integration_dt ({cfg.planner.integration_dt}) must divide the model's "
+                            f"trajectory.pose_dt ({world.trajectory.pose_dt})")
+
+
+def resolve_planners(names: str, models: dict[str, Path]) -> tuple[list[str], list[str]]:
+    """The planners to run and one-line notes about the ones skipped for a missing model."""
+    wanted = list(PLANNERS) if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in wanted if n not in PLANNERS]
+    if unknown:
+        raise DepthnavError(f"unknown planner {unknown[0]!r}; choose from {', '.join(PLANNERS)} or all")
+    notes, keep = [], []
+    for name in wanted:
+        head = NEEDS_HEAD.get(name)
+        if head is None or head in models:
+            keep.append(name)
+        elif names != "all":
+            given = ", ".join(sorted(models)) or "none"
+            raise DepthnavError(f"planner {name} needs a {head} model; the --model files given are "
+                                f"{given}; export one with --head {head} and pass it with --model")
+        else:
+            notes.append(f"note: skipping planner {name}: no --model with head {head} was given")
+    if not keep:
+        raise DepthnavError("no planner left to run; pass --model files for the learned planners or "
+                            "choose --planners exhaustive,dwa")
+    return keep, notes
