@@ -1,5 +1,5 @@
 # depthnav generate: the paper's setup (Smith et al. 2018) with the reference facts.
-# Every key is documented in src/depthnav/config.py; override any with --set key.sub=value.
+# Every key is documented in src/depthnav/config/generate.py; override any with --set key.sub=value.
 samples: 10000          # the paper trained on about 8.6k images
 seed: 0
 split: train            # --split test gives a held-out set with disjoint scenes

@@ -1,4 +1,4 @@
-# depthnav train: the paper's setup. Every key is documented in src/depthnav/config.py
+# depthnav train: the paper's setup. Every key is documented in src/depthnav/config/train.py
 # (TrainConfig); override any with --set key=value or the named flags.
 head: collision_free     # regression | best_angle | collision_free (the 51x2 head)
 arch: alexnet            # alexnet (ImageNet-pretrained, 227x227) | compact (140x120, from scratch)

@@ -56,3 +56,30 @@ def test_missing_and_malformed_files(tmp_path):
     bad.write_text("samples: [1, 2\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(GenerateConfig, bad)
+
+
+def test_every_stage_config_file_equals_its_documented_defaults():
+    from depthnav.config import NavigateConfig, TrainConfig
+
+    assert load_config(TrainConfig, ROOT / "configs" / "train.yaml") == TrainConfig()
+    assert load_config(NavigateConfig, ROOT / "configs" / "navigate.yaml") == NavigateConfig()
+
+
+def test_a_goal_is_a_point_not_a_range():
+    from depthnav.config import NavigateConfig
+
+    assert load_config(NavigateConfig, None, ["forest.goal=[7.5, -1]"]).forest.goal == (7.5, -1.0)
+    for bad in ("forest.goal=8", "forest.goal=[1, 2, 3]"):
+        with pytest.raises(ConfigError, match=r"forest\.goal must be a point \[x, y\]"):
+            load_config(NavigateConfig, None, [bad])
+    with pytest.raises(ConfigError, match=r"forest\.goal \(20.0, 0.0\) lies outside the world"):
+        load_config(NavigateConfig, None, ["forest.goal=[20, 0]"])
+
+
+def test_a_camera_outside_the_checked_height_band_is_one_line(tmp_path):
+    from conftest import assert_one_line_error, run_cli
+
+    with pytest.raises(ConfigError, match=r"camera\.mount_z \(0\.6\) must lie inside"):
+        load_config(GenerateConfig, None, ["camera.mount_z=0.6"])
+    proc = run_cli("generate", "--samples", "2", "--out", str(tmp_path / "x.h5"), "--set", "camera.mount_z=0.6")
+    assert_one_line_error(proc, "camera.mount_z (0.6) must lie inside the robot's checked height band")

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import assert_one_line_error, run_cli, train_config
+from conftest import TINY, assert_one_line_error, run_cli, train_config
+from depthnav.config import GenerateConfig, load_config
+from depthnav.learn.checkpoint import load_checkpoint, model_from_checkpoint
+from depthnav.learn.model import scores
 from depthnav.deploy.export import export
 from depthnav.deploy.modelfile import load_model
 from depthnav.deploy.predict import predict, read_depth
@@ -33,15 +36,20 @@ def test_every_head_exports_in_every_format_with_parity(tmp_path, runs, tiny_val
     out = tmp_path / f"m{suffix}"
     result = export(runs[head], out, fmt)
     assert out.is_file() and result.samples == 8
-    assert result.max_diff_scripted <= 1e-5 and result.max_diff_reloaded <= 1e-5
     model = load_model(out)
     assert model.meta["head"] == head and model.meta["image_size"] == [120, 140]
     assert len(model.meta["angles"]) == 51 and model.meta["threshold"] == 4.0
     assert {"camera", "labels", "schema_version", "training_metrics", "config", "provenance"} <= model.meta.keys()
+    assert model.world == load_config(GenerateConfig, TINY, ["samples=30"])  # the training data's world
     with h5py.File(tiny_val, "r") as f:
-        depth = f["depth"][:3]
+        depth = f["depth"][5:12]  # held-out images beyond the 8 the exporter verified with
     y = model.run(depth)
-    assert y.shape == ((3,) if head == "regression" else (3, 51))
+    assert y.shape == ((7,) if head == "regression" else (7, 51))
+    # Parity with the network rebuilt from the checkpoint, independently of the exporter's own checks.
+    net = model_from_checkpoint(load_checkpoint(runs[head]))
+    with torch.no_grad():
+        expected = scores(net(torch.from_numpy(depth)), head).numpy()
+    assert np.abs(y - expected).max() <= 1e-5
     if head == "best_angle":
         assert np.allclose(y.sum(1), 1.0, atol=1e-5)
     if head == "collision_free":

@@ -1,0 +1,72 @@
+"""The model file is the single source of truth for the robot, camera and trajectories that
+navigation uses: a model trained on a wider, slower robot is navigated as that robot."""
+
+import csv
+
+import pytest
+
+from conftest import assert_one_line_error, run_cli, tiny_config, train_config
+from depthnav.deploy.export import export
+from depthnav.errors import DepthnavError
+from depthnav.generate.stage import generate
+from depthnav.learn.train import train
+from depthnav.navigate.models import resolve_models
+
+WORLD = {"robot__radius": 0.25, "trajectory__speed": 0.4}
+
+
+@pytest.fixture(scope="module")
+def wide_slow_model(tmp_path_factory):
+    """A compact collision-free model trained on data generated with robot.radius=0.25 and
+    trajectory.speed=0.4, exported to TorchScript."""
+    root = tmp_path_factory.mktemp("wide_slow")
+    generate(tiny_config(samples=20, **WORLD), root / "train.h5", progress=False)
+    generate(tiny_config(samples=10, split="test", **WORLD), root / "val.h5", progress=False)
+    train(train_config(arch="compact", epochs=1), root / "train.h5", root / "val.h5", root / "run", progress=False)
+    export(root / "run" / "best.pt", root / "model.pt", "torchscript")
+    return root / "model.pt"
+
+
+def _episodes(out):
+    with open(out / "episodes.csv") as fh:
+        return {r["knowledge"]: r for r in csv.DictReader(fh)}
+
+
+def test_navigation_takes_robot_and_trajectory_from_the_model(tmp_path, wide_slow_model):
+    setup, warnings = resolve_models([wide_slow_model], [], force=False)
+    assert setup.world.robot.radius == 0.25 and setup.world.trajectory.speed == 0.4 and not warnings
+    base = ["navigate", "--model", str(wide_slow_model), "--planners", "exhaustive", "--barrels", "0",
+            "--scenes", "1", "--renderer", "raycast"]
+    proc = run_cli(*base, "--out", str(tmp_path / "model"))
+    assert proc.returncode == 0, proc.stderr
+    world = (tmp_path / "model" / "world.yaml").read_text()
+    assert "radius: 0.25" in world and "speed: 0.4" in world
+    # The same run with the paper's 0.5 m/s forced in: the model's 0.4 m/s trajectories take longer
+    # to cover the 8 m, by about the speed ratio (1.25).
+    fast = run_cli(*base, "--out", str(tmp_path / "fast"), "--set", "trajectory.speed=0.5", "--force")
+    assert fast.returncode == 0, fast.stderr
+    slow, quick = _episodes(tmp_path / "model"), _episodes(tmp_path / "fast")
+    for knowledge in ("perception", "costmap"):
+        assert slow[knowledge]["outcome"] == quick[knowledge]["outcome"] == "SUCCEEDED"
+        assert float(slow[knowledge]["time_s"]) > 1.15 * float(quick[knowledge]["time_s"])
+
+
+def test_a_world_key_set_against_the_model_is_refused_unless_forced(tmp_path, wide_slow_model):
+    base = ["navigate", "--model", str(wide_slow_model), "--planners", "learned_to_goal", "--barrels", "0",
+            "--scenes", "1", "--renderer", "raycast", "--set", "robot.radius=0.3"]
+    refused = run_cli(*base, "--out", str(tmp_path / "refused"))
+    assert_one_line_error(refused, "robot.radius comes from the model")
+    assert "--force" in refused.stderr and not (tmp_path / "refused").exists()
+    forced = run_cli(*base, "--out", str(tmp_path / "forced"), "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert "warning: overriding the model's robot.radius=0.3 (model: 0.25)" in forced.stderr
+    assert "robot.radius=0.3 (model: 0.25)" in (tmp_path / "forced" / "provenance.json").read_text()
+    assert "radius: 0.3" in (tmp_path / "forced" / "world.yaml").read_text()
+
+
+def test_two_models_for_different_worlds_are_refused(tmp_path, wide_slow_model, tiny_dataset, tiny_val):
+    train(train_config(arch="compact", head="best_angle", epochs=1), tiny_dataset, tiny_val, tmp_path / "run",
+          progress=False)
+    export(tmp_path / "run" / "best.pt", tmp_path / "paper.pt", "torchscript")
+    with pytest.raises(DepthnavError, match=r"trained for different worlds \(robot.radius 0.25 vs 0.178"):
+        resolve_models([wide_slow_model, tmp_path / "paper.pt"], [], force=False)
