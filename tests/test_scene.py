@@ -35,24 +35,30 @@ def test_more_cans_than_fit_is_a_clear_error():
 
 
 def test_moving_cans_renders_exactly_like_a_freshly_built_model():
+    import mujoco
+
+    from depthnav.scene import ROBOT_GROUP
+    from depthnav.sensor import apply_range
+
     robot, camera = RobotConfig(), CameraConfig()
     obstacles = np.array([[2.0, 0.3, 0.229, 0.737], [3.5, -1.0, 0.3, 0.5], [1.5, 1.2, 0.2, 0.9]])
     moved = GLDepthRenderer(robot, camera, 3)
-    a = moved.render(np.array([[4.0, 2.0, 0.25, 0.6]] * 3))  # something else first
+    moved.render(np.array([[4.0, 2.0, 0.25, 0.6]] * 3))  # something else first
     a = moved.render(obstacles)
-    fresh = GLDepthRenderer(robot, camera, 3)
-    fresh.model = build_model(obstacles, robot, camera)
-    import mujoco
-
-    fresh.data = mujoco.MjData(fresh.model)
-    fresh.renderer.close()
-    fresh.renderer = mujoco.Renderer(fresh.model, camera.height, camera.width)
-    fresh.renderer.enable_depth_rendering()
-    b = fresh.render(obstacles)
-    assert np.array_equal(np.isnan(a), np.isnan(b))
+    # The reference renders the MJCF of this scene as compiled, never touched by place_obstacles.
+    model = build_model(obstacles, robot, camera)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    option = mujoco.MjvOption()
+    option.geomgroup[ROBOT_GROUP] = 0
+    with mujoco.Renderer(model, camera.height, camera.width) as renderer:
+        renderer.enable_depth_rendering()
+        renderer.update_scene(data, camera="depth", scene_option=option)
+        b = apply_range(renderer.render(), camera)
+    assert np.isfinite(b).sum() > 3000 and np.array_equal(np.isnan(a), np.isnan(b))
     assert np.nanmax(np.abs(a - b)) == 0.0
     # Ray casting needs the bounding volumes that place_obstacles updates.
-    model = build_model(obstacles, robot, camera)
     other = build_model(np.zeros((3, 4)) + [9.0, 0.0, 0.1, 0.2], robot, camera)
     place_obstacles(other, obstacles)
     assert np.allclose(model.geom_aabb, other.geom_aabb) and np.allclose(model.geom_rbound, other.geom_rbound)

@@ -2,6 +2,7 @@
 navigation uses: a model trained on a wider, slower robot is navigated as that robot."""
 
 import csv
+import json
 
 import pytest
 
@@ -70,3 +71,17 @@ def test_two_models_for_different_worlds_are_refused(tmp_path, wide_slow_model, 
     export(tmp_path / "run" / "best.pt", tmp_path / "paper.pt", "torchscript")
     with pytest.raises(DepthnavError, match=r"trained for different worlds \(robot.radius 0.25 vs 0.178"):
         resolve_models([wide_slow_model, tmp_path / "paper.pt"], [], force=False)
+    # evaluate takes the world from the checkpoint too: data of the wide, slow robot is refused...
+    wide_val = wide_slow_model.parent / "val.h5"
+    refused = run_cli("evaluate", "--checkpoint", str(tmp_path / "run" / "best.pt"), "--data", str(wide_val))
+    assert_one_line_error(refused, "was generated for another world")
+    assert "robot.radius 0.178 vs 0.25" in refused.stderr and "trajectory.speed 0.5 vs 0.4" in refused.stderr
+    forced = run_cli("evaluate", "--checkpoint", str(tmp_path / "run" / "best.pt"), "--data", str(wide_val),
+                     "--force", "--json", str(tmp_path / "eval.json"))
+    assert forced.returncode == 0 and forced.stderr.startswith("warning: ")
+    assert "robot.radius" in json.loads((tmp_path / "eval.json").read_text())["forced_world_mismatches"][0]
+    # ...and train refuses a held-out file of another world.
+    mixed = run_cli("train", "--data", str(tiny_dataset), "--val", str(wide_val), "--out", str(tmp_path / "mixed"),
+                    "--arch", "compact", "--epochs", "1")
+    assert_one_line_error(mixed, "were generated for different worlds")
+    assert not (tmp_path / "mixed").exists()
