@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius, hallucinated_far_depth
+from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import CameraConfig, LabelConfig, RobotConfig, TrajectoryConfig
 from depthnav.labels import label_from_collisions
 from depthnav.sensor import RaycastDepthRenderer
@@ -77,22 +77,73 @@ def test_unknown_pixels_are_free():
     assert checker.check(wall)[-1].any()  # the leftmost angle heads into it
 
 
+def _far_end_of_solid(pose: np.ndarray) -> np.ndarray:
+    """(height, width) z-depth where each pixel's ray leaves the checked solid at ``pose``, NaN
+    where the ray's stretch inside it is empty. Written from the intrinsics alone; the solid is
+    round, so the heading does not enter."""
+    v, u = np.mgrid[0:CAMERA.height, 0:CAMERA.width].astype(np.float64)
+    dy = -(u - CAMERA.cx) / CAMERA.fx  # ray (1, dy, dz) from the optical centre: s is z-depth
+    dz = -(v - CAMERA.cy) / CAMERA.fy
+    # Circle |(mount_x + s - px, s dy - py)| = R: a s^2 + b s + c = 0.
+    ox, oy = CAMERA.mount_x - pose[0], -pose[1]
+    radius = ROBOT.radius + ROBOT.safety_expansion
+    a = 1.0 + dy * dy
+    b = 2.0 * (ox + dy * oy)
+    c = ox * ox + oy * oy - radius * radius
+    disc = b * b - 4.0 * a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    circle_in = np.where(disc > 0, (-b - root) / (2.0 * a), np.inf)
+    circle_out = np.where(disc > 0, (-b + root) / (2.0 * a), -np.inf)
+    # Slab floor_tolerance <= mount_z + s dz <= height.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_bottom = (ROBOT.floor_tolerance - CAMERA.mount_z) / dz
+        to_top = (ROBOT.height - CAMERA.mount_z) / dz
+    inside = ROBOT.floor_tolerance <= CAMERA.mount_z <= ROBOT.height
+    flat = dz == 0
+    slab_in = np.where(flat, -np.inf if inside else np.inf, np.minimum(to_bottom, to_top))
+    slab_out = np.where(flat, np.inf if inside else -np.inf, np.maximum(to_bottom, to_top))
+    lo = np.maximum(np.maximum(circle_in, slab_in), 0.0)
+    hi = np.minimum(circle_out, slab_out)
+    return np.where(lo < hi, hi, np.nan)
+
+
 def test_fast_perception_check_equals_brute_force_projection():
     rng = np.random.default_rng(5)
-    renderer = RaycastDepthRenderer(ROBOT, CAMERA, 3)
-    poses = np.column_stack([rng.uniform(0.1, 4.0, 60), rng.uniform(-1.5, 1.5, 60), np.zeros(60)])
+    n = 160
+    x = np.concatenate([rng.uniform(-0.4, LABELS.min_check_x, 20),  # never checked
+                        rng.uniform(LABELS.min_check_x, 0.12, 20),  # the optical centre inside the circle
+                        rng.uniform(0.12, 1.5, 60), rng.uniform(1.5, 5.0, 60)])
+    poses = np.column_stack([x, rng.uniform(-1.5, 1.5, n), rng.uniform(-np.pi, np.pi, n)])
+    poses[::4, 2] = 0.0
+    poses[0, 0] = LABELS.min_check_x  # the boundary itself is not checked
     checker = PerceptionChecker(poses, ROBOT, CAMERA, LABELS)
-    hallucinated = [hallucinated_far_depth(tuple(p), ROBOT, CAMERA) for p in poses]
-    outcomes = []
-    for _ in range(8):
-        obstacles = np.column_stack([rng.uniform(1, 4, 3), rng.uniform(-1.5, 1.5, 3), np.full(3, CAN), np.full(3, 0.737)])
-        depth = renderer.render(obstacles)
+    far = np.stack([_far_end_of_solid(p) for p in poses])  # (n, H, W)
+    checked = poses[:, 0] > LABELS.min_check_x
+    renderer = RaycastDepthRenderer(ROBOT, CAMERA, 3)
+    tie = 1e-5  # float32 depths: a pixel this close to the far end may round either way
+    hits = free = ambiguous = skipped_hits = 0
+    for i in range(12):
+        if i < 8:  # cans, some shorter than the robot or than the floor tolerance
+            heights = rng.choice([0.02, 0.1, 0.737], 3)
+            obstacles = np.column_stack([rng.uniform(1, 4, 3), rng.uniform(-1.5, 1.5, 3), np.full(3, CAN), heights])
+            depth = renderer.render(obstacles).astype(np.float64)
+        else:  # a few scattered returns anywhere in the image (reaches the solid's top too)
+            depth = np.full((CAMERA.height, CAMERA.width), np.nan)
+            depth.flat[rng.choice(depth.size, 40, replace=False)] = rng.uniform(0.05, 5.0, 40)
         fast = checker.check(depth)
-        for i, robot in enumerate(hallucinated):
-            slow = bool(np.any(depth < robot))  # NaN compares False
-            assert fast[i] == slow, (poses[i], obstacles)
-            outcomes.append(slow)
-    assert 0 < sum(outcomes) < len(outcomes)
+        with np.errstate(invalid="ignore"):  # NaN (no return, or an empty stretch) never collides
+            sure = checked & np.any(depth < far - tie, axis=(1, 2))
+            maybe = checked & np.any(depth < far + tie, axis=(1, 2))
+            skipped_hits += int(np.any(depth[None] < far[~checked], axis=(1, 2)).sum())
+        assert not fast[~checked].any()
+        decided = sure == maybe
+        assert np.array_equal(fast[decided], sure[decided]), poses[decided][fast[decided] != sure[decided]]
+        ambiguous += int((~decided).sum())
+        hits += int((decided & sure).sum())
+        free += int((decided & checked & ~sure).sum())
+    assert ambiguous <= 3
+    assert hits > 150 and free > 500, (hits, free)  # plenty of both outcomes among checked poses
+    assert skipped_hits > 0  # and the min_check_x rule changed some outcomes
 
 
 @pytest.mark.parametrize("kind", ["gl", "raycast"])

@@ -6,7 +6,8 @@ import numpy as np
 from conftest import run_cli
 from depthnav.camera import project_floor_points
 from depthnav.generate.inspect import summarize
-from depthnav.config import CameraConfig
+from depthnav.config import CameraConfig, RobotConfig
+from depthnav.sensor import RaycastDepthRenderer
 
 
 def test_summary_matches_the_stored_labels(tiny_dataset):
@@ -39,7 +40,20 @@ def test_inspect_index_out_of_range(tmp_path, tiny_dataset):
 
 def test_floor_projection_matches_the_floor_in_the_image():
     camera = CameraConfig()
-    uv = project_floor_points(np.array([[2.0, 0.0], [1.0, 0.5]]), camera)
-    assert uv[0, 0] == camera.cx
-    assert uv[0, 1] == camera.cy + camera.fy * camera.mount_z / (2.0 - camera.mount_x)
-    assert uv[1, 0] < camera.cx  # a point to the left appears left of centre
+    depth = RaycastDepthRenderer(RobotConfig(), camera, 0).render(np.zeros((0, 4)))
+    points = np.array([[0.7, 0.0], [0.9, 0.35], [1.2, -0.4], [1.6, 0.6], [2.2, -0.9], [3.0, 1.1]])
+    uv = project_floor_points(points, camera)
+    u, v = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+    assert np.all((u >= 0) & (u < camera.width) & (v > camera.cy) & (v < camera.height))
+    seen = depth[v, u].astype(np.float64)
+    truth = points[:, 0] - camera.mount_x  # a floor point's z-depth
+    # The rendered floor at row v lies at z-depth mount_z fy / (v - cy); rounding to the pixel centre
+    # moves the row by at most half a pixel, so the depth by at most the change over half a row.
+    reach = camera.mount_z * camera.fy
+    tol = reach / (v - 0.5 - camera.cy) - reach / (v - camera.cy) + 1e-5
+    assert np.all(np.abs(seen - truth) <= tol), (seen, truth, tol)
+    # The column: the pixel's ray at that depth lands within half a pixel (plus the depth error) of y.
+    lateral = -(u - camera.cx) / camera.fx * seen
+    assert np.all(np.abs(lateral - points[:, 1]) <= 0.5 * seen / camera.fx + np.abs(u - camera.cx) / camera.fx * tol)
+    behind = project_floor_points(np.array([[camera.mount_x - 0.5, 0.3], [camera.mount_x, 0.0]]), camera)
+    assert np.isnan(behind).all()

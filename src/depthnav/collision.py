@@ -149,26 +149,3 @@ def _column_crossings(poses: np.ndarray, robot: RobotConfig,
     with np.errstate(invalid="ignore"):
         root = np.sqrt(disc)
     return (-qb - root) / qa, (-qb + root) / qa
-
-
-def hallucinated_far_depth(pose: tuple[float, float, float], robot: RobotConfig,
-                           camera: CameraConfig) -> np.ndarray:
-    """How deep the checked cylinder at ``pose`` reaches along every pixel's ray, by brute force
-    per pixel (the reference for tests and pictures).
-
-    Returns:
-        (height, width) float64 z-depth of the far end of the solid along each ray, NaN where the
-        ray misses the solid.
-    """
-    out = np.full((camera.height, camera.width), np.nan)
-    order, sorted_s_max = _rows_by_reach(robot, camera)
-    s_max = np.empty(camera.height)
-    s_max[order] = sorted_s_max
-    near, far = _column_crossings(np.asarray([pose], dtype=np.float64), robot, camera)
-    for u in range(camera.width):
-        if not far[0, u] > 0:
-            continue
-        for v in range(camera.height):
-            if s_max[v] > max(near[0, u], 0.0):
-                out[v, u] = min(far[0, u], s_max[v])
-    return out
