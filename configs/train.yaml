@@ -14,7 +14,8 @@ dropout: 0.5
 freeze_backbone: false   # true: train neck + head on cached fc7 features (CPU-friendly)
 tie_tolerance: 0.05      # m: distances this close to the greatest tie for the best angle
 seed: 0
-num_workers: 0
+num_workers: 0           # DataLoader workers, only when images are read from the file
+memory_budget_mb: 4096   # MiB: train + val images fit -> decompressed once into memory
 device: auto             # auto | cpu | cuda (bf16 autocast on CUDA)
 log_images: 4
 preprocess:

@@ -58,7 +58,12 @@ class TrainConfig:
     seed: int = 0
     """Seed of initialisation, shuffling and dropout."""
     num_workers: int = 0
-    """DataLoader worker processes (each opens the HDF5 file itself)."""
+    """DataLoader worker processes (each opens the HDF5 file itself); used only when the images
+    are read from the file, not when they are in memory."""
+    memory_budget_mb: int = 4096
+    """The training and validation images are decompressed once into memory when together they
+    take at most this many MiB as float32 (10,000 140x120 images: 641 MiB); larger datasets are
+    read from the HDF5 file batch by batch. 0: always read from the file."""
     device: Literal["auto", "cpu", "cuda"] = "auto"
     """auto: CUDA with mixed precision when present, else CPU."""
     log_images: int = 4
@@ -68,7 +73,7 @@ class TrainConfig:
     def validate(self) -> None:
         for name in ("epochs", "batch_size", "eval_batch_size", "lr", "neck_width"):
             positive(self, name, "")
-        for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images"):
+        for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb"):
             non_negative(self, name, "")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"dropout must be in [0, 1); got {self.dropout}")

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset
 
 from depthnav.config import GenerateConfig, world_differences
 from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset, stored_config
@@ -92,23 +93,85 @@ def targets_for(meta: DatasetMeta, head: str, tie_tolerance: float) -> np.ndarra
     return regression_targets(meta.distance, meta.angles, tie_tolerance)
 
 
-class DepthDataset(Dataset):
-    """(depth (H, W) float32 metres with NaN, target) pairs from one HDF5 file."""
+MIB = 1024 * 1024
 
-    def __init__(self, path: Path, targets: np.ndarray) -> None:
+
+def images_nbytes(meta: DatasetMeta) -> int:
+    """Bytes the file's depth images take decompressed, as float32."""
+    h, w = meta.image_size
+    return meta.n_samples * h * w * 4
+
+
+class DepthDataset(Dataset):
+    """(depth (H, W) float32 metres with NaN, target) pairs from one HDF5 file.
+
+    With ``in_memory`` every image is decompressed once, block by block, into one (N, H, W)
+    tensor and batches are slices of it; otherwise each batch is read from the file (sorted
+    indices, one h5py selection). Either way :meth:`__getitems__` returns a whole batch, so a
+    DataLoader built by :func:`make_loader` does no per-sample work; the images, and with the same
+    sampler the batches, are identical in both modes.
+    """
+
+    def __init__(self, path: Path, targets: np.ndarray, in_memory: bool = False) -> None:
         self.path = Path(path)
         self.targets = torch.from_numpy(np.ascontiguousarray(targets))
         self._file: h5py.File | None = None
+        self.images: torch.Tensor | None = _read_all(self.path) if in_memory else None
 
     def __len__(self) -> int:
         return len(self.targets)
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def _depth(self) -> h5py.Dataset:
         if self._file is None:  # opened in the process that reads
             self._file = h5py.File(self.path, "r")
-        return torch.from_numpy(self._file[DEPTH][index]), self.targets[index]
+        return self._file[DEPTH]
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.images is not None:
+            return self.images[index], self.targets[index]
+        return torch.from_numpy(self._depth()[index]), self.targets[index]
+
+    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch of ``indices`` (any order, no repeats): ((B, H, W) depth, (B, ...) targets)."""
+        idx = torch.as_tensor(indices, dtype=torch.int64)
+        if self.images is not None:
+            return self.images[idx], self.targets[idx]
+        order = np.argsort(np.asarray(indices), kind="stable")
+        block = self._depth()[np.asarray(indices)[order]]  # h5py selections must be increasing
+        out = np.empty_like(block)
+        out[order] = block
+        return torch.from_numpy(out), self.targets[idx]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_file"] = None
         return state
+
+
+def _read_all(path: Path, block: int = 500) -> torch.Tensor:
+    """Every depth image of ``path`` as one (N, H, W) float32 tensor, decompressed block-wise."""
+    with h5py.File(path, "r") as f:
+        depth = f[DEPTH]
+        out = torch.empty(depth.shape, dtype=torch.float32)
+        view = out.numpy()
+        for start in range(0, depth.shape[0], block):
+            stop = min(start + block, depth.shape[0])
+            depth.read_direct(view, np.s_[start:stop], np.s_[start:stop])
+    return out
+
+
+def _whole_batch(batch: Any) -> Any:
+    """The collate function for :meth:`DepthDataset.__getitems__`: the batch is already built."""
+    return batch
+
+
+def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, generator: torch.Generator | None = None,
+                num_workers: int = 0) -> DataLoader:
+    """The DataLoader every training, evaluation and caching pass uses: the sampler is torch's own
+    (so the order for a given generator is what it always was), batches come whole from
+    ``__getitems__`` when the dataset has it, and worker processes only read from the file."""
+    batched = hasattr(dataset, "__getitems__")
+    in_memory = getattr(dataset, "images", None) is not None
+    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, generator=generator,
+                      num_workers=0 if in_memory else num_workers,
+                      collate_fn=_whole_batch if batched else None)

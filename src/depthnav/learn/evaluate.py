@@ -12,13 +12,12 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader
 
 from depthnav.errors import DepthnavError
 from depthnav.paths import require_writable
 from depthnav.config import world_differences
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
-from depthnav.learn.data import DepthDataset, read_meta
+from depthnav.learn.data import DepthDataset, make_loader, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
 from depthnav.learn.timing import median_seconds
@@ -71,7 +70,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
             report.columns["baseline (train prior)"] = head_metrics(cfg.head, base, meta.distance,
                                                                     angles, threshold, tie)
         model = model_from_checkpoint(ckpt)
-        loader = DataLoader(DepthDataset(data, np.zeros(meta.n_samples)), batch_size=batch_size)
+        loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples)), batch_size, shuffle=False)
         outputs = []
         with torch.no_grad():
             for depth, _ in loader:

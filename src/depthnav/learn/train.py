@@ -21,7 +21,8 @@ from tqdm import tqdm
 from depthnav.config import TrainConfig, dump_yaml, load_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.checkpoint import build_model, checkpoint_config, load_checkpoint, save_checkpoint
-from depthnav.learn.data import DatasetMeta, DepthDataset, check_compatible, read_meta, targets_for
+from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
+                                read_meta, targets_for)
 from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
@@ -38,6 +39,13 @@ class TrainResult:
     best_val_loss: float
     history: list[dict[str, Any]] = field(default_factory=list)
     """One record per epoch run: losses, throughput and the validation metrics."""
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far, MiB (Linux reports ru_maxrss in KiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def pick_device(choice: str) -> torch.device:
@@ -72,7 +80,7 @@ def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
 def cached_features(model: DepthNavNet, dataset: DepthDataset, batch_size: int,
                     device: torch.device, progress: bool, desc: str) -> torch.Tensor:
     """Backbone features of every image (eval mode, no dropout): (N, F) float32 on the CPU."""
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False)
+    loader = make_loader(dataset, batch_size, shuffle=False)
     out = []
     model.eval()
     with torch.no_grad():
@@ -138,8 +146,10 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
 
     train_targets = targets_for(train_meta, cfg.head, cfg.tie_tolerance)
     val_targets = targets_for(val_meta, cfg.head, cfg.tie_tolerance)
-    train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets)
-    val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets)
+    dataset_bytes = images_nbytes(train_meta) + images_nbytes(val_meta)
+    in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
+    train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets, in_memory)
+    val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
     feature_seconds = 0.0
     if frozen:
         t0 = time.perf_counter()
@@ -150,8 +160,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
         feature_seconds = time.perf_counter() - t0
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # after feature caching, which draws no random numbers
-    val_loader = DataLoader(val_set, batch_size=cfg.eval_batch_size, shuffle=False,
-                            num_workers=0 if frozen else cfg.num_workers)
+    val_loader = make_loader(val_set, cfg.eval_batch_size, shuffle=False, num_workers=cfg.num_workers)
     prior = training_prior(cfg.head, train_meta.distance, train_meta.angles, train_meta.threshold,
                            cfg.tie_tolerance)
 
@@ -163,8 +172,8 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     try:
         for epoch in range(start_epoch, cfg.epochs):
             generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
-            loader = DataLoader(train_set, batch_size=cfg.batch_size, shuffle=True, generator=generator,
-                                num_workers=0 if frozen else cfg.num_workers)
+            loader = make_loader(train_set, cfg.batch_size, shuffle=True, generator=generator,
+                                 num_workers=0 if frozen else cfg.num_workers)
             t0 = time.perf_counter()
             train_loss = _train_one_epoch(model, loader, optimizer, frozen, device, amp, epoch,
                                           steps_per_epoch, logger, progress, out)
@@ -175,6 +184,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
             record = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss,
                       "samples_per_s": len(train_set) / epoch_seconds, "epoch_seconds": epoch_seconds,
                       "feature_cache_seconds": feature_seconds, "lr": optimizer.param_groups[0]["lr"],
+                      "in_memory": in_memory, "dataset_mib": dataset_bytes / MIB, "peak_rss_mib": peak_rss_mib(),
                       "metrics": metrics}
             logger.epoch(record, outputs, val_meta, val_targets)
             result.history.append(record)
@@ -268,5 +278,8 @@ def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: P
         last = result.history[-1]
         lines.append(f"trained {result.epochs_run} epochs: train loss {last['train_loss']:.4f}, val loss "
                      f"{last['val_loss']:.4f} (best {result.best_val_loss:.4f})")
+        where = "decompressed into memory" if last["in_memory"] else "read from HDF5 (over memory_budget_mb)"
+        lines.append(f"data: {last['dataset_mib']:.0f} MiB of images, {where}; peak resident memory "
+                     f"{last['peak_rss_mib']:.0f} MiB; last epoch {last['samples_per_s']:.0f} samples/s")
     lines.append(f"checkpoints in {out} (best: {out / BEST}); TensorBoard: tensorboard --logdir {out / 'tb'}")
     return "\n".join(lines)
