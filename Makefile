@@ -7,7 +7,7 @@ DEPTHNAV := $(VENV)/bin/depthnav
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6 hdf5-tools
 DEMO_DIR := data/demo
 
-.PHONY: install system-packages demo test bench clean
+.PHONY: install system-packages demo test bench bench-check clean
 
 install: system-packages $(VENV)/.installed
 
@@ -49,6 +49,22 @@ bench: install
 	$(DEPTHNAV) bench export --arch compact
 	$(DEPTHNAV) bench navigate --arch compact
 	$(DEPTHNAV) bench navigate --arch alexnet --scenes 2
+
+# Every benchmark at a small size with --check: runs them all, then fails if any missed a printed
+# target (or failed). About two minutes on 2 cores; not part of `make test`; timings want a quiet machine.
+BENCH_CHECKS := "generate --samples 200" \
+  "train --arch compact --steps 3 --batch-size 64" "train --arch alexnet --steps 3 --batch-size 32" \
+  "export --arch compact --repeats 5" "export --arch alexnet --repeats 5" \
+  "navigate --scenes 1 --barrels 3"
+
+bench-check: install
+	@status=0; failed=""; \
+	for args in $(BENCH_CHECKS); do \
+	  echo "== depthnav bench $$args --check"; \
+	  $(DEPTHNAV) bench $$args --check || { status=1; failed="$$failed; bench $$args"; }; \
+	done; \
+	if [ $$status -ne 0 ]; then echo "bench-check: missed a target or failed:$${failed#;}" >&2; fi; \
+	exit $$status
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

@@ -197,17 +197,32 @@ def navigate(
                    k, episode, force, overwrite))
 
 
+CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (make bench-check)."
+
+
+def _finish_bench(bench: str, result: Any, report: Callable[[Any], str], check: bool) -> None:
+    """Print the report; with --check, one stderr line and exit 1 when a target is missed."""
+    from depthnav.bench_targets import check as check_targets
+
+    typer.echo(report(result))
+    problem = check_targets(bench, result.targets()) if check else None
+    if problem:
+        typer.echo(f"error: {problem}", err=True)
+        raise typer.Exit(1)
+
+
 @bench_app.command("generate")
 @user_errors
 def bench_generate(
     samples: int = typer.Option(2000, help="Samples per measurement."),
     renderer: str = typer.Option("gl", help="gl or raycast."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: paper defaults)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """End-to-end samples/s at 1 and 2 workers, each stage's share, beside a render-only loop."""
     from depthnav.generate.bench import format_report, run_benchmark
 
-    typer.echo(format_report(run_benchmark(samples, renderer, config)))
+    _finish_bench("generate", run_benchmark(samples, renderer, config), format_report, check)
 
 
 @bench_app.command("train")
@@ -219,20 +234,13 @@ def bench_train(
     batch_size: int = typer.Option(64, help="Batch size of the measured steps."),
     steps: int = typer.Option(6, help="Measured training steps per figure (after one warm-up)."),
     device: str = typer.Option("auto", help="auto | cpu | cuda."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """Training samples/s with the real data path beside synthetic in-memory tensors, and the
     --freeze-backbone epoch time beside full fine-tuning."""
-    import tempfile
+    from depthnav.learn.bench_train import format_report, run_on_dataset
 
-    from depthnav.config import GenerateConfig, load_config
-    from depthnav.generate.stage import generate as run_generate
-    from depthnav.learn.bench_train import format_report, run_benchmark
-
-    with tempfile.TemporaryDirectory() as tmp:
-        if data is None:
-            data = Path(tmp) / "bench.h5"
-            run_generate(load_config(GenerateConfig, None, ["samples=600"]), data, workers=2, progress=False)
-        typer.echo(format_report(run_benchmark(data, arch, batch_size, steps, device)))
+    _finish_bench("train", run_on_dataset(data, arch, batch_size, steps, device), format_report, check)
 
 
 @bench_app.command("export")
@@ -240,11 +248,12 @@ def bench_train(
 def bench_export(
     arch: str = typer.Option("alexnet", help="alexnet or compact."),
     repeats: int = typer.Option(30, help="Timed batch-1 calls per variant (the median is shown)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """Batch-1 latency and batch-64 throughput: eager vs the TorchScript and torch.export files."""
     from depthnav.deploy.bench_export import format_report, run_benchmark
 
-    typer.echo(format_report(run_benchmark(arch, repeats)))
+    _finish_bench("export", run_benchmark(arch, repeats), format_report, check)
 
 
 @bench_app.command("navigate")
@@ -253,11 +262,13 @@ def bench_navigate(
     arch: str = typer.Option("compact", help="Architecture of the learned planners' models."),
     barrels: int = typer.Option(5, help="Barrels per scene."),
     scenes: int = typer.Option(3, help="Episodes per planner and knowledge."),
+    check: bool = typer.Option(False, "--check", help="Accepted like the other benchmarks' "
+                               "--check; this one prints no targets, so it fails only on an error."),
 ) -> None:
     """Planning ms per replanning of every planner: inference, trajectory generation, checking."""
     from depthnav.navigate.bench_navigate import format_report, run_benchmark
 
-    typer.echo(format_report(run_benchmark(arch, barrels, scenes)))
+    _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)
 
 
 if __name__ == "__main__":

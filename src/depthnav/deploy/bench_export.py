@@ -15,6 +15,7 @@ from typing import Callable
 
 import torch
 
+from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.config import GenerateConfig
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import untrained_model
@@ -28,8 +29,17 @@ class ExportBench:
     rows: dict[str, tuple[float, float]] = field(default_factory=dict)
     """Variant -> (batch-1 latency ms, batch-64 images/s)."""
 
+    def targets(self) -> list[Target]:
+        """Neither exported file is slower at batch 1 than the eager model it came from."""
+        eager = self.rows["eager"][0]
+        worst = max(lat / eager for lat, _ in self.rows.values())
+        return [Target("slowest file latency / eager", worst, "<=", 1.00)]
+
 
 def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> ExportBench:
+    """Batch-1 median latency over ``repeats`` calls and batch-``batch`` throughput per variant."""
+    require_arch(arch)
+    require_count("repeats", repeats)
     torch.manual_seed(0)
     world = GenerateConfig()
     h, w = world.camera.height, world.camera.width
@@ -60,7 +70,5 @@ def format_report(b: ExportBench) -> str:
              f"  {'variant':<20}{'batch-1 ms':>12}{'batch-64 img/s':>16}"]
     for name, (lat, thr) in b.rows.items():
         lines.append(f"  {name:<20}{lat:>12.2f}{thr:>16.1f}")
-    eager = b.rows["eager"]
-    worst = max(lat / eager[0] for lat, _ in b.rows.values())
-    lines.append(f"  slowest file latency / eager: {worst:.2f} (target <= 1.00)")
+    lines += [f"  {t.line()}" for t in b.targets()]
     return "\n".join(lines)

@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from depthnav.bench_targets import Target, require_count
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.generate.stage import STAGES, generate, sample_rng
 from depthnav.scene import sample_obstacles
@@ -28,6 +29,13 @@ class BenchResult:
     """Samples/s of `generate` (wall clock, file written) by worker count."""
     shares: dict[str, float]
     """Each stage's share of the summed worker time in the 2-worker run, plus assembly."""
+
+    def targets(self) -> list[Target]:
+        """End to end keeps up with rendering alone, and two workers nearly double one."""
+        return [
+            Target("end to end / render-only at 2 workers", self.end_to_end[2] / self.render_only[2], ">=", 0.60),
+            Target("end to end, 2 workers / 1 worker", self.end_to_end[2] / self.end_to_end[1], ">=", 1.70),
+        ]
 
 
 def _render_range(args: tuple[str, int, int]) -> int:
@@ -53,6 +61,8 @@ def render_only(cfg: GenerateConfig, workers: int) -> float:
 
 
 def run_benchmark(samples: int, renderer: str, config: Path | None) -> BenchResult:
+    """Render-only and end-to-end samples/s at 1 and 2 workers over ``samples`` samples each."""
+    require_count("samples", samples)
     cfg = load_config(GenerateConfig, config, [f"samples={samples}", f"renderer={renderer}"])
     result = BenchResult(samples, renderer, {}, {}, {})
     with tempfile.TemporaryDirectory() as tmp:
@@ -67,15 +77,12 @@ def run_benchmark(samples: int, renderer: str, config: Path | None) -> BenchResu
 
 
 def format_report(r: BenchResult) -> str:
-    e2e_vs_render = r.end_to_end[2] / r.render_only[2]
-    scaling = r.end_to_end[2] / r.end_to_end[1]
     lines = [
         f"generate benchmark: {r.samples} samples, renderer {r.renderer}",
         f"{'':24}{'1 worker':>12}{'2 workers':>12}",
         f"{'render-only (baseline)':24}{r.render_only[1]:>10.0f}/s{r.render_only[2]:>10.0f}/s",
         f"{'end to end (generate)':24}{r.end_to_end[1]:>10.0f}/s{r.end_to_end[2]:>10.0f}/s",
-        f"end to end / render-only at 2 workers: {e2e_vs_render:.2f} (target >= 0.60)",
-        f"end to end, 2 workers / 1 worker:      {scaling:.2f} (target >= 1.70)",
+        *(t.line() for t in r.targets()),
         "stage shares of the 2-worker run's time (workers summed, assembly in the main process):",
     ]
     for stage in (*STAGES, "assemble"):

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.deploy.modelfile import LoadedModel, in_memory_model, world_metadata
 from depthnav.deploy.wrapper import DeployedModel
@@ -28,6 +29,10 @@ class NavBench:
     scenes: int
     rows: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
 
+    def targets(self) -> list[Target]:
+        """None: the planning times are reported, not held to a limit."""
+        return []
+
 
 def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
     torch.manual_seed(0)
@@ -38,6 +43,10 @@ def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
 
 
 def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:
+    """Planning time per replanning of every planner over ``scenes`` scenes of ``barrels`` barrels."""
+    require_arch(arch)
+    require_count("barrels", barrels, minimum=0)
+    require_count("scenes", scenes)
     cfg, world = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
     models = {head: _fresh_model(world, head, arch) for head in ("collision_free", "best_angle")}
     runner = EpisodeRunner(cfg, world, {})

@@ -1,0 +1,110 @@
+"""Benchmark targets and `depthnav bench ... --check`: the logic and the plumbing, never a timing."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import assert_one_line_error, run_cli
+from depthnav.bench_targets import Target, check, missed, require_arch, require_count
+from depthnav.errors import DepthnavError
+
+
+@pytest.mark.parametrize(("op", "value", "met"), [
+    (">=", 0.60, True), (">=", 0.61, True), (">=", 0.59, False),
+    ("<=", 1.00, True), ("<=", 0.99, True), ("<=", 1.01, False),
+])
+def test_target_meets_at_the_boundary_for_both_ops(op, value, met):
+    limit = 0.60 if op == ">=" else 1.00
+    target = Target("ratio", value, op, limit)
+    assert target.met is met
+    assert target.line() == f"ratio: {value:.2f} (target {op} {limit:.2f}) {'ok' if met else 'MISSED'}"
+
+
+def test_target_checks_the_value_as_printed():
+    # 0.596 prints as 0.60, so it meets ">= 0.60"; 0.594 prints as 0.59 and misses.
+    assert Target("r", 0.596, ">=", 0.60).met and Target("r", 0.596, ">=", 0.60).line().endswith("0.60) ok")
+    assert not Target("r", 0.594, ">=", 0.60).met
+    assert Target("cost", 4.96, "<=", 5.0, " %", digits=1).line() == "cost: 5.0 % (target <= 5.0 %) ok"
+    assert Target("speed-up", 9.94, ">=", 10.0, "x", digits=1).line() == "speed-up: 9.9x (target >= 10.0x) MISSED"
+
+
+def test_check_names_the_missed_targets():
+    ok = Target("first", 2.0, ">=", 1.0)
+    low = Target("second", 0.5, ">=", 1.0)
+    high = Target("third", 3.0, "<=", 1.0)
+    assert check("generate", [ok]) is None and check("navigate", []) is None
+    assert missed([ok, low, high]) == [low, high]
+    assert check("export", [ok, low, high]) == "bench export: 2 target(s) missed: second, third"
+
+
+def test_argument_checks_name_the_option():
+    require_count("steps", 1)
+    require_count("barrels", 0, minimum=0)
+    require_arch("compact")
+    with pytest.raises(DepthnavError, match=r"^--repeats must be >= 1; got 0 \(pass --repeats 1 or more\)$"):
+        require_count("repeats", 0)
+    with pytest.raises(DepthnavError, match="--arch must be alexnet or compact; got 'resnet'"):
+        require_arch("resnet")
+
+
+def test_each_report_prints_its_targets_lines():
+    from depthnav.deploy.bench_export import ExportBench
+    from depthnav.deploy.bench_export import format_report as export_report
+    from depthnav.generate.bench import BenchResult
+    from depthnav.generate.bench import format_report as generate_report
+    from depthnav.learn.bench_train import TrainBench
+    from depthnav.learn.bench_train import format_report as train_report
+
+    gen = BenchResult(100, "gl", {1: 100.0, 2: 150.0}, {1: 90.0, 2: 120.0}, {"render": 1.0})
+    assert [t.name for t in gen.targets()] == ["end to end / render-only at 2 workers",
+                                               "end to end, 2 workers / 1 worker"]
+    assert [t.met for t in gen.targets()] == [True, False]  # 0.80 >= 0.60; 1.33 < 1.70
+    alexnet = TrainBench("cpu", "alexnet", 64, 96.0, 100.0, 2000.0, 500.0, 600)
+    compact = TrainBench("cpu", "compact", 64, 90.0, 100.0, 2000.0, 500.0, 600)
+    assert [t.name for t in alexnet.targets()] == ["data path cost", "--freeze-backbone epoch speed-up"]
+    assert [t.met for t in alexnet.targets()] == [True, True]  # 4.0 % and 20.8x
+    assert [(t.name, t.met) for t in compact.targets()] == [("data path cost", False)]  # 10.0 %
+    export = ExportBench("compact", 2, {"eager": (1.0, 10.0), "torchscript file": (0.9, 10.0),
+                                        "torch.export file": (1.2, 10.0)})
+    assert [(t.name, round(t.value, 2), t.met) for t in export.targets()] == [
+        ("slowest file latency / eager", 1.2, False)]
+    for result, report in ((gen, generate_report), (alexnet, train_report), (compact, train_report),
+                           (export, export_report)):
+        printed = [line.strip() for line in report(result).splitlines() if "(target " in line]
+        assert printed == [t.line() for t in result.targets()]
+
+
+def test_bench_targets_import_neither_torch_nor_mujoco():
+    code = "import sys, depthnav.bench_targets; print('torch' in sys.modules, 'mujoco' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_bench_check_exit_status_follows_the_printed_target():
+    proc = run_cli("bench", "export", "--arch", "compact", "--repeats", "2", "--check")
+    lines = [line.strip() for line in proc.stdout.splitlines() if "(target " in line]
+    assert len(lines) == 1, proc.stdout + proc.stderr
+    match = re.fullmatch(r"slowest file latency / eager: \d+\.\d\d \(target <= 1\.00\) (ok|MISSED)", lines[0])
+    assert match, lines[0]
+    if match.group(1) == "ok":
+        assert proc.returncode == 0 and proc.stderr.strip() == "", proc.stderr
+    else:
+        assert proc.returncode == 1
+        assert_one_line_error(proc, "bench export: 1 target(s) missed: slowest file latency / eager")
+
+
+@pytest.mark.parametrize(("args", "pattern"), [
+    (("export", "--repeats", "0"), "--repeats must be >= 1"),
+    (("train", "--steps", "0", "--check"), "--steps must be >= 1"),
+    (("train", "--arch", "resnet"), "--arch must be alexnet or compact"),
+    (("navigate", "--scenes", "0"), "--scenes must be >= 1"),
+    (("generate", "--samples", "0", "--check"), "--samples must be >= 1"),
+])
+def test_bad_bench_arguments_are_one_line_errors(args, pattern):
+    proc = run_cli("bench", *args)
+    assert proc.returncode == 2
+    assert_one_line_error(proc, pattern)
