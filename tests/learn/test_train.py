@@ -111,7 +111,7 @@ def test_cli_train_end_to_end(tmp_path, tiny_dataset, tiny_val, imagenet_home):
 def test_train_benchmark_measures_both_paths(tiny_dataset):
     from depthnav.learn.bench_train import format_report, run_benchmark
 
-    bench = run_benchmark(tiny_dataset, arch="compact", batch_size=4, steps=2, device_name="cpu", num_workers=0)
+    bench = run_benchmark(tiny_dataset, arch="compact", batch_size=4, steps=2, device_name="cpu", rounds=1)
     assert bench.real_samples_per_s > 0 and bench.synthetic_samples_per_s > 0 and bench.frozen_samples_per_s > 0
     assert bench.epoch_samples == 30
     assert "data path cost" in format_report(bench)

@@ -10,8 +10,10 @@
 from __future__ import annotations
 
 import itertools
+import statistics
 import tempfile
 import time
+from typing import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +26,7 @@ from depthnav.generate.stage import generate
 from depthnav.learn.checkpoint import build_model
 from depthnav.learn.data import MIB, DepthDataset, images_nbytes, make_loader, read_meta, targets_for
 from depthnav.learn.model import DepthNavNet, loss_fn
-from depthnav.learn.train import cached_features, pick_device
+from depthnav.learn.train import cached_features, peak_rss_mib, pick_device
 
 BENCH_DATASET_SAMPLES = 600
 """Size of the dataset made for the benchmark when none is given."""
@@ -35,14 +37,22 @@ class TrainBench:
     device: str
     arch: str
     batch_size: int
+    threads: int
+    """torch intra-op threads, as a `depthnav train` run in this process would use."""
     real_samples_per_s: float
+    """Median over the rounds of the real data path's steady-state rate."""
     synthetic_samples_per_s: float
+    """Median over the rounds of the same model fed one batch already in memory."""
     frozen_samples_per_s: float
     feature_cache_samples_per_s: float
     epoch_samples: int
+    load_seconds: float = 0.0
+    """Time to decompress the images into memory: the first epoch's extra cost."""
     in_memory: bool = False
     """Whether the real data path held the images decompressed in memory, as `train` does when
     they fit its memory_budget_mb (else it read each batch from the HDF5 file)."""
+    dataset_mib: float = 0.0
+    peak_rss_mib: float = 0.0
 
     @property
     def data_path_cost(self) -> float:
@@ -56,10 +66,18 @@ class TrainBench:
     def frozen_epoch_s(self) -> float:
         return self.epoch_samples / self.frozen_samples_per_s
 
+    def run_ratio(self, epochs: int = 35) -> float:
+        """Projected time of an ``epochs``-epoch run on the real data path (the load included)
+        over the same run on tensors in memory, from the steady-state rates."""
+        in_memory = epochs * self.epoch_samples / self.synthetic_samples_per_s
+        return (self.load_seconds + epochs * self.full_epoch_s) / in_memory
+
     def targets(self) -> list[Target]:
         """The real data path costs little; for AlexNet, a cached frozen backbone is much faster
         (the compact network has no pretrained backbone to freeze)."""
-        found = [Target("data path cost", 100 * self.data_path_cost, "<=", 5.0, " %", digits=1)]
+        found = [Target("data path cost", 100 * self.data_path_cost, "<=", 5.0, " %", digits=1),
+                 Target("35-epoch run, real / in-memory tensors (projected)", self.run_ratio(), "<=", 1.1,
+                        "x", digits=2)]
         if self.arch == "alexnet":
             found.append(Target("--freeze-backbone epoch speed-up", self.full_epoch_s / self.frozen_epoch_s,
                                 ">=", 10.0, "x", digits=1))
@@ -73,13 +91,13 @@ def _check_args(arch: str, batch_size: int, steps: int) -> None:
 
 
 def _rate(model: DepthNavNet, batches, optimizer: torch.optim.Optimizer, forward, device: torch.device,
-          steps: int) -> float:
-    """Training samples/s over ``steps`` batches after one warm-up batch."""
+          steps: int, warm_up: int = 1) -> float:
+    """Training samples/s over ``steps`` batches after ``warm_up`` untimed ones."""
     model.train()
     amp = device.type == "cuda"
-    seen, started = 0, 0.0
-    for i, (x, y) in enumerate(itertools.islice(batches, steps + 1)):
-        if i == 1:
+    seen, started = 0, time.perf_counter()
+    for i, (x, y) in enumerate(itertools.islice(batches, steps + warm_up)):
+        if i == warm_up:
             if device.type == "cuda":
                 torch.cuda.synchronize()
             started, seen = time.perf_counter(), 0
@@ -95,10 +113,24 @@ def _rate(model: DepthNavNet, batches, optimizer: torch.optim.Optimizer, forward
     return seen / (time.perf_counter() - started)
 
 
-def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps: int = 6,
-                  device_name: str = "auto", num_workers: int = 1) -> TrainBench:
-    """All the figures of one run on the dataset ``data``."""
+def _epochs(dataset: DepthDataset, cfg: TrainConfig) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """Batches exactly as `train` draws them: its loader, its per-epoch seeds, epoch after epoch."""
+    for epoch in itertools.count():
+        generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+        yield from make_loader(dataset, cfg.batch_size, shuffle=True, generator=generator,
+                               num_workers=cfg.num_workers)
+
+
+def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps: int = 10,
+                  device_name: str = "auto", rounds: int = 3) -> TrainBench:
+    """All the figures of one run on the dataset ``data``.
+
+    The real path is `train`'s own (its config defaults, loader, seeds and thread count); it and
+    the in-memory baseline are measured in alternating rounds of ``steps`` batches each, after a
+    common warm-up, and the medians are reported, so a burst of load on a shared machine hits
+    both rather than one."""
     _check_args(arch, batch_size, steps)
+    require_count("rounds", rounds)
     cfg = TrainConfig(arch=arch, weights="none", batch_size=batch_size, device=device_name)  # type: ignore[arg-type]
     meta = read_meta(data, cfg.labels)
     device = pick_device(cfg.device)
@@ -107,16 +139,19 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     targets = targets_for(meta, cfg.head, cfg.tie_tolerance)
     in_memory = images_nbytes(meta) <= cfg.memory_budget_mb * MIB  # the choice `train` makes
+    t0 = time.perf_counter()
     real = DepthDataset(data, targets, in_memory)
-    need = batch_size * (steps + 1)
-    loader = make_loader(real, batch_size, shuffle=True, generator=torch.Generator().manual_seed(0),
-                         num_workers=num_workers)
-    real_rate = _rate(model, iter(loader), optimizer, model, device, steps)
-    xs = torch.stack([real[i][0] for i in range(min(batch_size, len(real)))])
-    ys = real.targets[: len(xs)]
+    load_seconds = time.perf_counter() - t0
+    batches = _epochs(real, cfg)
+    xs, ys = real.__getitems__(list(range(min(batch_size, len(real)))))
     synthetic = itertools.repeat((xs, ys))
-    synthetic_rate = _rate(model, synthetic, optimizer, model, device, steps)
+    _rate(model, synthetic, optimizer, model, device, 2, warm_up=1)  # kernels chosen, memory allocated
+    real_rates, synthetic_rates = [], []
+    for _ in range(rounds):
+        real_rates.append(_rate(model, batches, optimizer, model, device, steps))
+        synthetic_rates.append(_rate(model, synthetic, optimizer, model, device, steps))
     # Frozen backbone: cache features once, then train the neck and head on them.
+    need = batch_size * (steps + 1)
     subset = torch.utils.data.Subset(real, range(min(len(real), need)))
     t0 = time.perf_counter()
     feats = cached_features(model, subset, 256, device, False, "")
@@ -125,11 +160,12 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     cached = TensorDataset(feats, real.targets[: len(feats)])
     frozen_batches = itertools.cycle(DataLoader(cached, batch_size=batch_size, shuffle=True))
     frozen_rate = _rate(model, frozen_batches, frozen_opt, model.from_features, device, max(steps, 20))
-    return TrainBench(device.type, arch, batch_size, real_rate, synthetic_rate, frozen_rate, cache_rate,
-                      meta.n_samples, in_memory)
+    return TrainBench(device.type, arch, batch_size, torch.get_num_threads(), statistics.median(real_rates),
+                      statistics.median(synthetic_rates), frozen_rate, cache_rate, meta.n_samples, load_seconds,
+                      in_memory, images_nbytes(meta) / MIB, peak_rss_mib())
 
 
-def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 6,
+def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 10,
                    device_name: str = "auto") -> TrainBench:
     """`depthnav bench train`: :func:`run_benchmark` on ``data``, or, when it is None, on a
     dataset of the default world made (2 workers) in a temporary directory and removed after."""
@@ -144,11 +180,14 @@ def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 6
 
 
 def format_report(b: TrainBench) -> str:
-    source = "images decompressed into memory" if b.in_memory else "images read from HDF5"
+    source = (f"images decompressed into memory ({b.load_seconds:.1f} s, the first epoch's extra cost)"
+              if b.in_memory else "images read from HDF5 batch by batch")
     lines = [
-        f"train benchmark: {b.arch}, batch {b.batch_size}, device {b.device}, {source}",
-        f"  training samples/s, real data path (HDF5 + DataLoader): {b.real_samples_per_s:8.1f}",
-        f"  training samples/s, synthetic tensors in memory:        {b.synthetic_samples_per_s:8.1f}",
+        f"train benchmark: {b.arch}, batch {b.batch_size}, device {b.device}, {b.threads} threads, "
+        f"{b.epoch_samples} samples ({b.dataset_mib:.0f} MiB of images), {source}",
+        f"  training samples/s, real data path (train's loader):  {b.real_samples_per_s:8.1f}",
+        f"  training samples/s, one batch held in memory:        {b.synthetic_samples_per_s:8.1f}",
+        f"  peak resident memory {b.peak_rss_mib:.0f} MiB beside {b.dataset_mib:.0f} MiB of images",
     ]
     if b.arch == "alexnet":  # the compact network has no pretrained backbone to freeze
         lines += [f"  backbone feature caching (once): {b.feature_cache_samples_per_s:.1f} samples/s",
