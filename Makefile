@@ -6,6 +6,8 @@ DEPTHNAV := $(VENV)/bin/depthnav
 # Headless rendering (EGL, with OSMesa as the fallback) and HDF5 command-line tools.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6 hdf5-tools
 DEMO_DIR := data/demo
+# The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
+BENCH_TRAIN_DATA := data/bench/train10k.h5
 
 .PHONY: install system-packages demo test bench bench-check clean
 
@@ -43,8 +45,10 @@ test: install
 
 bench: install
 	$(DEPTHNAV) bench generate --samples 4000
-	$(DEPTHNAV) bench train --arch alexnet
-	$(DEPTHNAV) bench train --arch compact --batch-size 256
+	test -f $(BENCH_TRAIN_DATA) || { mkdir -p $(dir $(BENCH_TRAIN_DATA)) && $(DEPTHNAV) generate \
+	  --config configs/generate.yaml --samples 10000 --out $(BENCH_TRAIN_DATA) --workers 2; }
+	$(DEPTHNAV) bench train --arch alexnet --data $(BENCH_TRAIN_DATA)
+	$(DEPTHNAV) bench train --arch compact --batch-size 256 --data $(BENCH_TRAIN_DATA)
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
 	$(DEPTHNAV) bench navigate --arch compact

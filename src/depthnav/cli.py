@@ -232,7 +232,7 @@ def bench_train(
                                         "in a temporary directory)."),
     arch: str = typer.Option("alexnet", help="alexnet or compact."),
     batch_size: int = typer.Option(64, help="Batch size of the measured steps."),
-    steps: int = typer.Option(6, help="Measured training steps per figure (after one warm-up)."),
+    steps: int = typer.Option(20, help="Measured training steps per round and path (3 alternating rounds, after a common warm-up)."),
     device: str = typer.Option("auto", help="auto | cpu | cuda."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:

@@ -121,7 +121,7 @@ def _epochs(dataset: DepthDataset, cfg: TrainConfig) -> Iterator[tuple[torch.Ten
                                num_workers=cfg.num_workers)
 
 
-def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps: int = 10,
+def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps: int = 20,
                   device_name: str = "auto", rounds: int = 3) -> TrainBench:
     """All the figures of one run on the dataset ``data``.
 
@@ -165,7 +165,7 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
                       in_memory, images_nbytes(meta) / MIB, peak_rss_mib())
 
 
-def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 10,
+def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 20,
                    device_name: str = "auto") -> TrainBench:
     """`depthnav bench train`: :func:`run_benchmark` on ``data``, or, when it is None, on a
     dataset of the default world made (2 workers) in a temporary directory and removed after."""

@@ -6,6 +6,7 @@ cross a fork. Targets are small and computed once from the stored distances.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,8 +107,8 @@ class DepthDataset(Dataset):
     """(depth (H, W) float32 metres with NaN, target) pairs from one HDF5 file.
 
     With ``in_memory`` every image is decompressed once, block by block, into one (N, H, W)
-    tensor and batches are slices of it; otherwise each batch is read from the file (sorted
-    indices, one h5py selection). Either way :meth:`__getitems__` returns a whole batch, so a
+    tensor and batches are gathered from it; otherwise each image of a batch is inflated from its
+    own chunk of the file (the schema stores one gzip chunk per image), straight into the batch. Either way :meth:`__getitems__` returns a whole batch, so a
     DataLoader built by :func:`make_loader` does no per-sample work; the images, and with the same
     sampler the batches, are identical in both modes.
     """
@@ -136,10 +137,15 @@ class DepthDataset(Dataset):
         idx = torch.as_tensor(indices, dtype=torch.int64)
         if self.images is not None:
             return self.images[idx], self.targets[idx]
-        order = np.argsort(np.asarray(indices), kind="stable")
-        block = self._depth()[np.asarray(indices)[order]]  # h5py selections must be increasing
-        out = np.empty_like(block)
-        out[order] = block
+        depth = self._depth()
+        out = np.empty((len(indices), *depth.shape[1:]), dtype=np.float32)
+        raw = depth.compression == "gzip" and not depth.shuffle and depth.dtype == np.dtype("<f4")
+        for j, i in enumerate(indices):
+            if raw:  # one image per chunk (the schema's layout): inflate it directly
+                _, chunk = depth.id.read_direct_chunk((int(i), 0, 0))
+                out[j] = np.frombuffer(zlib.decompress(chunk), dtype="<f4").reshape(out.shape[1:])
+            else:
+                depth.read_direct(out, np.s_[int(i)], np.s_[j])
         return torch.from_numpy(out), self.targets[idx]
 
     def __getstate__(self) -> dict:
