@@ -63,6 +63,8 @@ def test_a_world_key_set_against_the_model_is_refused_unless_forced(tmp_path, wi
     assert "warning: overriding the model's robot.radius=0.3 (model: 0.25)" in forced.stderr
     assert "robot.radius=0.3 (model: 0.25)" in (tmp_path / "forced" / "provenance.json").read_text()
     assert "radius: 0.3" in (tmp_path / "forced" / "world.yaml").read_text()
+    shape = run_cli(*base[:-2], "--set", "camera.width=160", "--out", str(tmp_path / "shape"), "--force")
+    assert_one_line_error(shape, "camera.width cannot be overridden: the model's input or output shape")
 
 
 def test_two_models_for_different_worlds_are_refused(tmp_path, wide_slow_model, tiny_dataset, tiny_val):

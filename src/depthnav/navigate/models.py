@@ -19,6 +19,10 @@ from depthnav.errors import DepthnavError
 from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS
 
 
+SHAPE_KEYS = ("camera.width", "camera.height", "trajectory.n_angles")
+"""World keys a model's tensors depend on: not even --force can change them."""
+
+
 @dataclass
 class ModelSetup:
     """The models of a run and the world they were trained for."""
@@ -76,6 +80,10 @@ def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -
         data = to_dict(setup.world)
         if first is not None:
             keys = ", ".join(o.split("=", 1)[0] for o in world_overrides)
+            fixed = [k for k in keys.split(", ") if k in SHAPE_KEYS]
+            if fixed:
+                raise DepthnavError(f"{', '.join(fixed)} cannot be overridden: the model's input or output "
+                                    f"shape depends on it ({first[0]}); train a model for that setting")
             if not force:
                 raise DepthnavError(f"{keys} comes from the model ({first[0]}); drop the --set, or pass "
                                     "--force to override the model's setting")
