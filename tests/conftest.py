@@ -9,6 +9,11 @@ from pathlib import Path
 
 import pytest
 
+try:  # torchvision segfaults when it is first imported after MuJoCo made an EGL context in the
+    import torchvision  # noqa: F401  same process; the learning tests need it, so load it first
+except ImportError:
+    pass
+
 from depthnav.config import GenerateConfig, load_config
 from depthnav.generate.stage import generate
 
@@ -27,8 +32,8 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, pattern: str, after
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr
     lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
-    if after_progress:  # a run that was under way: only its progress bar came first
-        assert all("batch/s" in line for line in lines[:-1]), proc.stderr
+    if after_progress:  # a run that was under way: only its progress bars came first
+        assert all("%|" in line for line in lines[:-1]), proc.stderr
         lines = lines[-1:]
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("error: "), proc.stderr

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import functools
+import signal
 from pathlib import Path
 from typing import Any, Callable, Optional
 
 import typer
 
 from depthnav.config.loader import collect_overrides
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, Interrupted, Terminated, os_error_line, signal_name
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
@@ -28,21 +29,32 @@ def _config_path(given: Optional[Path], default: Path) -> Optional[Path]:
     return default if default.is_file() else None
 
 
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
 def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C into a hint and exit 130."""
+    """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C and SIGTERM into the stage's
+    own line about what was kept (exit 130 and 143); an unexpected OS error (a full disk, a file
+    that cannot be read) into one line naming the file."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        signal.signal(signal.SIGTERM, _terminate)
         try:
             return fn(*args, **kwargs)
+        except Interrupted as exc:
+            typer.echo(f"interrupted ({exc.signal_name}): {exc}", err=True)
+            raise typer.Exit(143 if exc.signal_name == "SIGTERM" else 130) from None
         except DepthnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
-        except KeyboardInterrupt:
-            typer.echo("interrupted: generate keeps its finished blocks and train its last checkpoint "
-                       "(rerun them with --resume); navigate keeps its finished rows in "
-                       "OUT/episodes.csv.partial", err=True)
-            raise typer.Exit(130) from None
+        except KeyboardInterrupt as exc:
+            typer.echo(f"interrupted ({signal_name(exc)}): stopped before anything was written", err=True)
+            raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
+        except OSError as exc:
+            typer.echo(f"error: {os_error_line(exc)}", err=True)
+            raise typer.Exit(2) from None
 
     return wrapper
 
@@ -186,7 +198,8 @@ def navigate(
     config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/navigate.yaml when present)."),
     force: bool = typer.Option(False, help="Allow --set of robot.*, camera.*, trajectory.* or labels.* "
                                "keys that the model fixes (warns, recorded in provenance.json)."),
-    overwrite: bool = typer.Option(False, help="Replace an existing --out."),
+    overwrite: bool = typer.Option(False, help="Replace an existing --out (only once the new run is complete)."),
+    resume: bool = typer.Option(False, help="Finish an interrupted run in --out, reusing its finished episodes."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
 ) -> None:
     """Closed-loop barrel-forest benchmark: learned informed sampling against exhaustive search."""
@@ -194,7 +207,7 @@ def navigate(
 
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
-                   k, episode, force, overwrite))
+                   k, episode, force, overwrite, resume))
 
 
 CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (make bench-check)."

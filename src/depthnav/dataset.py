@@ -138,6 +138,8 @@ class DatasetWriter:
 def open_dataset(path: Path) -> h5py.File:
     """Open a finished depthnav dataset read-only, or raise a one-line DepthnavError saying why not."""
     path = Path(path)
+    if path.is_dir():
+        raise DepthnavError(f"{path} is a directory; give a dataset file written by `depthnav generate`")
     if not path.is_file():
         raise DepthnavError(f"{path} does not exist; create it with `depthnav generate --out {path}`")
     if not h5py.is_hdf5(path):

@@ -14,3 +14,46 @@ class DepthnavError(Exception):
 
 class ConfigError(DepthnavError):
     """An unknown config key or an invalid config value; the message names the key."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main process like Ctrl-C so every stage cleans up the same way."""
+
+
+class Interrupted(DepthnavError):
+    """A run stopped by Ctrl-C or SIGTERM; the message says what was kept and how to go on."""
+
+    def __init__(self, message: str, signal_name: str = "Ctrl-C") -> None:
+        super().__init__(message)
+        self.signal_name = signal_name
+
+
+def signal_name(exc: KeyboardInterrupt) -> str:
+    """"SIGTERM" or "Ctrl-C", for the interrupt messages."""
+    return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
+
+
+def os_error_line(exc: OSError) -> str:
+    """One line for an operating-system error: what failed, on which file, and the remedy."""
+    import errno
+    import os
+    import re
+
+    text = str(exc)
+    code = exc.errno
+    if code is None:  # HDF5 reports the errno inside its message
+        found = re.search(r"errno = (\d+)", text)
+        code = int(found.group(1)) if found else None
+    if code is not None:
+        what = os.strerror(code)
+    else:
+        what = (exc.strerror or text.splitlines()[0] if text else type(exc).__name__)[:160]
+    name = exc.filename
+    if name is None:
+        found = re.search(r"filename = '([^']*)'", text)
+        name = found.group(1) if found else None
+    where = f" on {name}" if name else ""
+    remedy = {errno.ENOSPC: "free some space or choose another output", errno.EDQUOT: "free some space",
+              errno.EACCES: "check the permissions or choose another path",
+              errno.EROFS: "choose a writable path"}.get(code if code is not None else -1, "check the file and retry")
+    return f"{what}{where}; {remedy}"

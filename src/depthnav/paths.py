@@ -26,16 +26,19 @@ def _require_parent(path: Path, option: str) -> None:
 
 
 def prepare_output(path: Path, *, overwrite: bool, directory: bool = False, option: str = "--out",
-                   resumable: bool = False) -> None:
-    """Refuse, overwrite or create an output, the same way for every command.
+                   resumable: bool = False) -> Path:
+    """Refuse, overwrite or create an output, the same way for every command; returns where to
+    write.
 
     - An output of the wrong kind (a directory where a file goes, or the reverse) is refused.
     - An existing output is refused unless ``overwrite`` (the message names ``--resume`` too when
       the command is ``resumable``).
     - Its directory must exist and be writable.
-    - A directory output is then created empty (an old one is removed first); a file output is
-      left alone: its writer builds the new file aside and renames it over the old one only when
-      it is complete, so a failed run keeps the old file.
+    - Nothing old is removed here. A file output is returned as is: its writer builds the new file
+      under another name and renames it over the old one when it is complete. A directory output
+      is created when new; when it exists (and ``overwrite``), an empty ``OUT.new`` beside it is
+      returned instead, to be moved over ``OUT`` by :func:`replace_directory` once the new result
+      is complete, so an interrupted or failed overwrite leaves the old directory as it was.
     """
     path = Path(path)
     if directory and path.exists() and not path.is_dir():
@@ -47,10 +50,86 @@ def prepare_output(path: Path, *, overwrite: bool, directory: bool = False, opti
         raise DepthnavError(f"{option} {path} already exists; pass {resume}--overwrite to replace it, "
                             "or choose another path")
     _require_parent(path, option)
-    if directory:
-        if path.exists():
-            shutil.rmtree(path)
-        try:
-            path.mkdir()
-        except OSError as exc:
-            raise DepthnavError(f"cannot create {option} {path} ({exc.strerror}); choose another path") from None
+    if not directory:
+        return path
+    work = aside(path) if path.exists() else path
+    if work != path and work.exists():
+        shutil.rmtree(work)  # an earlier overwrite that never finished
+    try:
+        work.mkdir()
+    except OSError as exc:
+        raise DepthnavError(f"cannot create {option} {work} ({exc.strerror}); choose another path") from None
+    return work
+
+
+class OutputLock:
+    """An exclusive lock on an output, held for the whole run: ``OUT.lock`` beside it holds the
+    PID of the run that writes OUT, locked with ``fcntl.flock``. A second run on the same output
+    is refused at once with one line naming that PID. The lock dies with its process, so a killed
+    run never leaves a stale lock; the file is removed when the run ends.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        self.path = self.out.with_name(self.out.name + ".lock")
+        self.fd: int | None = None
+
+    def __enter__(self) -> "OutputLock":
+        import fcntl
+
+        _require_parent(self.out, "--out")
+        for _ in range(20):  # a run that just ended may unlink the file we opened: open again
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise DepthnavError(f"cannot create the lock {self.path} ({exc.strerror}); choose an "
+                                    "output in a writable directory") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise DepthnavError(f"{self.out} is being written by another depthnav run (PID {holder}); "
+                                    "wait for it to finish or stop it, or choose another output") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                os.ftruncate(fd, 0)
+                os.write(fd, str(os.getpid()).encode())
+                self.fd = fd
+                return self
+            os.close(fd)
+        raise DepthnavError(f"could not lock {self.path}; retry")
+
+    def __exit__(self, *exc: object) -> None:
+        if self.fd is not None:
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+            os.close(self.fd)  # closing releases the lock
+            self.fd = None
+
+
+def aside(out: Path) -> Path:
+    """Where a replacement for the directory ``out`` is built: ``OUT.new`` beside it."""
+    return out.with_name(out.name + ".new")
+
+
+def replace_directory(work: Path, out: Path) -> None:
+    """Put the finished directory ``work`` at ``out``, replacing an old one only now.
+
+    The old directory is renamed away, the new one renamed into place, then the old one removed;
+    a crash between the two renames leaves ``OUT.old`` beside the new ``OUT.new``, never a half
+    directory at ``out``."""
+    if work == out:
+        return
+    old = out.with_name(out.name + ".old")
+    if old.exists():
+        shutil.rmtree(old)
+    if out.exists():
+        os.replace(out, old)
+    os.replace(work, out)
+    shutil.rmtree(old, ignore_errors=True)

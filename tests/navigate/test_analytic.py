@@ -30,7 +30,7 @@ def test_wilson_interval_matches_scipy():
             # per unit of z, so they stay within 2e-5.
             lo, hi = wilson(k, n)
             assert abs(lo - ci.low) < 2e-5 and abs(hi - ci.high) < 2e-5, (k, n)
-            assert -1e-12 < lo <= k / n <= hi < 1.0 + 1e-12  # at k = 0 the low end rounds to -3e-17
+            assert 0.0 <= lo <= k / n <= hi <= 1.0  # clamped: at k = 0 the formula rounds to -3e-17
     assert all(math.isnan(b) for b in wilson(0, 0))
 
 

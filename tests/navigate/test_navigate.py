@@ -100,8 +100,8 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]"])
     heads = ModelSetup(WORLD, {"collision_free": models["collision_free"], "best_angle": models["best_angle"]})
     planners = ["exhaustive", "learned_gaussian", "naive"]
-    one = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
-    two = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
+    one, _ = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
+    two, _ = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
     timing = {k for k in one[0] if k.endswith("_ms_per_replanning")}
     strip = lambda rows: [{k: v for k, v in r.items() if k not in timing} for r in rows]  # noqa: E731
     assert strip(one) == strip(two)

@@ -15,6 +15,9 @@ from typing import Any, Literal
 from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
 from depthnav.errors import ConfigError
 
+MAX_SAMPLES = 100_000_000
+"""More samples than this would take weeks on one machine; such a run is refused."""
+
 WORLD_SECTIONS = ("robot", "camera", "trajectory", "labels")
 """The generation config's sections a trained model depends on (the scene does not: a model
 trained on three cans is used among any number of barrels)."""
@@ -156,6 +159,9 @@ class TrajectoryConfig:
             positive(self, name, prefix)
         non_negative(self, "max_angle", prefix)
         non_negative(self, "initial_speed", prefix)
+        if self.n_angles < 2:
+            raise ConfigError(f"{prefix}n_angles must be at least 2 (a grid over [-max_angle, max_angle]); "
+                              f"got {self.n_angles}")
         steps = self.pose_dt / self.integration_dt
         if abs(steps - round(steps)) > 1e-9:
             raise ConfigError(f"{prefix}integration_dt ({self.integration_dt}) must divide "
@@ -204,6 +210,9 @@ class GenerateConfig:
 
     def validate(self) -> None:
         positive(self, "samples", "")
+        if self.samples > MAX_SAMPLES:
+            raise ConfigError(f"samples ({self.samples}) must be at most {MAX_SAMPLES:,}; split larger "
+                              "datasets into several files")
         non_negative(self, "seed", "")
         positive(self, "block_size", "")
         if not 0 <= self.compression_level <= 9:

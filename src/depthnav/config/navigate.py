@@ -130,6 +130,8 @@ class NavigateConfig:
 
     def validate(self) -> None:
         positive(self, "scenes", "")
+        if self.scenes > 1_000_000:
+            raise ConfigError(f"scenes ({self.scenes}) must be at most 1,000,000 per barrel count")
         for name in ("goal_tolerance", "timeout", "stuck_time", "stuck_distance"):
             positive(self, name, "")
         if not self.barrels or any(b < 0 for b in self.barrels):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -31,10 +32,11 @@ import h5py
 import numpy as np
 import torch
 
-from depthnav.dataset import DEPTH
+from depthnav.config import world_differences
+from depthnav.dataset import DEPTH, stored_config
 from depthnav.deploy.wrapper import DeployedModel
-from depthnav.errors import DepthnavError
-from depthnav.paths import prepare_output
+from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.paths import OutputLock, prepare_output
 from depthnav.deploy.modelfile import META_FILE, world_metadata
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
 from depthnav.provenance import provenance
@@ -91,9 +93,15 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
     """(n, H, W) held-out depth images: from ``data``, else the run's validation file."""
     candidates = [Path(data)] if data is not None else [Path(p) for p in [ckpt.get("val_dataset", {}).get("path", "")] if p]
     for path in candidates:
-        if path.is_file():
+        if path.is_file() and h5py.is_hdf5(path):
             with h5py.File(path, "r") as f:
                 if DEPTH in f and f[DEPTH].shape[1:] == tuple(ckpt["image_size"]):
+                    if data is not None and "config" in f.attrs:
+                        differ = world_differences(checkpoint_world(ckpt), stored_config(f))
+                        if differ:
+                            raise DepthnavError(f"--data {path} was generated for another world than the "
+                                                f"checkpoint ({'; '.join(differ[:4])}); give held-out data "
+                                                "of the model's own settings")
                     return torch.from_numpy(f[DEPTH][: min(n, f[DEPTH].shape[0])]), str(path)
         if data is not None:
             raise DepthnavError(f"--data {path} is not a dataset with {ckpt['image_size'][1]}x"
@@ -122,18 +130,25 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
     wrapper = DeployedModel(model_from_checkpoint(ckpt)).eval()
     images, source = verification_images(ckpt, data)
     meta = json.dumps(metadata(ckpt, fmt), default=float)
+    _require_space(wrapper, out)
     tmp = out.with_name(out.stem + ".partial" + out.suffix)  # runtimes check the suffix
-    with torch.no_grad():
-        eager = wrapper(images)
-        converted = _write(wrapper, images, fmt, tmp, meta)
-    reloaded = _reload_in_fresh_process(tmp, fmt, images)
-    diff_c = float((converted - eager).abs().max())
-    diff_r = float((reloaded - eager).abs().max())
-    if not (diff_c <= TOLERANCE and diff_r <= TOLERANCE):
-        tmp.unlink(missing_ok=True)
-        raise DepthnavError(f"export verification failed: outputs differ by {max(diff_c, diff_r):.2e} "
-                            f"(> {TOLERANCE}); the file was not written")
-    os.replace(tmp, out)
+    with OutputLock(out):
+        try:
+            with torch.no_grad():
+                eager = wrapper(images)
+                converted = _write(wrapper, images, fmt, tmp, meta)
+            reloaded = _reload_in_fresh_process(tmp, fmt, images)
+            diff_c = float((converted - eager).abs().max())
+            diff_r = float((reloaded - eager).abs().max())
+            if not (diff_c <= TOLERANCE and diff_r <= TOLERANCE):
+                raise DepthnavError(f"export verification failed: outputs differ by {max(diff_c, diff_r):.2e} "
+                                    f"(> {TOLERANCE}); the file was not written")
+            os.replace(tmp, out)
+        except KeyboardInterrupt as exc:
+            raise Interrupted(f"nothing was written{' and ' + str(out) + ' is unchanged' if out.exists() else ''}; "
+                              "rerun the export", signal_name(exc)) from None
+        finally:
+            tmp.unlink(missing_ok=True)  # a half-written or rejected file never stays
     return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
 
 
@@ -196,6 +211,17 @@ def _reload_in_fresh_process(path: Path, fmt: str, images: torch.Tensor) -> torc
             last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
             raise DepthnavError(f"the exported file did not load in a fresh process ({last[:160]})")
         return torch.from_numpy(np.load(res)) if fmt == "onnx" else torch.load(res)
+
+
+def _require_space(wrapper: DeployedModel, out: Path) -> None:
+    """Refuse before writing when the output's disk cannot hold the file: a full disk during
+    torch's own save aborts the whole process instead of raising."""
+    size = sum(t.numel() * t.element_size() for t in [*wrapper.parameters(), *wrapper.buffers()])
+    need = int(1.5 * size) + (8 << 20)  # the file, its temporary copy's slack and the graph
+    free = shutil.disk_usage(out.parent).free
+    if free < need:
+        raise DepthnavError(f"{out.parent} has {free / 2**20:.0f} MiB free but the model file needs about "
+                            f"{need / 2**20:.0f} MiB; free some space or choose another --out")
 
 
 def _require_onnx() -> None:

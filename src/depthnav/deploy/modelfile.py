@@ -87,9 +87,14 @@ def in_memory_model(module: Any, meta: dict[str, Any]) -> LoadedModel:
 def load_model(path: Path) -> LoadedModel:
     """Load a file written by `depthnav export` (any format), or raise a one-line error."""
     path = Path(path)
+    if path.is_dir():
+        raise DepthnavError(f"model file {path} is a directory; give a file written by `depthnav export`")
     if not path.is_file():
         raise DepthnavError(f"model file {path} does not exist; write one with `depthnav export`")
     not_ours = DepthnavError(f"{path} is not a depthnav model file; give one written by `depthnav export`")
+    if path.suffix != ".onnx" and _is_checkpoint(path):
+        raise DepthnavError(f"{path} is a training checkpoint, not an exported model; export it with "
+                            f"`depthnav export --checkpoint {path} --out MODEL.pt`")
     if path.suffix == ".onnx":
         module, text = _load_onnx(path, not_ours)
     else:
@@ -100,6 +105,19 @@ def load_model(path: Path) -> LoadedModel:
     loaded = in_memory_model(module, meta)
     loaded.path = path
     return loaded
+
+
+def _is_checkpoint(path: Path) -> bool:
+    """Whether ``path`` looks like a `depthnav train` checkpoint (a torch zip with its data.pkl)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+    scripted = any("/code/" in n or n.endswith("depthnav.json") or "/extra/" in n for n in names)
+    return any(n.endswith("/data.pkl") for n in names) and not scripted
 
 
 def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:

@@ -54,6 +54,11 @@ def read_depth(spec: str, image_size: tuple[int, int]) -> np.ndarray:
     depth = np.asarray(depth, dtype=np.float32)
     if depth.ndim == 3 and depth.shape[0] == 1:
         depth = depth[0]
+    with np.errstate(invalid="ignore"):
+        bad = np.isinf(depth) | (depth < 0)
+    if bad.any():
+        raise DepthnavError(f"input {spec} holds {int(bad.sum())} negative or infinite depths; give metres "
+                            ">= 0 with NaN (or 0 mm in a PNG) where the sensor returns nothing")
     if depth.shape != (h, w):
         raise DepthnavError(f"input {spec} is {'x'.join(map(str, depth.shape[::-1]))} but the model "
                             f"takes {w}x{h} (width x height) depth images")

@@ -1,13 +1,14 @@
 """The working directory of an unfinished dataset: ``OUT.partial/``.
 
 Generation writes each block of samples to its own part file there (atomically: written under a
-temporary name, then renamed), and only the final assembly puts a file at ``OUT``, again by
-rename. A run killed at any moment therefore leaves at most a ``.partial`` directory, never a file
+temporary name, then renamed), each stamped with the manifest's hash, its block index and a
+checksum, and only the final assembly puts a file at ``OUT``, again by rename. A run killed at any moment therefore leaves at most a ``.partial`` directory, never a file
 at ``OUT`` that looks complete, and a rerun skips the blocks already on disk.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -19,6 +20,18 @@ import numpy as np
 from depthnav.errors import DepthnavError
 
 MANIFEST = "manifest.json"
+IDENTITY, BLOCK, CHECKSUM = "__identity__", "__block__", "__checksum__"
+"""Arrays every part carries besides the block's own: what made it, and a check of its data."""
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """(32,) uint8 SHA-256 over the arrays' names, dtypes, shapes and bytes, in name order."""
+    digest = hashlib.sha256()
+    for key in sorted(k for k in arrays if k not in (IDENTITY, BLOCK, CHECKSUM)):
+        value = np.ascontiguousarray(arrays[key])
+        digest.update(f"{key}:{value.dtype.str}:{value.shape}".encode())
+        digest.update(value.tobytes())
+    return np.frombuffer(digest.digest(), dtype=np.uint8)
 
 
 def partial_dir(out: Path) -> Path:
@@ -31,6 +44,7 @@ class PartialRun:
 
     def __init__(self, root: Path) -> None:
         self.root = root
+        self._identity: np.ndarray | None = None
 
     @property
     def exists(self) -> bool:
@@ -56,31 +70,57 @@ class PartialRun:
     def block_path(self, block: int) -> Path:
         return self.root / f"block_{block:06d}.npz"
 
+    @property
+    def identity(self) -> np.ndarray:
+        """(32,) uint8 SHA-256 of the manifest: what every part of this run must have been made by."""
+        if self._identity is None:
+            text = json.dumps(self.manifest(), sort_keys=True).encode()
+            self._identity = np.frombuffer(hashlib.sha256(text).digest(), dtype=np.uint8)
+        return self._identity
+
     def done_blocks(self, n_blocks: int) -> set[int]:
-        """Blocks whose part file is on disk and loads."""
+        """Blocks whose part file is complete, undamaged and made by this run's manifest; any
+        other part (damaged, truncated, or left by another config or seed) is deleted, so it is
+        regenerated rather than mixed in."""
         done = set()
         for block in range(n_blocks):
             path = self.block_path(block)
-            if path.is_file():
-                try:
-                    with np.load(path) as part:
-                        part.files  # noqa: B018 - opening the zip directory is the check
-                    done.add(block)
-                except (OSError, ValueError, EOFError):
-                    path.unlink()  # a damaged part is regenerated
+            if not path.is_file():
+                continue
+            try:
+                arrays = self._load(path)
+                ok = (np.array_equal(arrays.pop(IDENTITY), self.identity)
+                      and int(arrays.pop(BLOCK)) == block
+                      and np.array_equal(arrays.pop(CHECKSUM), _checksum(arrays)))
+            except Exception:  # zipfile, numpy and OS errors of a damaged part
+                ok = False
+            if ok:
+                done.add(block)
+            else:
+                path.unlink()
         return done
 
     def write_block(self, block: int, arrays: dict[str, np.ndarray]) -> None:
-        """Store one block's arrays atomically (keys may contain '/')."""
+        """Store one block's arrays atomically (keys may contain '/') with what made them: the
+        manifest's hash, the block index and a checksum of the arrays."""
         path = self.block_path(block)
         tmp = path.with_name(path.name + ".tmp")
+        stored = {k.replace("/", "__"): v for k, v in arrays.items()}
+        stored[CHECKSUM] = _checksum(stored)
+        stored[IDENTITY] = self.identity
+        stored[BLOCK] = np.array(block, dtype=np.int64)
         with open(tmp, "wb") as fh:
-            np.savez(fh, **{k.replace("/", "__"): v for k, v in arrays.items()})
+            np.savez(fh, **stored)
         os.replace(tmp, path)
 
+    @staticmethod
+    def _load(path: Path) -> dict[str, np.ndarray]:
+        with np.load(path, allow_pickle=False) as part:
+            return {k: part[k] for k in part.files}
+
     def read_block(self, block: int) -> dict[str, np.ndarray]:
-        with np.load(self.block_path(block)) as part:
-            return {k.replace("__", "/"): part[k] for k in part.files}
+        arrays = self._load(self.block_path(block))
+        return {k.replace("__", "/"): v for k, v in arrays.items() if k not in (IDENTITY, BLOCK, CHECKSUM)}
 
     def remove(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)

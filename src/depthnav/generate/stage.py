@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,10 +25,10 @@ from depthnav.collision import PerceptionChecker, WorldChecker
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
                               open_dataset, per_sample_keys, deflate_chunk)
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, Interrupted, signal_name
 from depthnav.labels import label_from_collisions
 from depthnav.generate.partial import PartialRun, partial_dir
-from depthnav.paths import prepare_output
+from depthnav.paths import OutputLock, prepare_output
 from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles
 from depthnav.sensor import make_renderer
@@ -122,6 +124,7 @@ _PARTIAL: PartialRun | None = None
 
 def _init_worker(config_yaml: str, root: str, poses: np.ndarray) -> None:
     global _WORKER, _PARTIAL
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the main process, which stops the pool
     _WORKER = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses)
     _PARTIAL = PartialRun(Path(root))
 
@@ -165,6 +168,20 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
     return partial
 
 
+def _check_labels(cfg: GenerateConfig, poses: np.ndarray) -> None:
+    """Refuse a threshold no trajectory can reach (every label would be 'blocked'); warn when the
+    angle grid has no straight-ahead angle."""
+    reach = float(np.hypot(poses[:, -1, 0], poses[:, -1, 1]).max())
+    threshold = cfg.labels.collision_free_threshold
+    if threshold > reach:
+        raise DepthnavError(f"labels.collision_free_threshold ({threshold} m) is beyond the trajectories' reach "
+                            f"({reach:.2f} m): every angle would be labelled blocked; lower it, or raise "
+                            "trajectory.speed or trajectory.horizon")
+    if cfg.trajectory.n_angles % 2 == 0 and cfg.trajectory.max_angle > 0:
+        print(f"warning: trajectory.n_angles={cfg.trajectory.n_angles} is even, so no angle points straight "
+              "ahead (the paper's 51 does)", file=sys.stderr)
+
+
 def _check_scenes_feasible(cfg: GenerateConfig) -> None:
     """Fail before any work when the cans cannot be placed (a few scenes are drawn as a probe)."""
     for index in range(min(cfg.samples, 8)):
@@ -183,7 +200,21 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     if local is None and cfg.renderer == "gl":
         make_renderer("gl", cfg.robot, cfg.camera, cfg.scene.n_cans).close()
     poses = local.poses if local is not None else trajectory_poses(cfg.trajectory, cfg.robot)
-    partial = _prepare(cfg, out, resume, overwrite)
+    _check_labels(cfg, poses)
+    with OutputLock(out):
+        partial = _prepare(cfg, out, resume, overwrite)
+        try:
+            return _fill(cfg, out, partial, local, poses, workers, progress)
+        except KeyboardInterrupt as exc:
+            kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
+            old = f"; the old {out} is unchanged" if out.exists() else ""
+            raise Interrupted(f"{kept} finished blocks are kept in {partial.root}{old}; rerun the same "
+                              "command (or add --resume) to finish", signal_name(exc)) from None
+
+
+def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,
+          poses: np.ndarray, workers: int, progress: bool) -> GenerateResult:
+    """Generate the blocks not yet on disk and assemble the file."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
     pending = [b for b in range(total_blocks) if b not in done]
@@ -215,8 +246,8 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
                     assembler.ready([block])  # the main process writes while workers work
         assembler.finish(out)
     finally:
+        bar.close()  # before any error line
         assembler.close()
-        bar.close()
     timings["assemble"] = assembler.seconds
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
 
@@ -283,6 +314,10 @@ class _Assembler:
         self.seconds += time.perf_counter() - t0
 
     def close(self) -> None:
+        """Close an unfinished file (after a failure: its own error must not hide the first)."""
         if not self.closed:
-            self.writer.close()
             self.closed = True
+            try:
+                self.writer.close()
+            except OSError:
+                pass

@@ -8,6 +8,8 @@ resumed run ends with the same weights as an uninterrupted one.
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,14 +21,15 @@ from torch.utils.data import DataLoader, TensorDataset
 from tqdm import tqdm
 
 from depthnav.config import TrainConfig, dump_yaml, load_config
-from depthnav.errors import DepthnavError
-from depthnav.learn.checkpoint import build_model, checkpoint_config, load_checkpoint, save_checkpoint
+from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.config import world_differences
+from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
 from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
                                 read_meta, targets_for)
 from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
-from depthnav.paths import prepare_output
+from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
 from depthnav.provenance import provenance
 
 LAST, BEST = "last.pt", "best.pt"
@@ -57,12 +60,17 @@ def pick_device(choice: str) -> torch.device:
 
 
 def _resume_checkpoint(out: Path, resume: bool) -> dict[str, Any] | None:
-    """The checkpoint to resume from, or None for a fresh run (checks only; changes nothing)."""
+    """The checkpoint to resume from, or None for a fresh run; a stale or missing ``best.pt`` is
+    restored from it and leftover ``.tmp`` files are removed."""
     if not resume:
         return None
     if not (out / LAST).is_file():
         raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
-    return load_checkpoint(out / LAST)
+    ckpt = load_checkpoint(out / LAST)
+    for stale in out.glob("*.tmp"):
+        stale.unlink(missing_ok=True)
+    restore_best(out, ckpt)
+    return ckpt
 
 
 def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
@@ -75,6 +83,17 @@ def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
                                 f"{getattr(cfg, key)}; resume with the same --{key} or start a new --out")
     saved.epochs, saved.lr = cfg.epochs, cfg.lr
     return saved
+
+
+def _check_resume_data(ckpt: dict[str, Any], meta: DatasetMeta) -> None:
+    """A resumed run must read the data it was trained on: the same world and the same file."""
+    saved = ckpt["dataset"]
+    differ = world_differences(checkpoint_world(ckpt), meta.world)
+    differ += [f"{key} {saved[key]!r} vs {value!r}" for key, value in
+               (("seed", meta.seed), ("split", meta.split), ("n_samples", meta.n_samples)) if saved[key] != value]
+    if differ:
+        raise DepthnavError(f"--data {meta.path} is not the file this run was trained on ({'; '.join(differ[:4])}); "
+                            f"resume with {saved['path']} or start a new --out")
 
 
 def cached_features(model: DepthNavNet, dataset: DepthDataset, batch_size: int,
@@ -112,21 +131,36 @@ def predict(model: DepthNavNet, loader: DataLoader, frozen: bool, device: torch.
 
 def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = False,
           overwrite: bool = False, progress: bool = True) -> TrainResult:
-    """Train ``cfg`` on ``data``, evaluate on ``val`` every epoch, checkpoint into ``out``."""
+    """Train ``cfg`` on ``data``, evaluate on ``val`` every epoch, checkpoint into ``out``.
+
+    ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
+    ``OUT.new`` and replaces ``out`` only when the run is complete."""
+    out = Path(out)
+    with OutputLock(out):
+        replacing = overwrite and not resume and out.is_dir()
+        try:
+            return _train(cfg, data, val, out, resume, overwrite, progress)
+        except KeyboardInterrupt as exc:
+            raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
+
+
+def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
+           progress: bool) -> TrainResult:
     cfg.validate()
     train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
     check_compatible(train_meta, val_meta)
-    out = Path(out)
     ckpt = _resume_checkpoint(out, resume)
     if ckpt is not None:
         cfg = _check_resume(cfg, ckpt)
+        _check_resume_data(ckpt, train_meta)
     device = pick_device(cfg.device)
     amp = device.type == "cuda"
     state = None
     if cfg.arch == "alexnet" and ckpt is None:
         state = load_alexnet_weights(cfg.weights)
-    if ckpt is None:
-        prepare_output(out, overwrite=overwrite, directory=True, resumable=True)  # inputs checked first
+    run_dir = out
+    if ckpt is None:  # inputs checked first
+        run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
                         len(train_meta.angles), state).to(device)
@@ -167,8 +201,9 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     from depthnav.learn.tensorboard_log import RunLogger
 
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
-    logger = RunLogger(out / "tb", cfg, steps_per_epoch, start_epoch)
+    logger = RunLogger(run_dir / "tb", cfg, steps_per_epoch, start_epoch)
     result = TrainResult(out, 0, best_loss)
+    best_epoch = int(ckpt.get("best_epoch", -1)) if ckpt is not None else -1
     try:
         for epoch in range(start_epoch, cfg.epochs):
             generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
@@ -176,7 +211,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
                                  num_workers=0 if frozen else cfg.num_workers)
             t0 = time.perf_counter()
             train_loss = _train_one_epoch(model, loader, optimizer, frozen, device, amp, epoch,
-                                          steps_per_epoch, logger, progress, out)
+                                          steps_per_epoch, logger, progress, run_dir)
             epoch_seconds = time.perf_counter() - t0
             outputs, val_loss = predict(model, val_loader, frozen, device, amp)
             metrics = head_metrics(cfg.head, outputs, val_meta.distance, val_meta.angles,
@@ -188,19 +223,71 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
                       "metrics": metrics}
             logger.epoch(record, outputs, val_meta, val_targets)
             result.history.append(record)
-            improved = val_loss < best_loss
-            best_loss = min(best_loss, val_loss)
+            if val_loss < best_loss:
+                best_loss, best_epoch = val_loss, epoch
             payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data)
+            payload["best_epoch"] = best_epoch
             payload["val_dataset"] = {"path": str(val), "seed": val_meta.seed, "split": val_meta.split,
                                       "n_samples": val_meta.n_samples}
-            save_checkpoint(out / LAST, payload)
-            if improved:
-                save_checkpoint(out / BEST, payload)
+            write_pair(run_dir, payload)
             result.epochs_run += 1
             result.best_val_loss = best_loss
     finally:
         logger.close(result)
+        for stale in run_dir.glob("*.tmp"):
+            stale.unlink(missing_ok=True)
+    replace_directory(run_dir, out)
     return result
+
+
+def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
+    """Write ``last.pt``, then, when this epoch is the best so far, ``best.pt`` as a copy of it.
+
+    Each file is replaced atomically, so at every instant ``best.pt`` is the best epoch up to
+    ``last.pt``'s, or one epoch behind when the run stopped between the two writes; ``last.pt``
+    records ``best_epoch``, which is how a resumed run notices and restores it."""
+    save_checkpoint(run_dir / LAST, payload)
+    if payload["best_epoch"] == payload["epoch"]:
+        _copy_atomically(run_dir / LAST, run_dir / BEST)
+
+
+def restore_best(run_dir: Path, last: dict[str, Any]) -> bool:
+    """Rewrite a ``best.pt`` that is missing or stale when ``last.pt`` is the best epoch;
+    True when it did."""
+    best = run_dir / BEST
+    if last.get("best_epoch") != last["epoch"]:
+        return False
+    if best.is_file():
+        try:
+            if int(load_checkpoint(best)["epoch"]) == int(last["epoch"]):
+                return False
+        except DepthnavError:
+            pass  # a damaged best.pt is rewritten
+    _copy_atomically(run_dir / LAST, best)
+    return True
+
+
+def _copy_atomically(src: Path, dst: Path) -> None:
+    tmp = dst.with_name(dst.name + ".tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def _kept(run_dir: Path, out: Path) -> str:
+    """What an interrupted run leaves, and how to go on (only options that exist)."""
+    last = run_dir / LAST
+    epoch = None
+    if last.is_file():
+        try:
+            epoch = int(load_checkpoint(last)["epoch"])
+        except DepthnavError:
+            epoch = None
+    if run_dir != out:
+        kept = f"epoch {epoch} of the new run is in {run_dir}" if epoch is not None else "the new run had no checkpoint yet"
+        return f"{kept}; {out} is unchanged; rerun with --overwrite to start the new run again"
+    if epoch is None:
+        return f"no checkpoint yet in {out}; rerun with --overwrite to start again"
+    return f"{last} holds epoch {epoch}; rerun with --resume to continue"
 
 
 def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.optim.Optimizer,

@@ -23,7 +23,7 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+    return max(centre - half, 0.0), min(centre + half, 1.0)  # exact 0 and 1 despite rounding
 
 
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -73,8 +73,8 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
                 continue
             xs.append(j + (i - (len(names) - 1) / 2) * width)
             ys.append(100 * s["success"])
-            lo.append(100 * (s["success"] - s["ci_low"]))
-            hi.append(100 * (s["ci_high"] - s["success"]))
+            lo.append(max(100 * (s["success"] - s["ci_low"]), 0.0))
+            hi.append(max(100 * (s["ci_high"] - s["success"]), 0.0))
         label = f"{name[0]} ({name[1]}" + (f", k={name[2]})" if name[0].startswith("learned") else ")")
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=label)
     ax.set_xticks(range(len(counts)), [f"{b} barrels" for b in counts])

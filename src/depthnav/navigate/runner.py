@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import copy
 import csv
-import json
 import multiprocessing as mp
+import signal
 import sys
 import warnings
 from dataclasses import dataclass
@@ -23,24 +23,18 @@ import yaml
 from tqdm import tqdm
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict, load_config
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, Interrupted, signal_name
 from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.models import (ModelSetup, check_planner_steps, resolve_models, resolve_planners,
                                       split_overrides)
 from depthnav.navigate.planners import NEEDS_HEAD, LocalPlanner
 from depthnav.navigate.world import sample_forest, scene_rng
-from depthnav.paths import prepare_output
-from depthnav.provenance import provenance
+from depthnav.navigate import results
+from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
 from depthnav.sensor import make_renderer
 
 KNOWLEDGE = ("perception", "costmap")
-CSV_FIELDS = ("episode", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
-              "time_s", "path_length_m", "replannings", "trajectories_checked",
-              "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
-              "generation_ms_per_replanning", "checking_ms_per_replanning")
-
-
 @dataclass(frozen=True)
 class EpisodeSpec:
     episode: int
@@ -116,6 +110,8 @@ _RUNNER: EpisodeRunner | None = None
 
 def _init(config_yaml: str, world_yaml: str, models: dict[str, str]) -> None:
     global _RUNNER
+    if mp.parent_process() is not None:  # a pool worker: Ctrl-C reaches the main process, which stops the pool
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.simplefilter("ignore", FutureWarning)
     _RUNNER = EpisodeRunner(from_dict(NavigateConfig, yaml.safe_load(config_yaml)),
                             from_dict(GenerateConfig, yaml.safe_load(world_yaml)),
@@ -136,9 +132,9 @@ def check_scenes(cfg: NavigateConfig, world: GenerateConfig, specs: list[Episode
 
 def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], out: Path,
                    workers: int = 1, ks: list[int] | None = None, overwrite: bool = False,
-                   progress: bool = True) -> list[dict[str, Any]]:
-    """Run every episode and write ``out/episodes.csv`` beside the config, the world and the
-    provenance; returns the rows."""
+                   progress: bool = True, resume: bool = False) -> tuple[list[dict[str, Any]], Path]:
+    """Run every episode not yet done into a run directory; returns the rows and that directory
+    (``out``, or ``OUT.new`` when overwriting: the caller moves it over ``out`` once complete)."""
     cfg.validate()
     if workers < 1:
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
@@ -147,33 +143,32 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
     specs = episode_specs(cfg, planners, ks)
     check_scenes(cfg, world, specs)
     make_renderer(cfg.renderer, world.robot, world.camera, 0).close()  # a missing OpenGL fails here, once
-    prepare_output(out, overwrite=overwrite, directory=True)
-    (out / "config.yaml").write_text(dump_yaml(cfg))
-    (out / "world.yaml").write_text(dump_yaml(world))
-    (out / "provenance.json").write_text(json.dumps(provenance(
-        seed=cfg.seed, models={h: str(p) for h, p in setup.models.items()}, forced_world_overrides=setup.forced),
-        indent=2))
-    models = {h: str(p) for h, p in setup.models.items()}
-    init_args = (dump_yaml(cfg), dump_yaml(world), models)
-    results: Iterable[tuple[EpisodeSpec, EpisodeResult]]
-    bar = tqdm(total=len(specs), unit="episode", desc="navigate", disable=not progress)
-    rows = []
-    if workers == 1:
-        _init(*init_args)
-        results = map(_run, specs)
-        pool = None
+    files = results.settings(cfg, world, planners, ks, setup.models)
+    if resume:
+        work, rows = out, results.resumable_rows(out, files)
     else:
-        pool = mp.get_context("spawn").Pool(workers, initializer=_init, initargs=init_args)
-        results = pool.imap(_run, specs)
+        work, rows = prepare_output(out, overwrite=overwrite, directory=True, resumable=True), []
+        results.write_settings(work, files, setup.forced, cfg.seed)
+    pending = specs[len(rows):]
+    init_args = (dump_yaml(cfg), dump_yaml(world), {h: str(p) for h, p in setup.models.items()})
+    finished: Iterable[tuple[EpisodeSpec, EpisodeResult]]
+    bar = tqdm(total=len(specs), initial=len(rows), unit="episode", desc="navigate", disable=not progress)
+    if workers == 1 or not pending:
+        _init(*init_args)
+        finished, pool = map(_run, pending), None
+    else:
+        pool = mp.get_context("spawn").Pool(min(workers, len(pending)), initializer=_init, initargs=init_args)
+        finished = pool.imap(_run, pending)
     # Rows are appended as episodes finish (in episode order) to a .partial file, renamed when
     # the run is complete: a killed run keeps what it finished and leaves nothing that looks done.
-    partial = out / "episodes.csv.partial"
+    partial = work / results.PARTIAL
     try:
         with open(partial, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+            writer = csv.DictWriter(fh, fieldnames=results.CSV_FIELDS)
             writer.writeheader()
-            for spec, result in results:
-                rows.append(_row(cfg, spec, result))
+            writer.writerows(rows)
+            for spec, result in finished:
+                rows.append(results.row(cfg, spec, result))
                 writer.writerow(rows[-1])
                 fh.flush()
                 bar.update(1)
@@ -181,54 +176,58 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         bar.close()
         if pool is not None:
             pool.terminate()
-    partial.replace(out / "episodes.csv")
-    return rows
-
-
-def _row(cfg: NavigateConfig, spec: EpisodeSpec, r: EpisodeResult) -> dict[str, Any]:
-    n = max(r.replannings, 1)
-    return {"episode": spec.episode, "planner": spec.planner, "knowledge": spec.knowledge, "density": spec.density,
-            "barrels": spec.barrels, "scene": spec.scene, "scene_seed": f"{cfg.seed}/{spec.density}/{spec.barrels}/{spec.scene}",
-            "k": spec.k, "outcome": r.outcome, "time_s": round(r.time, 2), "path_length_m": round(r.path_length, 3),
-            "replannings": r.replannings, "trajectories_checked": r.trajectories_checked,
-            "checked_per_replanning": round(r.trajectories_checked / n, 2),
-            "planning_ms_per_replanning": round(1000 * r.planning_seconds / n, 3),
-            "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
-            "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
-            "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3)}
+    partial.replace(work / results.FINAL)
+    return rows, work
 
 
 def navigate(config: Path | None, overrides: list[str], model_paths: list[Path], planners: str, out: Path,
-             workers: int, ks: str | None, episode: int | None, force: bool, overwrite: bool) -> str:
-    """`depthnav navigate`: resolve the models and their world, run every episode, write the
-    report; returns the text to print (notes and warnings go to stderr)."""
+             workers: int, ks: str | None, episode: int | None, force: bool, overwrite: bool,
+             resume: bool = False) -> str:
+    """`depthnav navigate`: resolve the models and their world, run every episode (or, with
+    ``resume``, those an interrupted run left), write the report; returns the text to print
+    (notes and warnings go to stderr)."""
     from depthnav.navigate import report
 
+    if resume and overwrite:
+        raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     nav_overrides, world_overrides = split_overrides(overrides)
     cfg = load_config(NavigateConfig, config, nav_overrides)
     try:
         k_list = [int(v) for v in ks.split(",")] if ks else None
     except ValueError:
         raise DepthnavError(f"--k {ks!r} must be a comma list of candidate counts, e.g. 2,3,5,7") from None
-    if k_list is not None and any(k < 1 for k in k_list):
-        raise DepthnavError(f"--k {ks!r}: every candidate count must be at least 1")
     setup, warned = resolve_models(model_paths, world_overrides, force)
+    n_angles = setup.world.trajectory.n_angles
+    for k in (k_list or []) + [cfg.planner.k]:
+        if not 1 <= k <= n_angles:
+            raise DepthnavError(f"candidate count k={k} must be in 1..{n_angles} (the model's angles); "
+                                "fix --k or planner.k")
     chosen, notes = resolve_planners(planners, setup.models)
     specs = episode_specs(cfg, chosen, k_list)
     if episode is not None and not 0 <= episode < len(specs):
         raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")
     for line in warned + notes:
         print(line, file=sys.stderr)
-    rows = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite)
-    text = report.write_report(rows, out)
-    if episode is not None:
-        runner = EpisodeRunner(cfg, setup.world, setup.models)
-        spec = specs[episode]
-        _, result = runner.run(spec, record=True)
-        png = out / f"episode_{episode}.png"
-        report.episode_plot(cfg, scene_barrels(cfg, setup.world, spec), result,
-                            f"episode {episode}: {spec.planner} ({spec.knowledge}), {spec.barrels} barrels, "
-                            f"scene {spec.scene}", png)
-        text += f"\nepisode {episode} drawn to {png}"
-    return text
-
+    with OutputLock(out):
+        replacing = overwrite and out.exists()
+        try:
+            rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume)
+            text = report.write_report(rows, work)
+            if episode is not None:
+                runner = EpisodeRunner(cfg, setup.world, setup.models)
+                spec = specs[episode]
+                _, result = runner.run(spec, record=True)
+                png = work / f"episode_{episode}.png"
+                report.episode_plot(cfg, scene_barrels(cfg, setup.world, spec), result,
+                                    f"episode {episode}: {spec.planner} ({spec.knowledge}), {spec.barrels} "
+                                    f"barrels, scene {spec.scene}", png)
+                text += f"\nepisode {episode} drawn to {out / png.name}"
+        except KeyboardInterrupt as exc:
+            where = aside(out) if replacing else out
+            old = f"; the old {out} is unchanged" if replacing else ""
+            how = ("rerun with --overwrite to start the new run again" if replacing
+                   else "rerun the same command with --resume to finish")
+            raise Interrupted(f"finished episodes are kept in {where / results.PARTIAL}{old}; {how}",
+                              signal_name(exc)) from None
+        replace_directory(work, out)
+    return text.replace(str(work), str(out))

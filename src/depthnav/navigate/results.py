@@ -1,0 +1,93 @@
+"""The files of a navigation run directory: its settings and its episode rows.
+
+``config.yaml`` (navigation), ``world.yaml`` (robot, camera, trajectories from the models) and
+``run.yaml`` (planners, k sweep, model files) say what the run is; ``episodes.csv.partial``
+grows by one row per finished episode, in episode order, and becomes ``episodes.csv`` when the
+run is complete. ``--resume`` reuses the complete rows of an interrupted run with the same
+settings.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
+from depthnav.errors import DepthnavError
+from depthnav.provenance import provenance
+
+CSV_FIELDS = ("episode", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
+              "time_s", "path_length_m", "replannings", "trajectories_checked",
+              "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
+              "generation_ms_per_replanning", "checking_ms_per_replanning")
+INT_FIELDS = ("episode", "barrels", "scene", "k", "replannings", "trajectories_checked")
+FLOAT_FIELDS = ("time_s", "path_length_m", "checked_per_replanning", "planning_ms_per_replanning",
+                "inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
+PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
+
+
+def settings(cfg: NavigateConfig, world: GenerateConfig, planners: list[str], ks: list[int] | None,
+             models: dict[str, Path]) -> dict[str, str]:
+    """File name -> text of the files that define a run."""
+    run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())}}
+    return {"config.yaml": dump_yaml(cfg), "world.yaml": dump_yaml(world),
+            "run.yaml": yaml.safe_dump(run, sort_keys=True)}
+
+
+def write_settings(work: Path, files: dict[str, str], forced: list[str], seed: int) -> None:
+    """Write the defining files and ``provenance.json`` into a new run directory."""
+    for name, text in files.items():
+        (work / name).write_text(text)
+    (work / "provenance.json").write_text(json.dumps(provenance(seed=seed, forced_world_overrides=forced),
+                                                     indent=2))
+
+
+def resumable_rows(out: Path, files: dict[str, str]) -> list[dict[str, Any]]:
+    """The finished rows of the interrupted run in ``out``, after checking it is the same run."""
+    if (out / FINAL).is_file():
+        raise DepthnavError(f"{out} holds a complete run; nothing to resume (pass --overwrite to run it again)")
+    if not (out / PARTIAL).is_file():
+        raise DepthnavError(f"nothing to resume: {out / PARTIAL} does not exist; run without --resume")
+    for name, text in files.items():
+        path = out / name
+        if not path.is_file() or path.read_text() != text:
+            raise DepthnavError(f"{out} holds a run with other settings ({name} differs); rerun with that "
+                                "run's options, or pass --overwrite to start over")
+    return read_rows(out / PARTIAL)
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The complete rows of an episode CSV, typed as :func:`row` makes them; reading stops at the
+    first incomplete or malformed row (a run killed while writing it)."""
+    rows: list[dict[str, Any]] = []
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        if tuple(reader.fieldnames or ()) != CSV_FIELDS:
+            raise DepthnavError(f"{path} is not an episode table of this depthnav; pass --overwrite to start over")
+        for raw in reader:
+            try:
+                if any(raw.get(k) in (None, "") for k in CSV_FIELDS) or int(raw["episode"]) != len(rows):
+                    break
+                rows.append({k: int(v) if k in INT_FIELDS else float(v) if k in FLOAT_FIELDS else v
+                             for k, v in raw.items()})
+            except ValueError:
+                break
+    return rows
+
+
+def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
+    """One CSV row of episode ``spec`` with result ``r``."""
+    n = max(r.replannings, 1)
+    return {"episode": spec.episode, "planner": spec.planner, "knowledge": spec.knowledge, "density": spec.density,
+            "barrels": spec.barrels, "scene": spec.scene, "scene_seed": f"{cfg.seed}/{spec.density}/{spec.barrels}/{spec.scene}",
+            "k": spec.k, "outcome": r.outcome, "time_s": round(r.time, 2), "path_length_m": round(r.path_length, 3),
+            "replannings": r.replannings, "trajectories_checked": r.trajectories_checked,
+            "checked_per_replanning": round(r.trajectories_checked / n, 2),
+            "planning_ms_per_replanning": round(1000 * r.planning_seconds / n, 3),
+            "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
+            "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
+            "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3)}

@@ -1,0 +1,285 @@
+"""Nothing lost, nothing silently wrong: real processes, real signals, real files.
+
+One regression test (at least) per category of the fault issue: two runs on one output,
+overwrites that are interrupted, checkpoint pairs, interrupted-run directories, faults (signals,
+a full disk), meaningless values, files checked against each other, and navigate --resume.
+"""
+
+import csv
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, TINY, assert_one_line_error, run_cli, tiny_config, train_config
+from depthnav.errors import DepthnavError
+from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.generate.stage import SampleGenerator, _manifest, generate
+from depthnav.paths import OutputLock
+
+NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast",
+            "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2"]
+
+
+def _start(*args: str, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "depthnav.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, **kwargs)
+
+
+def _wait_for(condition, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "the run never got there"
+        time.sleep(0.05)
+
+
+def _finish(proc: subprocess.Popen, sig: int | None = None, group: bool = False) -> tuple[int, str]:
+    if sig is not None:
+        os.killpg(proc.pid, sig) if group else proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+def _last_line(err: str) -> str:
+    lines = [line for line in err.replace("\r", "\n").splitlines() if line.strip()]
+    return lines[-1] if lines else ""
+
+
+def _blocks(out: Path) -> list[Path]:
+    return sorted(partial_dir(out).glob("block_*.npz"))
+
+
+# 1. Two runs on one output -----------------------------------------------------------------------
+
+def test_a_second_generate_on_the_same_output_is_refused_naming_the_first(tmp_path):
+    out = tmp_path / "busy.h5"
+    first = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out))
+    try:
+        _wait_for(lambda: bool(_blocks(out)))
+        second = run_cli("generate", "--config", str(TINY), "--samples", "20", "--out", str(out), "--overwrite")
+        assert_one_line_error(second, f"is being written by another depthnav run (PID {first.pid})")
+    finally:
+        code, _ = _finish(first, signal.SIGINT)
+    assert code == 130 and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["train", "navigate", "export"])
+def test_every_writing_command_takes_the_lock(tmp_path, tiny_dataset, tiny_val, command):
+    out = tmp_path / ("model.pt" if command == "export" else "run")
+    args = {"train": ["train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--arch", "compact"],
+            "navigate": ["navigate", "--scenes", "1", *NAV_FAST],
+            "export": ["export", "--checkpoint", str(tmp_path / "ckpt.pt")]}[command]
+    if command == "export":
+        from depthnav.learn.train import train
+
+        train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, tmp_path / "r", progress=False)
+        shutil.copy(tmp_path / "r" / "best.pt", tmp_path / "ckpt.pt")
+    with OutputLock(out):
+        proc = run_cli(*args, "--out", str(out))
+    assert_one_line_error(proc, f"is being written by another depthnav run (PID {os.getpid()})")
+    assert not out.exists()
+
+
+# 2. --overwrite never destroys the old result first ---------------------------------------------
+
+def test_an_interrupted_generate_overwrite_keeps_the_old_file(tmp_path, tiny_dataset):
+    out = tmp_path / "old.h5"
+    shutil.copy(tiny_dataset, out)
+    before = out.read_bytes()
+    proc = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--overwrite")
+    _wait_for(lambda: bool(_blocks(out)))
+    code, err = _finish(proc, signal.SIGINT)
+    assert code == 130 and "Traceback" not in err
+    assert _last_line(err).startswith("interrupted (Ctrl-C): ") and "the old" in _last_line(err)
+    assert out.read_bytes() == before
+
+
+def test_an_interrupted_navigate_overwrite_keeps_the_old_directory(tmp_path):
+    out = tmp_path / "nav"
+    out.mkdir()
+    (out / "episodes.csv").write_text("the old results\n")
+    proc = _start("navigate", "--scenes", "40", *NAV_FAST, "--out", str(out), "--overwrite")
+    partial = tmp_path / "nav.new" / "episodes.csv.partial"
+    _wait_for(lambda: partial.is_file() and len(partial.read_text().splitlines()) >= 2)
+    code, err = _finish(proc, signal.SIGINT)
+    assert code == 130 and "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["episodes.csv"]
+    assert (out / "episodes.csv").read_text() == "the old results\n"
+    assert "is unchanged" in _last_line(err) and "--overwrite" in _last_line(err)
+
+
+# 3. Checkpoints are consistent at every instant --------------------------------------------------
+
+def test_resume_restores_a_lost_best_checkpoint_and_leaves_no_tmp(tmp_path, tiny_dataset, tiny_val):
+    from depthnav.learn.checkpoint import load_checkpoint
+    from depthnav.learn.train import train
+
+    out = tmp_path / "run"
+    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    (out / "best.pt").unlink()  # stopped between last.pt and best.pt
+    (out / "last.pt.tmp").write_bytes(b"half a checkpoint")
+    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, resume=True, progress=False)
+    assert load_checkpoint(out / "best.pt")["epoch"] == 0 == load_checkpoint(out / "last.pt")["best_epoch"]
+    assert not list(out.glob("*.tmp"))
+
+
+def test_sigterm_during_training_says_what_exists(tmp_path, tiny_dataset, tiny_val):
+    out = tmp_path / "run"
+    proc = _start("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(tiny_dataset),
+                  "--val", str(tiny_val), "--out", str(out), "--arch", "compact", "--epochs", "400")
+    _wait_for(lambda: (out / "last.pt").is_file())
+    code, err = _finish(proc, signal.SIGTERM)
+    assert code == 143 and "Traceback" not in err
+    line = _last_line(err)
+    assert line.startswith("interrupted (SIGTERM): ") and "last.pt holds epoch" in line and "--resume" in line
+    assert not list(out.glob("*.tmp")) and (out / "best.pt").is_file()
+
+
+def test_an_interrupt_before_the_first_checkpoint_says_so(tmp_path, tiny_dataset, tiny_val):
+    from depthnav.errors import Interrupted
+    from depthnav.learn import train as train_module
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    original = train_module._train_one_epoch
+    train_module._train_one_epoch = interrupt
+    try:
+        with pytest.raises(Interrupted, match="no checkpoint yet"):
+            train_module.train(train_config(arch="compact"), tiny_dataset, tiny_val, tmp_path / "r", progress=False)
+    finally:
+        train_module._train_one_epoch = original
+
+
+# 4. Interrupted-run directories never mix runs ---------------------------------------------------
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return {k: f[k][:] for k in ("depth", "scene/obstacles", "labels/perception/distance")}
+
+
+def test_parts_of_another_seed_or_damaged_parts_are_rebuilt_not_mixed(tmp_path, tiny_dataset):
+    cfg = tiny_config(samples=30)
+    out = tmp_path / "mixed.h5"
+    other = tiny_config(samples=30, seed=7)
+    foreign = PartialRun(partial_dir(out))
+    foreign.create(_manifest(other))
+    gen = SampleGenerator(other)
+    for block in range(3):
+        foreign.write_block(block, gen.block(block))
+    (partial_dir(out) / "manifest.json").unlink()  # the manifest is lost; seed 7's parts remain
+    generate(cfg, out, progress=False)
+    reference = _arrays(tiny_dataset)
+    for key, value in _arrays(out).items():
+        assert np.array_equal(value, reference[key], equal_nan=True), key
+    # A truncated part of the right run is detected and regenerated, with no traceback.
+    out2 = tmp_path / "truncated.h5"
+    run = PartialRun(partial_dir(out2))
+    run.create(_manifest(cfg))
+    run.write_block(1, SampleGenerator(cfg).block(1))
+    part = run.block_path(1)
+    part.write_bytes(part.read_bytes()[: part.stat().st_size // 2])
+    proc = run_cli("generate", "--config", str(TINY), "--samples", "30", "--out", str(out2), "--resume")
+    assert proc.returncode == 0, proc.stderr
+    for key, value in _arrays(out2).items():
+        assert np.array_equal(value, reference[key], equal_nan=True), key
+
+
+# 5. Faults end in one line and keep the work done ------------------------------------------------
+
+def test_ctrl_c_to_the_whole_process_group_is_one_line_and_keeps_the_blocks(tmp_path):
+    out = tmp_path / "group.h5"
+    proc = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--workers", "2",
+                  start_new_session=True)
+    _wait_for(lambda: len(_blocks(out)) >= 2)
+    code, err = _finish(proc, signal.SIGINT, group=True)
+    assert code == 130 and "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert _last_line(err).startswith("interrupted (Ctrl-C): ") and "finished blocks are kept" in _last_line(err)
+    assert len(_blocks(out)) >= 2 and not out.exists()
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing_that_looks_complete(tmp_path):
+    disk = tmp_path / "small"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    try:
+        proc = run_cli("generate", "--config", str(TINY), "--samples", "400", "--out", str(disk / "x.h5"))
+        assert_one_line_error(proc, "No space left on device", after_progress=True)
+        assert "free some space" in proc.stderr
+        assert not (disk / "x.h5").exists()
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+
+
+# 6. Values that make a run meaningless are refused ----------------------------------------------
+
+@pytest.mark.parametrize("args, pattern", [
+    (["generate", "--set", "labels.collision_free_threshold=6"], "beyond the trajectories' reach"),
+    (["generate", "--set", "trajectory.n_angles=1"], "trajectory.n_angles must be at least 2"),
+    (["generate", "--samples", "100000000000000000000"], "must be at most"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
+])
+def test_meaningless_values_are_refused(tmp_path, args, pattern):
+    out = tmp_path / ("x.h5" if args[0] == "generate" else "nav")
+    proc = run_cli(*args, "--out", str(out))
+    assert_one_line_error(proc, pattern)
+    assert not out.exists()
+
+
+# 7. Files are checked against each other ---------------------------------------------------------
+
+def test_messages_name_the_real_problem(tmp_path, tiny_val):
+    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(tmp_path), "--data", str(tiny_val)),
+                          "is a directory")
+    assert_one_line_error(run_cli("inspect", str(tmp_path)), "is a directory")
+    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(tmp_path)), "is a directory")
+
+
+def test_resume_refuses_other_training_data(tmp_path, tiny_dataset, tiny_val):
+    from depthnav.learn.train import train
+
+    out = tmp_path / "run"
+    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    other = tmp_path / "other.h5"
+    generate(tiny_config(samples=20, seed=3), other, progress=False)
+    with pytest.raises(DepthnavError, match=r"is not the file this run was trained on \(seed 0 vs 3"):
+        train(train_config(arch="compact", epochs=2), other, tiny_val, out, resume=True, progress=False)
+
+
+# 8. navigate --resume ----------------------------------------------------------------------------
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path) as fh:
+        return [{k: v for k, v in r.items() if not k.endswith("_ms_per_replanning")} for r in csv.DictReader(fh)]
+
+
+def test_navigate_resume_reuses_finished_episodes(tmp_path):
+    out = tmp_path / "nav"
+    args = ["navigate", "--scenes", "6", *NAV_FAST, "--set", "planner.k=3"]
+    proc = _start(*args, "--out", str(out), "--workers", "2")
+    partial = out / "episodes.csv.partial"
+    _wait_for(lambda: partial.is_file() and len(partial.read_text().splitlines()) >= 4)
+    code, err = _finish(proc, signal.SIGINT)
+    assert code == 130 and "--resume" in _last_line(err) and not (out / "episodes.csv").exists()
+    kept = _rows(partial)
+    resumed = run_cli(*args, "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    straight = run_cli(*args, "--out", str(tmp_path / "straight"))
+    assert straight.returncode == 0, straight.stderr
+    rows = _rows(out / "episodes.csv")
+    assert rows == _rows(tmp_path / "straight" / "episodes.csv") and len(rows) == 12
+    assert rows[:len(kept)] == kept and not partial.exists()
+    again = run_cli(*args, "--out", str(out), "--resume")
+    assert_one_line_error(again, "holds a complete run; nothing to resume")
