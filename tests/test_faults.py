@@ -221,10 +221,27 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_that_looks_complete(tmp_path
         subprocess.run(["umount", str(disk)], check=False)
 
 
+def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_dataset, tiny_val):
+    import h5py
+
+    bad = tmp_path / "bad.h5"
+    shutil.copy(tiny_dataset, bad)
+    with h5py.File(bad, "r") as f:
+        info = f["depth"].id.get_chunk_info(7)
+    with open(bad, "r+b") as fh:
+        fh.seek(info.byte_offset + 16)
+        fh.write(b"\x00garbage" * 40)
+    for budget in ("4096", "0"):  # decompressed into memory, and read batch by batch
+        proc = run_cli("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(bad),
+                       "--val", str(tiny_val), "--out", str(tmp_path / f"run{budget}"), "--arch", "compact",
+                       "--set", f"memory_budget_mb={budget}")
+        assert_one_line_error(proc, "is damaged: depth image", after_progress=True)
+        assert str(bad) in proc.stderr
+
+
 # 6. Values that make a run meaningless are refused ----------------------------------------------
 
 @pytest.mark.parametrize("args, pattern", [
-    (["generate", "--set", "labels.collision_free_threshold=6"], "beyond the trajectories' reach"),
     (["generate", "--set", "trajectory.n_angles=1"], "trajectory.n_angles must be at least 2"),
     (["generate", "--samples", "100000000000000000000"], "must be at most"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
@@ -236,6 +253,14 @@ def test_meaningless_values_are_refused(tmp_path, args, pattern):
     proc = run_cli(*args, "--out", str(out))
     assert_one_line_error(proc, pattern)
     assert not out.exists()
+
+
+def test_a_threshold_beyond_reach_warns_in_one_line(tmp_path):
+    proc = run_cli("generate", "--config", str(TINY), "--samples", "10", "--out", str(tmp_path / "x.h5"),
+                   "--set", "labels.collision_free_threshold=6", "--renderer", "raycast")
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1 and "beyond the trajectories' reach (4.96 m)" in warnings[0]
 
 
 # 7. Files are checked against each other ---------------------------------------------------------
@@ -256,6 +281,8 @@ def test_resume_refuses_other_training_data(tmp_path, tiny_dataset, tiny_val):
     generate(tiny_config(samples=20, seed=3), other, progress=False)
     with pytest.raises(DepthnavError, match=r"is not the file this run was trained on \(seed 0 vs 3"):
         train(train_config(arch="compact", epochs=2), other, tiny_val, out, resume=True, progress=False)
+    own = run_cli("evaluate", "--checkpoint", str(out / "best.pt"), "--data", str(tiny_dataset))
+    assert own.returncode == 0 and "warning: " in own.stderr and "metrics are not held-out" in own.stderr
 
 
 # 8. navigate --resume ----------------------------------------------------------------------------

@@ -7,28 +7,36 @@ paper's goal rules of :mod:`depthnav.goal` are applied too.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from depthnav.config import GenerateConfig
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, parse_goal, to_goal_angles
 from depthnav.paths import require_writable
 
-def read_depth(spec: str, image_size: tuple[int, int]) -> np.ndarray:
+def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | None = None) -> np.ndarray:
     """The (H, W) float32 depth image in metres named by ``spec`` (.npy, 16-bit .png, FILE.h5:I)."""
     h, w = image_size
     if ".h5:" in spec or ".hdf5:" in spec:
         file, _, index_text = spec.rpartition(":")
-        from depthnav.dataset import DEPTH, open_dataset
+        from depthnav.config import world_differences
+        from depthnav.dataset import DEPTH, open_dataset, stored_config
 
         try:
             index = int(index_text)
         except ValueError:
             raise DepthnavError(f"{spec}: the index after ':' must be an integer") from None
         with open_dataset(Path(file)) as f:
+            if world is not None:
+                differ = world_differences(world, stored_config(f))
+                if differ:
+                    print(f"warning: {file} was generated for another world than the model "
+                          f"({'; '.join(differ[:4])}); its prediction may mean little", file=sys.stderr)
             n = f[DEPTH].shape[0]
             if not 0 <= index < n:
                 raise DepthnavError(f"{spec}: index {index} is out of range; {file} holds samples 0..{n - 1}")
@@ -112,7 +120,7 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
         raise DepthnavError(f"--sigma must be a positive number of radians; got {sigma}")
     model = load_model(model_path)
     camera = model.world.camera
-    depth = read_depth(spec, (camera.height, camera.width))
+    depth = read_depth(spec, (camera.height, camera.width), model.world)
     out = model.run(depth[None])[0]
     head, angles = model.meta["head"], model.angles
     if head == "regression":

@@ -169,14 +169,14 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
 
 
 def _check_labels(cfg: GenerateConfig, poses: np.ndarray) -> None:
-    """Refuse a threshold no trajectory can reach (every label would be 'blocked'); warn when the
-    angle grid has no straight-ahead angle."""
+    """Warn when no trajectory reaches the collision-free threshold (every such label would be
+    'blocked') and when the angle grid has no straight-ahead angle."""
     reach = float(np.hypot(poses[:, -1, 0], poses[:, -1, 1]).max())
     threshold = cfg.labels.collision_free_threshold
-    if threshold > reach:
-        raise DepthnavError(f"labels.collision_free_threshold ({threshold} m) is beyond the trajectories' reach "
-                            f"({reach:.2f} m): every angle would be labelled blocked; lower it, or raise "
-                            "trajectory.speed or trajectory.horizon")
+    if threshold > reach:  # the distances stay meaningful; only the collision-free labels are void
+        print(f"warning: labels.collision_free_threshold ({threshold} m) is beyond the trajectories' reach "
+              f"({reach:.2f} m): every collision-free label will be 'blocked'; lower it, or raise "
+              "trajectory.speed or trajectory.horizon", file=sys.stderr)
     if cfg.trajectory.n_angles % 2 == 0 and cfg.trajectory.max_angle > 0:
         print(f"warning: trajectory.n_angles={cfg.trajectory.n_angles} is even, so no angle points straight "
               "ahead (the paper's 51 does)", file=sys.stderr)

@@ -141,11 +141,15 @@ class DepthDataset(Dataset):
         out = np.empty((len(indices), *depth.shape[1:]), dtype=np.float32)
         raw = depth.compression == "gzip" and not depth.shuffle and depth.dtype == np.dtype("<f4")
         for j, i in enumerate(indices):
-            if raw:  # one image per chunk (the schema's layout): inflate it directly
-                _, chunk = depth.id.read_direct_chunk((int(i), 0, 0))
-                out[j] = np.frombuffer(zlib.decompress(chunk), dtype="<f4").reshape(out.shape[1:])
-            else:
-                depth.read_direct(out, np.s_[int(i)], np.s_[j])
+            try:
+                if raw:  # one image per chunk (the schema's layout): inflate it directly
+                    _, chunk = depth.id.read_direct_chunk((int(i), 0, 0))
+                    out[j] = np.frombuffer(zlib.decompress(chunk), dtype="<f4").reshape(out.shape[1:])
+                else:
+                    depth.read_direct(out, np.s_[int(i)], np.s_[j])
+            except (OSError, ValueError, zlib.error) as exc:
+                raise DepthnavError(f"{self.path} is damaged: depth image {i} cannot be read "
+                                    f"({str(exc).splitlines()[0][:80]}); regenerate it with `depthnav generate`") from None
         return torch.from_numpy(out), self.targets[idx]
 
     def __getstate__(self) -> dict:
@@ -162,7 +166,11 @@ def _read_all(path: Path, block: int = 500) -> torch.Tensor:
         view = out.numpy()
         for start in range(0, depth.shape[0], block):
             stop = min(start + block, depth.shape[0])
-            depth.read_direct(view, np.s_[start:stop], np.s_[start:stop])
+            try:
+                depth.read_direct(view, np.s_[start:stop], np.s_[start:stop])
+            except OSError as exc:
+                raise DepthnavError(f"{path} is damaged: depth images {start}..{stop - 1} cannot be read "
+                                    f"({str(exc).splitlines()[0][:80]}); regenerate it with `depthnav generate`") from None
     return out
 
 

@@ -63,6 +63,12 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
                                     + ("" if shapes_differ else ", or pass --force"))
             print(f"warning: {message}; evaluated anyway (--force)", file=sys.stderr)
             report.forced.append(message)
+        trained_on = ckpt["dataset"]
+        if (trained_on["seed"], trained_on["split"], trained_on["n_samples"]) == (meta.seed, meta.split, meta.n_samples):
+            line = (f"{data} is the file {path} was trained on (seed {meta.seed}, split {meta.split}); these "
+                    "metrics are not held-out")
+            print(f"warning: {line}", file=sys.stderr)
+            report.forced.append(line)
         angles = departure_angles(world.trajectory)
         threshold, tie = world.labels.collision_free_threshold, float(ckpt["tie_tolerance"])
         if i == 0:
