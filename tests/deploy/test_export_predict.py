@@ -36,6 +36,7 @@ def test_every_head_exports_in_every_format_with_parity(tmp_path, runs, tiny_val
     out = tmp_path / f"m{suffix}"
     result = export(runs[head], out, fmt)
     assert out.is_file() and result.samples == 8
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # one self-contained file, nothing beside it
     model = load_model(out)
     assert model.meta["head"] == head and model.meta["image_size"] == [120, 140]
     assert len(model.meta["angles"]) == 51 and model.meta["threshold"] == 4.0

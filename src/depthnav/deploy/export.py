@@ -149,6 +149,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
                               "rerun the export", signal_name(exc)) from None
         finally:
             tmp.unlink(missing_ok=True)  # a half-written or rejected file never stays
+            _external_data(tmp).unlink(missing_ok=True)
     return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
 
 
@@ -189,10 +190,11 @@ def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, m
         torch.onnx.export(wrapper, (images,), str(path), input_names=["depth"], output_names=["output"],
                           dynamic_shapes={"depth": {0: torch.export.Dim("batch", min=1, max=65536)}},
                           dynamo=True, verbose=False)
-    model = onnx.load(str(path))
+    model = onnx.load(str(path))  # takes in any external weights file the exporter wrote beside it
     entry = model.metadata_props.add()
     entry.key, entry.value = META_FILE, meta
-    onnx.save(model, str(path))
+    onnx.save(model, str(path))  # one self-contained file
+    _external_data(path).unlink(missing_ok=True)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     return torch.from_numpy(session.run(None, {"depth": images.numpy()})[0])
 
@@ -211,6 +213,11 @@ def _reload_in_fresh_process(path: Path, fmt: str, images: torch.Tensor) -> torc
             last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
             raise DepthnavError(f"the exported file did not load in a fresh process ({last[:160]})")
         return torch.from_numpy(np.load(res)) if fmt == "onnx" else torch.load(res)
+
+
+def _external_data(path: Path) -> Path:
+    """Where the ONNX exporter puts weights beside a model file."""
+    return path.with_name(path.name + ".data")
 
 
 def _require_space(wrapper: DeployedModel, out: Path) -> None:
