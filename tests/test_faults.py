@@ -133,7 +133,7 @@ def test_sigterm_during_training_says_what_exists(tmp_path, tiny_dataset, tiny_v
     out = tmp_path / "run"
     proc = _start("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(tiny_dataset),
                   "--val", str(tiny_val), "--out", str(out), "--arch", "compact", "--epochs", "400")
-    _wait_for(lambda: (out / "last.pt").is_file())
+    _wait_for(lambda: (out / "last.pt").is_file() and (out / "best.pt").is_file())
     code, err = _finish(proc, signal.SIGTERM)
     assert code == 143 and "Traceback" not in err
     line = _last_line(err)

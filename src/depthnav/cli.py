@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import signal
+import sys
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -33,6 +34,12 @@ def _terminate(signum: int, frame: Any) -> None:
     raise Terminated()
 
 
+def _quiet_cleanup() -> None:
+    """After an interrupt, objects the signal caught half-built (a progress bar, say) are freed as
+    the process ends; their __del__ errors are noise, not news, so they are not printed."""
+    sys.unraisablehook = lambda _: None
+
+
 def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C and SIGTERM into the stage's
     own line about what was kept (exit 130 and 143); an unexpected OS error (a full disk, a file
@@ -44,12 +51,14 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except Interrupted as exc:
+            _quiet_cleanup()
             typer.echo(f"interrupted ({exc.signal_name}): {exc}", err=True)
             raise typer.Exit(143 if exc.signal_name == "SIGTERM" else 130) from None
         except DepthnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt as exc:
+            _quiet_cleanup()
             typer.echo(f"interrupted ({signal_name(exc)}): stopped before anything was written", err=True)
             raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
         except OSError as exc:
