@@ -15,7 +15,7 @@ from conftest import TINY, assert_one_line_error, run_cli
     (["--set", "scene.n_cans=60", "--set", "scene.max_attempts=300"], "cannot place scene.n_cans=60"),
     (["--samples", "0"], "samples must be positive"),
     (["--samples", "-4"], "samples must be positive"),
-    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "0"], "--workers must be in 1.."),
     (["--split", "validation"], "split must be one of train, test"),
     (["--renderer", "vulkan"], "renderer must be one of gl, raycast"),
 ])

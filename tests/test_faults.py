@@ -124,7 +124,8 @@ def test_resume_restores_a_lost_best_checkpoint_and_leaves_no_tmp(tmp_path, tiny
     train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
     (out / "best.pt").unlink()  # stopped between last.pt and best.pt
     (out / "last.pt.tmp").write_bytes(b"half a checkpoint")
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, resume=True, progress=False)
+    with pytest.raises(DepthnavError, match="already has 1 epochs; nothing to resume"):
+        train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, resume=True, progress=False)
     assert load_checkpoint(out / "best.pt")["epoch"] == 0 == load_checkpoint(out / "last.pt")["best_epoch"]
     assert not list(out.glob("*.tmp"))
 
@@ -243,7 +244,13 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
 
 @pytest.mark.parametrize("args, pattern", [
     (["generate", "--set", "trajectory.n_angles=1"], "trajectory.n_angles must be at least 2"),
-    (["generate", "--samples", "100000000000000000000"], "must be at most"),
+    (["generate", "--set", "samples=100000000000000000000"], "must be at most"),
+    (["generate", "--set", "trajectory.horizon=100000"], "must each be at most 100000"),
+    (["generate", "--set", "trajectory.max_angle=10"], "max_angle must be in (0, pi/2]"),
+    (["generate", "--set", "labels.min_check_x=-100"], "min_check_x must not be negative"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "forest.goal=[0,0]"], "within goal_tolerance"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.obstacle=-3"], "planner.obstacle must not be negative"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--seed", "-1"], "seed must not be negative"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
@@ -264,6 +271,47 @@ def test_a_threshold_beyond_reach_warns_in_one_line(tmp_path):
 
 
 # 7. Files are checked against each other ---------------------------------------------------------
+
+def test_resume_keeps_the_runs_settings(tmp_path, tiny_dataset, tiny_val):
+    from depthnav.learn.train import train
+
+    out = tmp_path / "run"
+    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    with pytest.raises(DepthnavError, match=r"continues the run's own settings \(dropout 0.5 in the run vs 0.1"):
+        train(train_config(arch="compact", epochs=2, dropout=0.1), tiny_dataset, tiny_val, out, resume=True,
+              progress=False)
+    with pytest.raises(DepthnavError, match="contradict"):
+        train(train_config(arch="compact", epochs=2), tiny_dataset, tiny_val, out, resume=True, overwrite=True,
+              progress=False)
+
+
+def test_outputs_that_would_destroy_an_input_are_refused(tmp_path, tiny_dataset):
+    before = tiny_dataset.read_bytes()
+    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--json", str(tiny_dataset)), "should end in .json")
+    json_twin = tmp_path / "d.json"
+    shutil.copy(tiny_dataset, json_twin)  # an input that happens to end in .json
+    assert_one_line_error(run_cli("inspect", str(json_twin), "--json", str(json_twin)), "is one of the inputs")
+    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--png", str(tmp_path / "x.jpg")), "should end in .png")
+    assert_one_line_error(run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "x.txt")),
+                          "should end in .h5")
+    assert tiny_dataset.read_bytes() == before
+
+
+def test_damaged_or_inconsistent_datasets_are_refused(tmp_path, tiny_dataset):
+    import h5py
+
+    shapes = tmp_path / "shapes.h5"
+    shutil.copy(tiny_dataset, shapes)
+    with h5py.File(shapes, "r+") as f:
+        del f["labels/world/distance"]
+        f["labels/world/distance"] = np.zeros((30, 7), np.float32)
+    assert_one_line_error(run_cli("inspect", str(shapes)), "labels/world/distance has shape (30, 7)")
+    config = tmp_path / "config.h5"
+    shutil.copy(tiny_dataset, config)
+    with h5py.File(config, "r+") as f:
+        f.attrs["config"] = "samples: [1, 2"
+    assert_one_line_error(run_cli("inspect", str(config)), "its stored config cannot be read")
+
 
 def test_messages_name_the_real_problem(tmp_path, tiny_val):
     assert_one_line_error(run_cli("evaluate", "--checkpoint", str(tmp_path), "--data", str(tiny_val)),

@@ -64,6 +64,10 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         except OSError as exc:
             typer.echo(f"error: {os_error_line(exc)}", err=True)
             raise typer.Exit(2) from None
+        except MemoryError:
+            typer.echo("error: not enough memory for this run; lower its sizes (samples, batch size, angles, "
+                       "poses, candidates)", err=True)
+            raise typer.Exit(2) from None
 
     return wrapper
 

@@ -165,9 +165,37 @@ def open_dataset(path: Path) -> h5py.File:
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
                             "regenerate it with `depthnav generate --overwrite`")
+    problem = _inconsistency(f)
+    if problem:
+        f.close()
+        raise DepthnavError(f"{path} is damaged ({problem}); regenerate it with `depthnav generate --overwrite`")
     return f
+
+
+def _inconsistency(f: h5py.File) -> str | None:
+    """What disagrees inside an opened file (its config, sample count and array shapes), or None."""
+    try:
+        cfg = stored_config(f)
+    except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return "its stored config cannot be read"
+    n = int(f.attrs.get("n_samples", -1))
+    a, p = cfg.trajectory.n_angles, int(round(cfg.trajectory.horizon / cfg.trajectory.pose_dt)) + 1
+    expected = {DEPTH: (n, cfg.camera.height, cfg.camera.width), ANGLES: (a,), POSES: (a, p, 3),
+                OBSTACLES: (n, cfg.scene.n_cans, 4)}
+    for checker in CHECKERS:
+        expected[label_key(checker, "last_free_index")] = (n, a)
+        expected[label_key(checker, "last_free_pose")] = (n, a, 3)
+        expected[label_key(checker, "distance")] = (n, a)
+    for key, shape in expected.items():
+        if key in f and tuple(f[key].shape) != shape:
+            return f"{key} has shape {tuple(f[key].shape)}, its config and n_samples say {shape}"
+    return None
 
 
 def stored_config(f: h5py.File) -> GenerateConfig:
     """The resolved generation config stored in an open dataset."""
-    return from_dict(GenerateConfig, yaml.safe_load(f.attrs["config"]))
+    try:
+        data = yaml.safe_load(f.attrs["config"])
+    except (yaml.YAMLError, KeyError):
+        raise DepthnavError(f"{f.filename} holds a damaged config attribute; regenerate it") from None
+    return from_dict(GenerateConfig, data)

@@ -18,6 +18,8 @@ def require_writable(path: Path, option: str) -> None:
 
 
 def _require_parent(path: Path, option: str) -> None:
+    if not path.name or path.name in (".", ".."):
+        raise DepthnavError(f"{option} {str(path)!r} names no file; give a path such as data/out")
     parent = path.parent
     if not parent.is_dir():
         raise DepthnavError(f"{option} {path}: directory {parent} does not exist; create it first")
@@ -60,6 +62,16 @@ def prepare_output(path: Path, *, overwrite: bool, directory: bool = False, opti
     except OSError as exc:
         raise DepthnavError(f"cannot create {option} {work} ({exc.strerror}); choose another path") from None
     return work
+
+
+def require_new_file(path: Path, option: str, suffixes: tuple[str, ...], inputs: tuple[Path, ...] = ()) -> None:
+    """An output path that can be written, ends in one of ``suffixes`` and is none of ``inputs``."""
+    require_writable(path, option)
+    if path.suffix.lower() not in suffixes:
+        raise DepthnavError(f"{option} {path} should end in {' or '.join(suffixes)}")
+    for given in inputs:
+        if Path(given).exists() and path.exists() and os.path.samefile(given, path):
+            raise DepthnavError(f"{option} {path} is one of the inputs; writing it would destroy that input")
 
 
 class OutputLock:

@@ -15,6 +15,11 @@ from typing import Any, Literal
 from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
 from depthnav.errors import ConfigError
 
+MAX_POSES = 100_000
+"""Poses per trajectory (and RK4 steps per pose) beyond this are refused: memory, not physics."""
+MAX_ANGLES = 10_000
+MAX_RANGE = 20.0
+"""The far clip plane of the rendered scenes, metres."""
 MAX_SAMPLES = 100_000_000
 """More samples than this would take weeks on one machine; such a run is refused."""
 
@@ -87,6 +92,11 @@ class CameraConfig:
     def validate(self, prefix: str) -> None:
         for name in ("width", "height", "fx", "fy", "mount_z", "min_range"):
             positive(self, name, prefix)
+        if self.max_range > MAX_RANGE:
+            raise ConfigError(f"{prefix}max_range ({self.max_range}) must be at most {MAX_RANGE} m (the "
+                              "renderers' far plane); a Kinect-class sensor reads about 5 m")
+        if self.width > 4096 or self.height > 4096:
+            raise ConfigError(f"{prefix}width and height must be at most 4096 pixels")
         if self.max_range <= self.min_range:
             raise ConfigError(f"{prefix}max_range ({self.max_range}) must exceed "
                               f"{prefix}min_range ({self.min_range})")
@@ -157,8 +167,11 @@ class TrajectoryConfig:
         for name in ("n_angles", "speed", "horizon", "pose_dt", "integration_dt", "c_p", "c_d",
                      "c_lambda", "epsilon", "lambda0"):
             positive(self, name, prefix)
-        non_negative(self, "max_angle", prefix)
+        if not 0 < self.max_angle <= math.pi / 2:
+            raise ConfigError(f"{prefix}max_angle must be in (0, pi/2] radians (the paper's 0.4); got {self.max_angle}")
         non_negative(self, "initial_speed", prefix)
+        if self.n_angles > MAX_ANGLES:
+            raise ConfigError(f"{prefix}n_angles must be at most {MAX_ANGLES}; got {self.n_angles}")
         if self.n_angles < 2:
             raise ConfigError(f"{prefix}n_angles must be at least 2 (a grid over [-max_angle, max_angle]); "
                               f"got {self.n_angles}")
@@ -170,6 +183,9 @@ class TrajectoryConfig:
         if abs(poses - round(poses)) > 1e-9:
             raise ConfigError(f"{prefix}pose_dt ({self.pose_dt}) must divide "
                               f"{prefix}horizon ({self.horizon})")
+        if poses > MAX_POSES or steps > MAX_POSES:
+            raise ConfigError(f"{prefix}horizon / pose_dt ({poses:.0f} poses) and pose_dt / integration_dt "
+                              f"({steps:.0f} steps) must each be at most {MAX_POSES}")
 
 
 @dataclass
@@ -183,6 +199,7 @@ class LabelConfig:
 
     def validate(self, prefix: str) -> None:
         positive(self, "collision_free_threshold", prefix)
+        non_negative(self, "min_check_x", prefix)
 
 
 @dataclass

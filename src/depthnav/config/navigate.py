@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from depthnav.config.loader import Point, Range, check_range, positive
+from depthnav.config.loader import Point, Range, check_range, non_negative, positive
 from depthnav.errors import ConfigError
 
 
@@ -44,6 +44,14 @@ class ForestConfig:
     def validate(self, prefix: str) -> None:
         for name in ("world_x", "world_y", "spawn_x", "spawn_y", "dense_spawn_x", "dense_spawn_y"):
             check_range(self, name, prefix, positive=False)
+        if not (self.world_x[0] < 0.0 < self.world_x[1] and self.world_y[0] < 0.0 < self.world_y[1]):
+            raise ConfigError(f"{prefix}world_x and world_y must contain the start (0, 0) strictly inside; "
+                              f"got x {list(self.world_x)}, y {list(self.world_y)}")
+        for zone in ("spawn", "dense_spawn"):
+            xs, ys = getattr(self, f"{zone}_x"), getattr(self, f"{zone}_y")
+            if not (self.world_x[0] <= xs[0] and xs[1] <= self.world_x[1]
+                    and self.world_y[0] <= ys[0] and ys[1] <= self.world_y[1]):
+                raise ConfigError(f"{prefix}{zone}_x/{zone}_y (x {list(xs)}, y {list(ys)}) must lie inside the world")
         for name in ("min_spacing", "barrel_radius", "barrel_height", "max_attempts"):
             positive(self, name, prefix)
         gx, gy = self.goal
@@ -97,6 +105,14 @@ class PlannerConfig:
         for name in ("exhaustive_angles", "dwa_speeds", "dwa_turn_rates", "dwa_window", "dwa_horizon", "k", "sigma",
                      "integration_dt", "cartesian_period", "check_period", "costmap_resolution"):
             positive(self, name, prefix)
+        for name in ("min_free_distance", "goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle"):
+            non_negative(self, name, prefix)
+        if self.exhaustive_angles > 10_000 or self.dwa_speeds * self.dwa_turn_rates > 10_000:
+            raise ConfigError(f"{prefix}exhaustive_angles and dwa_speeds x dwa_turn_rates must be at most 10000 "
+                              "candidates per replanning")
+        if self.integration_dt < 1e-3 or self.costmap_resolution < 0.005:
+            raise ConfigError(f"{prefix}integration_dt must be >= 0.001 s and costmap_resolution >= 0.005 m "
+                              "(finer ones only cost time and memory)")
         if not 0 < self.perception_fraction <= 1:
             raise ConfigError(f"{prefix}perception_fraction must be in (0, 1]; got {self.perception_fraction}")
 
@@ -130,6 +146,9 @@ class NavigateConfig:
 
     def validate(self) -> None:
         positive(self, "scenes", "")
+        non_negative(self, "seed", "")
+        if self.recovery:
+            positive(self, "recovery_turn", "")
         if self.scenes > 1_000_000:
             raise ConfigError(f"scenes ({self.scenes}) must be at most 1,000,000 per barrel count")
         for name in ("goal_tolerance", "timeout", "stuck_time", "stuck_distance"):
@@ -137,4 +156,8 @@ class NavigateConfig:
         if not self.barrels or any(b < 0 for b in self.barrels):
             raise ConfigError(f"barrels must be a non-empty list of counts >= 0; got {self.barrels}")
         self.forest.validate("forest.")
+        gx, gy = self.forest.goal
+        if (gx * gx + gy * gy) ** 0.5 <= self.goal_tolerance:
+            raise ConfigError(f"the goal ({gx}, {gy}) is within goal_tolerance ({self.goal_tolerance} m) of the "
+                              "start: every episode would succeed at once; move forest.goal or lower goal_tolerance")
         self.planner.validate("planner.")

@@ -73,6 +73,10 @@ class TrainConfig:
     def validate(self) -> None:
         for name in ("epochs", "batch_size", "eval_batch_size", "lr", "neck_width"):
             positive(self, name, "")
+        for name, most in (("epochs", 100_000), ("neck_width", 65_536), ("num_workers", 64),
+                           ("batch_size", 1_000_000), ("eval_batch_size", 1_000_000)):
+            if getattr(self, name) > most:
+                raise ConfigError(f"{name} must be at most {most}; got {getattr(self, name)}")
         for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb"):
             non_negative(self, name, "")
         if not 0.0 <= self.dropout < 1.0:

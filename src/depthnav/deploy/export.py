@@ -111,9 +111,11 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
                         "`depthnav generate --split test`")
 
 
-def _check_out(out: Path, fmt: str, overwrite: bool) -> None:
+def _check_out(out: Path, fmt: str, overwrite: bool, checkpoint: Path) -> None:
     if out.suffix != FORMATS[fmt]:
         raise DepthnavError(f"--out {out} should end in {FORMATS[fmt]} for --format {fmt}")
+    if out.exists() and Path(checkpoint).exists() and os.path.samefile(out, checkpoint):
+        raise DepthnavError(f"--out {out} is the checkpoint itself; writing it would destroy the checkpoint")
     prepare_output(out, overwrite=overwrite)
 
 
@@ -123,7 +125,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
     if fmt not in FORMATS:
         raise DepthnavError(f"unknown --format {fmt!r}; use one of {', '.join(FORMATS)}")
     out = Path(out)
-    _check_out(out, fmt, overwrite)
+    _check_out(out, fmt, overwrite, checkpoint)
     if fmt == "onnx":
         _require_onnx()
     ckpt = load_checkpoint(checkpoint)

@@ -17,7 +17,7 @@ from depthnav.config import GenerateConfig
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, parse_goal, to_goal_angles
-from depthnav.paths import require_writable
+from depthnav.paths import require_new_file
 
 def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | None = None) -> np.ndarray:
     """The (H, W) float32 depth image in metres named by ``spec`` (.npy, 16-bit .png, FILE.h5:I)."""
@@ -49,7 +49,7 @@ def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | N
         if path.suffix == ".npy":
             try:
                 depth = np.load(path, allow_pickle=False)
-            except (ValueError, OSError):
+            except (ValueError, OSError, EOFError):
                 raise DepthnavError(f"{path} is not a readable .npy array") from None
             if not np.issubdtype(depth.dtype, np.floating):
                 raise DepthnavError(f"{path} holds {depth.dtype} values; a .npy input must be float "
@@ -119,6 +119,10 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     if not 0 < sigma < float("inf"):
         raise DepthnavError(f"--sigma must be a positive number of radians; got {sigma}")
     model = load_model(model_path)
+    if top_k > len(model.angles):
+        raise DepthnavError(f"--top-k must be in 1..{len(model.angles)} (the model's angles); got {top_k}")
+    if goal is not None and goal[0] == 0 and goal[1] == 0:
+        raise DepthnavError("--goal 0,0 is the robot's own position; give a goal X,Y away from it")
     camera = model.world.camera
     depth = read_depth(spec, (camera.height, camera.width), model.world)
     out = model.run(depth[None])[0]
@@ -167,8 +171,8 @@ def run_predict(model_path: Path, spec: str, top_k: int, goal: str | None, sigma
                 png: Path | None) -> str:
     """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given."""
     if png is not None:
-        require_writable(png, "--png")
-    prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal else None, sigma)
+        require_new_file(png, "--png", (".png",), (model_path,))
+    prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma)
     report = format_prediction(prediction)
     if png is not None:
         from depthnav.deploy.draw import draw_prediction

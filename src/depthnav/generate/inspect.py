@@ -14,7 +14,7 @@ from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, STATS, 
 from depthnav.camera import project_floor_points
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
-from depthnav.paths import require_writable
+from depthnav.paths import require_new_file
 from depthnav.labels import collision_free
 
 HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
@@ -163,9 +163,9 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
 def run(file: Path, png: Path | None, index: int, json_out: Path | None) -> str:
     """`depthnav inspect`: the summary to print; also the JSON and the picture when asked."""
     if json_out is not None:
-        require_writable(json_out, "--json")
+        require_new_file(json_out, "--json", (".json",), (file,))
     if png is not None:
-        require_writable(png, "--png")
+        require_new_file(png, "--png", (".png",), (file,))
     summary = summarize(file)
     lines = [format_summary(summary)]
     if json_out is not None:

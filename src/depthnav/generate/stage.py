@@ -38,6 +38,9 @@ from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
 SPLIT_KEYS = {"train": 0, "test": 1}
 """Mixed into every sample's seed, so train and test files never share a scene."""
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+"""More worker processes than this only oversubscribe the cores."""
+
 STAGES = ("scene", "render", "perception_check", "world_check", "labels", "encode", "stats")
 
 
@@ -191,10 +194,12 @@ def _check_scenes_feasible(cfg: GenerateConfig) -> None:
 def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
              overwrite: bool = False, progress: bool = True) -> GenerateResult:
     """Generate the dataset ``cfg`` describes into ``out`` (see the module docstring)."""
-    if workers < 1:
-        raise DepthnavError(f"--workers must be at least 1; got {workers}")
+    if not 1 <= workers <= MAX_WORKERS:
+        raise DepthnavError(f"--workers must be in 1..{MAX_WORKERS}; got {workers}")
     cfg.validate()
     out = Path(out)
+    if out.suffix.lower() not in (".h5", ".hdf5"):
+        raise DepthnavError(f"--out {out} should end in .h5 (an HDF5 dataset file)")
     _check_scenes_feasible(cfg)
     local = SampleGenerator(cfg) if workers == 1 else None  # also probes the renderer early
     if local is None and cfg.renderer == "gl":

@@ -61,7 +61,13 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
             schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
             split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
             mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
-            distance=f[key][:], world=stored_config(f))
+            distance=_finite(f[key][:], path, key), world=stored_config(f))
+
+
+def _finite(values: np.ndarray, path: Path, key: str) -> np.ndarray:
+    if not np.isfinite(values).all():
+        raise DepthnavError(f"{path} is damaged: {key} holds NaN or infinite distances; regenerate it")
+    return values
 
 
 def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
@@ -171,6 +177,9 @@ def _read_all(path: Path, block: int = 500) -> torch.Tensor:
             except OSError as exc:
                 raise DepthnavError(f"{path} is damaged: depth images {start}..{stop - 1} cannot be read "
                                     f"({str(exc).splitlines()[0][:80]}); regenerate it with `depthnav generate`") from None
+    if torch.isinf(out).any():
+        raise DepthnavError(f"{path} is damaged: its depth images hold infinite values (no return is NaN); "
+                            "regenerate it with `depthnav generate`")
     return out
 
 

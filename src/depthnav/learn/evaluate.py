@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from depthnav.errors import DepthnavError
-from depthnav.paths import require_writable
+from depthnav.paths import require_new_file
 from depthnav.config import world_differences
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
 from depthnav.learn.data import DepthDataset, make_loader, read_meta
@@ -118,7 +118,7 @@ def write_json(report: EvalReport, path: Path) -> None:
 def run_evaluate(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool) -> str:
     """`depthnav evaluate`: the table to print (and the JSON written when asked)."""
     if json_out is not None:
-        require_writable(json_out, "--json")
+        require_new_file(json_out, "--json", (".json",), (data, *checkpoints))
     report = evaluate(checkpoints, data, force=force)
     text = format_table(report)
     if json_out is not None:

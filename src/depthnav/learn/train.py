@@ -20,7 +20,7 @@ import torch
 from torch.utils.data import DataLoader, TensorDataset
 from tqdm import tqdm
 
-from depthnav.config import TrainConfig, dump_yaml, load_config
+from depthnav.config import TrainConfig, dump_yaml, load_config, to_dict
 from depthnav.errors import DepthnavError, Interrupted, signal_name
 from depthnav.config import world_differences
 from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
@@ -81,7 +81,20 @@ def _check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
         if getattr(saved, key) != getattr(cfg, key):
             raise DepthnavError(f"the run was trained with --{key} {getattr(saved, key)}, not "
                                 f"{getattr(cfg, key)}; resume with the same --{key} or start a new --out")
-    saved.epochs, saved.lr = cfg.epochs, cfg.lr
+    mine, theirs = to_dict(cfg), to_dict(saved)
+    # Settings that only change speed or logging may differ on resume; anything that changes
+    # what is learned may not.
+    free = {"epochs", "lr", "device", "num_workers", "memory_budget_mb", "log_images", "eval_batch_size"}
+    differ = [f"{k} {theirs[k]!r} in the run vs {mine[k]!r}" for k in mine if k not in free and mine[k] != theirs[k]]
+    if differ:
+        raise DepthnavError(f"--resume continues the run's own settings ({'; '.join(differ[:3])}); drop those "
+                            "changes, or start a new --out (only --epochs and --lr may change)")
+    done = int(ckpt["epoch"]) + 1
+    if cfg.epochs <= done:
+        raise DepthnavError(f"the run already has {done} epochs; nothing to resume with --epochs {cfg.epochs} "
+                            f"(pass --epochs greater than {done} to extend it)")
+    for key in free:
+        setattr(saved, key, getattr(cfg, key))
     return saved
 
 
@@ -136,6 +149,8 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
     ``OUT.new`` and replaces ``out`` only when the run is complete."""
     out = Path(out)
+    if resume and overwrite:
+        raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     with OutputLock(out):
         replacing = overwrite and not resume and out.is_dir()
         try:
