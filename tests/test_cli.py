@@ -87,3 +87,12 @@ def test_missing_opengl_backend_names_the_alternatives(tmp_path):
     ok = run_cli("generate", "--config", str(TINY), "--samples", "4", "--out", str(out), "--renderer", "raycast",
                  env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
     assert ok.returncode == 0, ok.stderr
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["generate", "--samples", "abc", "--out", "x.h5"], "Invalid value for '--samples'"),
+    (["generate", "--bogus", "1"], "No such option: --bogus"),
+    (["bench", "train", "--steps", "x"], "(see depthnav bench train --help)"),
+])
+def test_usage_errors_are_one_line_too(args, pattern):
+    assert_one_line_error(run_cli(*args), pattern)

@@ -297,5 +297,27 @@ def bench_navigate(
     _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)
 
 
+def main() -> None:
+    """The console entry point: typer's usage errors (a wrong option or value type) become one
+    line naming the problem and where to look, like every other error."""
+    try:
+        from click.exceptions import UsageError
+    except ImportError:  # typer 0.2x carries its own copy of click
+        from typer._click.exceptions import UsageError  # type: ignore[no-redef]
+
+    try:
+        code = app(standalone_mode=False)
+    except UsageError as exc:
+        message = exc.format_message()
+        if message:
+            names, ctx = [], exc.ctx
+            while ctx is not None and ctx.parent is not None:  # the root's name is the program's
+                names.insert(0, ctx.info_name or "")
+                ctx = ctx.parent
+            typer.echo(f"error: {message} (see {' '.join(['depthnav', *names, '--help'])})", err=True)
+        raise SystemExit(2) from None
+    raise SystemExit(code if isinstance(code, int) else 0)
+
+
 if __name__ == "__main__":
-    app()
+    main()
