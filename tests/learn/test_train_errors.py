@@ -57,6 +57,7 @@ def test_empty_dataset(tmp_path, tiny_dataset, tiny_val):
     with h5py.File(tiny_dataset, "r") as src, h5py.File(empty, "w") as dst:
         for key, value in src.attrs.items():
             dst.attrs[key] = value
+        dst.attrs["n_samples"] = 0  # consistent with its arrays, so the emptiness is what is refused
 
         def copy_empty(name, obj):
             if isinstance(obj, h5py.Dataset):
