@@ -27,9 +27,15 @@ NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast
             "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2"]
 
 
+def _default_sigint() -> None:
+    # A process started from a background job inherits SIGINT as ignored, and Python keeps it so;
+    # a user's Ctrl-C reaches a foreground run, so the runs under test get the default back.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(*args: str, **kwargs) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "depthnav.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT, **kwargs)
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, preexec_fn=_default_sigint, **kwargs)
 
 
 def _wait_for(condition, timeout: float = 120.0) -> None:
@@ -59,7 +65,7 @@ def _blocks(out: Path) -> list[Path]:
 
 def test_a_second_generate_on_the_same_output_is_refused_naming_the_first(tmp_path):
     out = tmp_path / "busy.h5"
-    first = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out))
+    first = _start("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out))
     try:
         _wait_for(lambda: bool(_blocks(out)))
         second = run_cli("generate", "--config", str(TINY), "--samples", "20", "--out", str(out), "--overwrite")
@@ -98,6 +104,11 @@ def test_an_interrupted_generate_overwrite_keeps_the_old_file(tmp_path, tiny_dat
     assert code == 130 and "Traceback" not in err
     assert _last_line(err).startswith("interrupted (Ctrl-C): ") and "the old" in _last_line(err)
     assert out.read_bytes() == before
+    kept = len(_blocks(out))
+    # The advice works: --resume finishes the new file from the kept blocks and only then replaces the old.
+    resumed = run_cli("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{kept} blocks reused" in resumed.stdout and out.read_bytes() != before
 
 
 def test_an_interrupted_navigate_overwrite_keeps_the_old_directory(tmp_path):
@@ -251,6 +262,7 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "forest.goal=[0,0]"], "within goal_tolerance"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.obstacle=-3"], "planner.obstacle must not be negative"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--seed", "-1"], "seed must not be negative"),
+    (["navigate", "--scenes", "1", *NAV_FAST[2:], "--planners", "exhaustive,exhaustive"], "exhaustive twice"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
@@ -285,7 +297,15 @@ def test_resume_keeps_the_runs_settings(tmp_path, tiny_dataset, tiny_val):
               progress=False)
 
 
-def test_outputs_that_would_destroy_an_input_are_refused(tmp_path, tiny_dataset):
+def test_outputs_that_would_destroy_an_input_are_refused(tmp_path, tiny_dataset, tiny_val):
+    run = tmp_path / "run"
+    run.mkdir()
+    data = run / "train.h5"
+    shutil.copy(tiny_dataset, data)
+    proc = run_cli("train", "--data", str(data), "--val", str(tiny_val), "--out", str(run), "--arch", "compact",
+                   "--overwrite")
+    assert_one_line_error(proc, "holds the input")
+    assert data.is_file()
     before = tiny_dataset.read_bytes()
     assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--json", str(tiny_dataset)), "should end in .json")
     json_twin = tmp_path / "d.json"

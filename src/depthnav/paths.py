@@ -28,7 +28,7 @@ def _require_parent(path: Path, option: str) -> None:
 
 
 def prepare_output(path: Path, *, overwrite: bool, directory: bool = False, option: str = "--out",
-                   resumable: bool = False) -> Path:
+                   resumable: bool = False, inputs: tuple[Path, ...] = ()) -> Path:
     """Refuse, overwrite or create an output, the same way for every command; returns where to
     write.
 
@@ -52,6 +52,11 @@ def prepare_output(path: Path, *, overwrite: bool, directory: bool = False, opti
         raise DepthnavError(f"{option} {path} already exists; pass {resume}--overwrite to replace it, "
                             "or choose another path")
     _require_parent(path, option)
+    for given in inputs:
+        inside = directory and path.exists() and Path(given).resolve().is_relative_to(path.resolve())
+        if inside or (path.exists() and Path(given).exists() and os.path.samefile(given, path)):
+            raise DepthnavError(f"{option} {path} holds the input {given}; replacing it would destroy that "
+                                "input; choose another output")
     if not directory:
         return path
     work = aside(path) if path.exists() else path

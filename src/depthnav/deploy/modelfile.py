@@ -11,6 +11,7 @@ trajectory family from it. The README's "Model files" section lists every key.
 from __future__ import annotations
 
 import json
+import logging
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -126,6 +127,9 @@ def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
     except ImportError:
         raise DepthnavError("model files need torch; pip install 'depthnav[learn]'") from None
     extra = {META_FILE: ""}
+    quiet = logging.getLogger("torch.export")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)  # torch logs a traceback before raising on a file that is not its own
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
@@ -135,6 +139,8 @@ def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
                 module = torch.jit.load(str(path), _extra_files=extra)
     except Exception:  # torch raises many types for files that are not its own
         raise not_ours from None
+    finally:
+        quiet.setLevel(level)
     return module, extra[META_FILE]
 
 

@@ -171,7 +171,8 @@ def run_predict(model_path: Path, spec: str, top_k: int, goal: str | None, sigma
                 png: Path | None) -> str:
     """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given."""
     if png is not None:
-        require_new_file(png, "--png", (".png",), (model_path,))
+        inputs = (model_path, *([Path(spec)] if Path(spec).is_file() else []))
+        require_new_file(png, "--png", (".png",), inputs)
     prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma)
     report = format_prediction(prediction)
     if png is not None:

@@ -151,7 +151,11 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
     An existing ``out`` is only replaced at the very end (the assembled file is renamed over it),
     so an interrupted ``--overwrite`` keeps the old file."""
     partial = PartialRun(partial_dir(out))
-    if resume and out.is_file() and not overwrite:
+    if resume and overwrite:
+        raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
+    if resume and out.is_file():
+        if partial.exists and partial.manifest() == _manifest(cfg):
+            return partial  # an interrupted --overwrite: finish it, then replace the old file
         open_dataset(out).close()  # a foreign or damaged file fails here with its reason
         raise DepthnavError(f"{out} is already complete; nothing to resume "
                             "(pass --overwrite to regenerate it)")
@@ -212,9 +216,13 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
             return _fill(cfg, out, partial, local, poses, workers, progress)
         except KeyboardInterrupt as exc:
             kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
-            old = f"; the old {out} is unchanged" if out.exists() else ""
-            raise Interrupted(f"{kept} finished blocks are kept in {partial.root}{old}; rerun the same "
-                              "command (or add --resume) to finish", signal_name(exc)) from None
+            if out.exists():
+                how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
+                       "the new one and replace it")
+            else:
+                how = "rerun the same command (or add --resume) to finish"
+            raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}",
+                              signal_name(exc)) from None
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,

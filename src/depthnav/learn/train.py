@@ -52,6 +52,8 @@ def peak_rss_mib() -> float:
 
 
 def pick_device(choice: str) -> torch.device:
+    if choice not in ("auto", "cpu", "cuda"):
+        raise DepthnavError(f"--device must be auto, cpu or cuda; got {choice!r}")
     if choice == "cuda" and not torch.cuda.is_available():
         raise DepthnavError("--device cuda was asked for but no CUDA device is available; use --device auto")
     if choice == "auto":
@@ -153,10 +155,17 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     with OutputLock(out):
         replacing = overwrite and not resume and out.is_dir()
+        existed = out.exists()
         try:
             return _train(cfg, data, val, out, resume, overwrite, progress)
         except KeyboardInterrupt as exc:
             raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
+        except Exception:
+            if not resume:  # a fresh run that failed before its first checkpoint leaves nothing behind
+                work = aside(out) if existed else out
+                if work.is_dir() and not (work / LAST).is_file():
+                    shutil.rmtree(work, ignore_errors=True)
+            raise
 
 
 def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
@@ -175,7 +184,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
         state = load_alexnet_weights(cfg.weights)
     run_dir = out
     if ckpt is None:  # inputs checked first
-        run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True)
+        run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True, inputs=(data, val))
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
                         len(train_meta.angles), state).to(device)

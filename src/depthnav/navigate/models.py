@@ -113,6 +113,9 @@ def check_planner_steps(cfg: NavigateConfig, world: GenerateConfig) -> None:
 def resolve_planners(names: str, models: dict[str, Path]) -> tuple[list[str], list[str]]:
     """The planners to run and one-line notes about the ones skipped for a missing model."""
     wanted = list(PLANNERS) if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
+    twice = sorted({n for n in wanted if wanted.count(n) > 1})
+    if twice:
+        raise DepthnavError(f"--planners names {', '.join(twice)} twice; give each planner once")
     unknown = [n for n in wanted if n not in PLANNERS]
     if unknown:
         raise DepthnavError(f"unknown planner {unknown[0]!r}; choose from {', '.join(PLANNERS)} or all")

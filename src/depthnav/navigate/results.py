@@ -10,6 +10,7 @@ settings.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -33,9 +34,18 @@ PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
 def settings(cfg: NavigateConfig, world: GenerateConfig, planners: list[str], ks: list[int] | None,
              models: dict[str, Path]) -> dict[str, str]:
     """File name -> text of the files that define a run."""
-    run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())}}
+    run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())},
+           "model_sha256": {h: _sha256(p) for h, p in sorted(models.items())}}
     return {"config.yaml": dump_yaml(cfg), "world.yaml": dump_yaml(world),
             "run.yaml": yaml.safe_dump(run, sort_keys=True)}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def write_settings(work: Path, files: dict[str, str], forced: list[str], seed: int) -> None:

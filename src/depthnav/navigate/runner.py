@@ -147,7 +147,8 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
     if resume:
         work, rows = out, results.resumable_rows(out, files)
     else:
-        work, rows = prepare_output(out, overwrite=overwrite, directory=True, resumable=True), []
+        work, rows = prepare_output(out, overwrite=overwrite, directory=True, resumable=True,
+                                    inputs=tuple(setup.models.values())), []
         results.write_settings(work, files, setup.forced, cfg.seed)
     pending = specs[len(rows):]
     init_args = (dump_yaml(cfg), dump_yaml(world), {h: str(p) for h, p in setup.models.items()})
@@ -202,6 +203,8 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
         if not 1 <= k <= n_angles:
             raise DepthnavError(f"candidate count k={k} must be in 1..{n_angles} (the model's angles); "
                                 "fix --k or planner.k")
+    if k_list is not None and len(set(k_list)) != len(k_list):
+        raise DepthnavError(f"--k {ks!r} gives a candidate count twice; give each once")
     chosen, notes = resolve_planners(planners, setup.models)
     specs = episode_specs(cfg, chosen, k_list)
     if episode is not None and not 0 <= episode < len(specs):
