@@ -98,7 +98,7 @@ def test_an_interrupted_generate_overwrite_keeps_the_old_file(tmp_path, tiny_dat
     out = tmp_path / "old.h5"
     shutil.copy(tiny_dataset, out)
     before = out.read_bytes()
-    proc = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--overwrite")
+    proc = _start("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out), "--overwrite")
     _wait_for(lambda: bool(_blocks(out)))
     code, err = _finish(proc, signal.SIGINT)
     assert code == 130 and "Traceback" not in err
@@ -106,7 +106,7 @@ def test_an_interrupted_generate_overwrite_keeps_the_old_file(tmp_path, tiny_dat
     assert out.read_bytes() == before
     kept = len(_blocks(out))
     # The advice works: --resume finishes the new file from the kept blocks and only then replaces the old.
-    resumed = run_cli("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--resume")
+    resumed = run_cli("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert f"{kept} blocks reused" in resumed.stdout and out.read_bytes() != before
 
