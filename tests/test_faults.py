@@ -266,12 +266,35 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
     (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
+    (["generate", "--set", "camera.width=1", "--set", "camera.height=1"], "must be at least 16 pixels"),
 ])
 def test_meaningless_values_are_refused(tmp_path, args, pattern):
     out = tmp_path / ("x.h5" if args[0] == "generate" else "nav")
     proc = run_cli(*args, "--out", str(out))
     assert_one_line_error(proc, pattern)
     assert not out.exists()
+
+
+def test_inputs_that_would_be_ignored_are_refused(tmp_path, tiny_dataset):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# nothing here yet\n")
+    assert_one_line_error(run_cli("generate", "--config", str(empty), "--out", str(tmp_path / "x.h5")),
+                          f"config file {empty} is empty")
+    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--index", "3"),
+                          "--index 3 chooses the sample drawn to --png")
+    assert_one_line_error(run_cli("bench", "train", "--data", str(tiny_dataset), "--arch", "compact",
+                                  "--batch-size", "500", "--steps", "1"), "is larger than")
+
+
+def test_two_quick_ctrl_c_still_say_what_was_kept(tmp_path):
+    out = tmp_path / "twice.h5"
+    proc = _start("generate", "--config", str(TINY), "--samples", "4000", "--out", str(out), "--workers", "2")
+    _wait_for(lambda: len(_blocks(out)) >= 2)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    code, err = _finish(proc, signal.SIGINT)
+    assert code == 130 and "Traceback" not in err
+    assert "finished blocks are kept" in _last_line(err), err[-400:]
 
 
 def test_a_threshold_beyond_reach_warns_in_one_line(tmp_path):

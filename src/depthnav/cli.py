@@ -11,7 +11,8 @@ from typing import Any, Callable, Optional
 import typer
 
 from depthnav.config.loader import collect_overrides
-from depthnav.errors import DepthnavError, Interrupted, Terminated, os_error_line, signal_name
+from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, os_error_line,
+                             signal_name)
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
@@ -49,8 +50,11 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         signal.signal(signal.SIGTERM, _terminate)
         try:
-            return fn(*args, **kwargs)
+            value = fn(*args, **kwargs)
+            hold_interrupts()  # done and printed: a late Ctrl-C must not make a finished run look failed
+            return value
         except Interrupted as exc:
+            hold_interrupts()
             _quiet_cleanup()
             typer.echo(f"interrupted ({exc.signal_name}): {exc}", err=True)
             raise typer.Exit(143 if exc.signal_name == "SIGTERM" else 130) from None
@@ -58,8 +62,10 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt as exc:
+            hold_interrupts()
             _quiet_cleanup()
-            typer.echo(f"interrupted ({signal_name(exc)}): stopped before anything was written", err=True)
+            typer.echo(f"interrupted ({signal_name(exc)}): stopped; no output was left half-written (a rerun "
+                       "with --resume keeps the blocks, epochs or episodes already finished)", err=True)
             raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
         except OSError as exc:
             typer.echo(f"error: {os_error_line(exc)}", err=True)
@@ -101,7 +107,7 @@ def generate(
 def inspect(
     file: Path = typer.Argument(..., help="A dataset written by `depthnav generate`."),
     png: Optional[Path] = typer.Option(None, help="Draw sample --index to this PNG."),
-    index: int = typer.Option(0, help="Sample to draw with --png."),
+    index: Optional[int] = typer.Option(None, help="Sample to draw with --png (default 0)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
 ) -> None:
     """Summarise a dataset: counts, config, label statistics per checker, checker disagreement."""

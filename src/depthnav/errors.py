@@ -7,6 +7,9 @@ traceback and exits non-zero. Internal invariants use ``assert`` instead.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
 
 class DepthnavError(Exception):
     """A user error whose message is a single line naming the problem and the remedy."""
@@ -26,6 +29,30 @@ class Interrupted(DepthnavError):
     def __init__(self, message: str, signal_name: str = "Ctrl-C") -> None:
         super().__init__(message)
         self.signal_name = signal_name
+
+
+def hold_interrupts() -> Callable[[], None]:
+    """Ignore further Ctrl-C until the returned function is called: used while an interrupt is
+    being handled, so a second Ctrl-C cannot cut short the line that says what was kept. Off the
+    main thread (where signals cannot be set) it does nothing."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return lambda: signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Ignore Ctrl-C inside the block (and restore the handler after it): a stage wraps its
+    interrupt handling in it so a second Ctrl-C cannot cut short the line about what was kept."""
+    release = hold_interrupts()
+    try:
+        yield
+    finally:
+        release()
 
 
 def signal_name(exc: KeyboardInterrupt) -> str:

@@ -1,3 +1,4 @@
+import shutil
 import subprocess
 import sys
 
@@ -115,6 +116,18 @@ def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
     assert "top 3 angles by P(collision-free)" in proc.stdout
     assert "to-goal candidates" in proc.stdout and "Gaussian goal bias" in proc.stdout
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20000
+    behind = run_cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "-5,0")
+    assert behind.returncode == 0, behind.stderr
+    warned = [line for line in behind.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warned) == 1 and "more than 3 sigma" in warned[0]
+    blank = tmp_path / "blank.h5"
+    shutil.copy(tiny_val, blank)
+    with h5py.File(blank, "r+") as f:
+        f["depth"][...] = np.nan
+    proc = run_cli("export", "--checkpoint", str(runs["collision_free"]), "--out", str(tmp_path / "b.pt"),
+                   "--data", str(blank))
+    assert proc.returncode == 0, proc.stderr
+    assert "almost all no-return" in proc.stderr
 
 
 def test_bad_export_and_predict_input(tmp_path, runs, tiny_val):

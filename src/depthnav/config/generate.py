@@ -59,6 +59,10 @@ class RobotConfig:
                               f"{prefix}height ({self.height})")
 
 
+MIN_IMAGE_SIDE = 16
+"""Smallest image width or height, pixels."""
+
+
 @dataclass
 class CameraConfig:
     """The depth sensor: pinhole intrinsics of the decimated image, mount and range.
@@ -97,6 +101,9 @@ class CameraConfig:
                               "renderers' far plane); a Kinect-class sensor reads about 5 m")
         if self.width > 4096 or self.height > 4096:
             raise ConfigError(f"{prefix}width and height must be at most 4096 pixels")
+        if self.width < MIN_IMAGE_SIDE or self.height < MIN_IMAGE_SIDE:
+            raise ConfigError(f"{prefix}width and height must be at least {MIN_IMAGE_SIDE} pixels (got "
+                              f"{self.width}x{self.height}): smaller images hold too little to learn from")
         if self.max_range <= self.min_range:
             raise ConfigError(f"{prefix}max_range ({self.max_range}) must exceed "
                               f"{prefix}min_range ({self.min_range})")

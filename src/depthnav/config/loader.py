@@ -129,7 +129,10 @@ def read_yaml(path: Path) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         first = str(exc).splitlines()[0]
         raise ConfigError(f"config file {path} is not valid YAML ({first})") from None
-    data = loaded or {}
+    if loaded is None:
+        raise ConfigError(f"config file {path} is empty; give the keys to change (see configs/), or drop "
+                          "--config to use the defaults")
+    data = loaded
     if not isinstance(data, dict):
         raise ConfigError(f"config file {path} must hold a mapping of keys to values")
     return data

@@ -35,7 +35,7 @@ import torch
 from depthnav.config import world_differences
 from depthnav.dataset import DEPTH, stored_config
 from depthnav.deploy.wrapper import DeployedModel
-from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.deploy.modelfile import META_FILE, world_metadata
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
@@ -102,7 +102,12 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
                             raise DepthnavError(f"--data {path} was generated for another world than the "
                                                 f"checkpoint ({'; '.join(differ[:4])}); give held-out data "
                                                 "of the model's own settings")
-                    return torch.from_numpy(f[DEPTH][: min(n, f[DEPTH].shape[0])]), str(path)
+                    images = f[DEPTH][: min(n, f[DEPTH].shape[0])]
+                    if images.size and np.isfinite(images).mean() < 0.01:
+                        print(f"warning: the {len(images)} parity-check images of {path} are almost all "
+                              "no-return (NaN): the check compares the model on blank inputs only; give --data "
+                              "with scenes in view", file=sys.stderr)
+                    return torch.from_numpy(images), str(path)
         if data is not None:
             raise DepthnavError(f"--data {path} is not a dataset with {ckpt['image_size'][1]}x"
                                 f"{ckpt['image_size'][0]} depth images; give the held-out file")
@@ -134,6 +139,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
     meta = json.dumps(metadata(ckpt, fmt), default=float)
     _require_space(wrapper, out)
     tmp = out.with_name(out.stem + ".partial" + out.suffix)  # runtimes check the suffix
+    existed, written = out.exists(), False
     with OutputLock(out):
         try:
             with torch.no_grad():
@@ -146,9 +152,14 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
                 raise DepthnavError(f"export verification failed: outputs differ by {max(diff_c, diff_r):.2e} "
                                     f"(> {TOLERANCE}); the file was not written")
             os.replace(tmp, out)
+            written = True
         except KeyboardInterrupt as exc:
-            raise Interrupted(f"nothing was written{' and ' + str(out) + ' is unchanged' if out.exists() else ''}; "
-                              "rerun the export", signal_name(exc)) from None
+            with interrupts_held():  # a second Ctrl-C must not cut this line short
+                if written:
+                    raise Interrupted(f"{out} was written and verified just before the interrupt; it is complete",
+                                      signal_name(exc)) from None
+                raise Interrupted(f"nothing was written{' and ' + str(out) + ' is unchanged' if existed else ''}; "
+                                  "rerun the export", signal_name(exc)) from None
         finally:
             tmp.unlink(missing_ok=True)  # a half-written or rejected file never stays
             _external_data(tmp).unlink(missing_ok=True)

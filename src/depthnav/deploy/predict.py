@@ -136,6 +136,12 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     pred = Prediction(str(model_path), spec, head, angles, conf, None,
                       most_confident(conf, k), goal, sigma=sigma)
     if goal is not None:
+        g = goal_direction(goal)
+        if np.all(np.abs(angles - g) > 3 * sigma):
+            print(f"warning: the goal's direction ({g:+.2f} rad) is more than 3 sigma ({3 * sigma:.2f} rad) from "
+                  f"every angle of the model (|a| <= {np.abs(angles).max():.2f} rad): the Gaussian bias is near "
+                  "zero for all of them and its ranking means little; turn towards the goal or raise --sigma",
+                  file=sys.stderr)
         pred.to_goal = to_goal_angles(conf, angles, goal, k)
         pred.biased = gaussian_goal_bias(conf, angles, goal, sigma)
         pred.biased_top = most_confident(pred.biased, k)

@@ -160,8 +160,12 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
     save_figure(fig, out, dpi=110)
 
 
-def run(file: Path, png: Path | None, index: int, json_out: Path | None) -> str:
-    """`depthnav inspect`: the summary to print; also the JSON and the picture when asked."""
+def run(file: Path, png: Path | None, index: int | None, json_out: Path | None) -> str:
+    """`depthnav inspect`: the summary to print; also the JSON and the picture (of sample
+    ``index``, 0 by default) when asked."""
+    if index is not None and png is None:
+        raise DepthnavError(f"--index {index} chooses the sample drawn to --png; add --png FILE.png")
+    index = 0 if index is None else index
     if json_out is not None:
         require_new_file(json_out, "--json", (".json",), (file,))
     if png is not None:

@@ -25,7 +25,7 @@ from depthnav.collision import PerceptionChecker, WorldChecker
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
                               open_dataset, per_sample_keys, deflate_chunk)
-from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
 from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.paths import OutputLock, prepare_output
@@ -215,14 +215,15 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         try:
             return _fill(cfg, out, partial, local, poses, workers, progress)
         except KeyboardInterrupt as exc:
-            kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
-            if out.exists():
-                how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
-                       "the new one and replace it")
-            else:
-                how = "rerun the same command (or add --resume) to finish"
-            raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}",
-                              signal_name(exc)) from None
+            with interrupts_held():  # a second Ctrl-C must not cut this line short
+                kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
+                if out.exists():
+                    how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
+                           "the new one and replace it")
+                else:
+                    how = "rerun the same command (or add --resume) to finish"
+                raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}",
+                                  signal_name(exc)) from None
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,

@@ -21,6 +21,7 @@ import torch
 from torch.utils.data import DataLoader, TensorDataset
 
 from depthnav.bench_targets import Target, require_arch, require_count
+from depthnav.errors import DepthnavError
 from depthnav.config import GenerateConfig, TrainConfig, load_config
 from depthnav.generate.stage import generate
 from depthnav.learn.checkpoint import build_model
@@ -133,6 +134,9 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     require_count("rounds", rounds)
     cfg = TrainConfig(arch=arch, weights="none", batch_size=batch_size, device=device_name)  # type: ignore[arg-type]
     meta = read_meta(data, cfg.labels)
+    if batch_size > meta.n_samples:
+        raise DepthnavError(f"--batch-size {batch_size} is larger than {data} ({meta.n_samples} samples): every "
+                            "batch would repeat images; lower --batch-size or generate a larger file")
     device = pick_device(cfg.device)
     torch.manual_seed(0)
     model = build_model(cfg, meta.mean, meta.std, meta.valid_fraction, len(meta.angles), None).to(device)

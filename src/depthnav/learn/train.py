@@ -21,7 +21,7 @@ from torch.utils.data import DataLoader, TensorDataset
 from tqdm import tqdm
 
 from depthnav.config import TrainConfig, dump_yaml, load_config, to_dict
-from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.config import world_differences
 from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
 from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
@@ -159,7 +159,8 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
         try:
             return _train(cfg, data, val, out, resume, overwrite, progress)
         except KeyboardInterrupt as exc:
-            raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
+            with interrupts_held():  # a second Ctrl-C must not cut this line short
+                raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
         except Exception:
             if not resume:  # a fresh run that failed before its first checkpoint leaves nothing behind
                 work = aside(out) if existed else out

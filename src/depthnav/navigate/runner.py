@@ -23,7 +23,7 @@ import yaml
 from tqdm import tqdm
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict, load_config
-from depthnav.errors import DepthnavError, Interrupted, signal_name
+from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.models import (ModelSetup, check_planner_steps, resolve_models, resolve_planners,
@@ -226,11 +226,12 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
                                     f"barrels, scene {spec.scene}", png)
                 text += f"\nepisode {episode} drawn to {out / png.name}"
         except KeyboardInterrupt as exc:
-            where = aside(out) if replacing else out
-            old = f"; the old {out} is unchanged" if replacing else ""
-            how = ("rerun with --overwrite to start the new run again" if replacing
-                   else "rerun the same command with --resume to finish")
-            raise Interrupted(f"finished episodes are kept in {where / results.PARTIAL}{old}; {how}",
-                              signal_name(exc)) from None
+            with interrupts_held():  # a second Ctrl-C must not cut this line short
+                where = aside(out) if replacing else out
+                old = f"; the old {out} is unchanged" if replacing else ""
+                how = ("rerun with --overwrite to start the new run again" if replacing
+                       else "rerun the same command with --resume to finish")
+                raise Interrupted(f"finished episodes are kept in {where / results.PARTIAL}{old}; {how}",
+                                  signal_name(exc)) from None
         replace_directory(work, out)
     return text.replace(str(work), str(out))
