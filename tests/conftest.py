@@ -92,3 +92,21 @@ def train_config(**overrides: object):
 
     return load_config(TrainConfig, ROOT / "configs" / "train_tiny.yaml",
                        [f"{k.replace('__', '.')}={v}" for k, v in overrides.items()])
+
+
+def forest_episode(cfg, world, planner, barrels, renderer: str = "gl", record: bool = True):
+    """Run one episode of ``planner`` in the walled barrel forest around ``barrels`` (n, 4)."""
+    from depthnav.navigate.episode import run_episode
+    from depthnav.navigate.route import Route
+    from depthnav.navigate.runner import scene_mjcf
+    from depthnav.navigate.world import forest_world
+    from depthnav.sensor import make_renderer
+
+    scene = forest_world(cfg.forest, barrels)
+    drawn = make_renderer(renderer, world.robot, world.camera, 0, scene_mjcf(scene, world))
+    route = Route(scene, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
+                      cfg.planner.path_clearance)
+    try:
+        return run_episode(cfg, world, planner, drawn, scene, route, record)
+    finally:
+        drawn.close()

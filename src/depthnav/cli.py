@@ -203,7 +203,7 @@ def navigate(
     model: list[Path] = typer.Option([], help="Exported model file(s), one per head: collision_free "
                                      "for the learned planners, best_angle for naive. The robot, camera "
                                      "and trajectories come from them."),
-    planners: str = typer.Option("all", help="all, or a comma list of exhaustive, dwa, learned_to_goal, "
+    planners: str = typer.Option("all", help="all, or a comma list of exhaustive, dwa, mppi, learned_to_goal, "
                                  "learned_gaussian, naive."),
     barrels: Optional[str] = typer.Option(None, help="Barrel counts, e.g. 3,5,7."),
     scenes: Optional[int] = typer.Option(None, help="Scenes per barrel count."),
@@ -219,14 +219,19 @@ def navigate(
                                "keys that the model fixes (warns, recorded in provenance.json)."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out (only once the new run is complete)."),
     resume: bool = typer.Option(False, help="Finish an interrupted run in --out, reusing its finished episodes."),
+    world: Optional[str] = typer.Option(None, help="forest (default), sector_sparse, sector_dense, or a "
+                                        "YAML world file."),
+    save_mjcf: Optional[Path] = typer.Option(None, help="Also write the world of --episode (or episode 0) "
+                                             "as MJCF, for MuJoCo's viewer."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
 ) -> None:
-    """Closed-loop barrel-forest benchmark: learned informed sampling against exhaustive search."""
+    """Closed-loop navigation benchmark (barrel forest, Sector Worlds, world files): learned
+    informed sampling against exhaustive search, DWA and MPPI."""
     from depthnav.navigate.runner import navigate as run
 
-    overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer)
+    overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
-                   k, episode, force, overwrite, resume))
+                   k, episode, force, overwrite, resume, save_mjcf))
 
 
 CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (make bench-check)."

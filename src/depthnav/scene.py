@@ -93,12 +93,18 @@ def build_mjcf(obstacles: np.ndarray, robot: RobotConfig, camera: CameraConfig) 
         MJCF XML text. The robot's solid is in geom group ROBOT_GROUP (not rendered); the camera
         is named ``depth`` and looks along +x.
     """
-    extent = 10.0  # pins MuJoCo's clip planes: znear = 0.05 m, zfar = 20 m
     cans = "\n".join(
         f'    <geom name="{CAN_PREFIX}{i}" type="cylinder" size="{r!r} {h / 2!r}" '
         f'pos="{x!r} {y!r} {h / 2!r}" rgba="0.3 0.5 0.3 1"/>'
         for i, (x, y, r, h) in enumerate(np.asarray(obstacles, dtype=float).tolist()))
-    return f"""<mujoco model="depthnav_scene">
+    return world_mjcf(cans, robot, camera)
+
+
+def world_mjcf(geoms: str, robot: RobotConfig, camera: CameraConfig, name: str = "depthnav_scene") -> str:
+    """The MJCF of a world: floor, the given ``<geom>`` lines, and the robot with its depth camera
+    at the origin (moved by its mocap body)."""
+    extent = 10.0  # pins MuJoCo's clip planes: znear = 0.05 m, zfar = 20 m
+    return f"""<mujoco model="{name}">
   <statistic extent="{extent}" center="0 0 0"/>
   <visual>
     <map znear="{0.05 / extent}" zfar="{20.0 / extent}"/>
@@ -108,7 +114,7 @@ def build_mjcf(obstacles: np.ndarray, robot: RobotConfig, camera: CameraConfig) 
   <worldbody>
     <light pos="0 0 5" dir="0 0 -1"/>
     <geom name="floor" type="plane" size="{FLOOR_HALF_SIZE} {FLOOR_HALF_SIZE} 0.1" rgba="0.8 0.8 0.8 1"/>
-{cans}
+{geoms}
     <body name="robot" mocap="true">
       <geom name="robot" type="cylinder" size="{robot.radius!r} {robot.height / 2!r}"
             pos="0 0 {robot.height / 2!r}" group="{ROBOT_GROUP}" contype="0" conaffinity="0"/>

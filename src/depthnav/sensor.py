@@ -26,9 +26,10 @@ RENDERERS = ("gl", "raycast")
 class DepthRenderer(Protocol):
     """Renders one scene's depth image from the robot at a pose."""
 
-    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
-        """(height, width) float32 metres, NaN for no return; pose is the robot's (x, y, heading)."""
+        """(height, width) float32 metres, NaN for no return; pose is the robot's (x, y, heading).
+        ``obstacles`` (n, 4) moves the model's cans first; None renders the model as it is."""
         ...
 
     def close(self) -> None:
@@ -56,10 +57,11 @@ def _set_robot_pose(model: mujoco.MjModel, data: mujoco.MjData,
 class GLDepthRenderer:
     """MuJoCo's offscreen OpenGL depth renderer (headless EGL or OSMesa via MUJOCO_GL)."""
 
-    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> None:
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int,
+                 model: mujoco.MjModel | None = None) -> None:
         check_gl_intrinsics(camera)
         self.camera = camera
-        self.model = build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
+        self.model = model if model is not None else _can_model(robot, camera, n_cans)
         self.data = mujoco.MjData(self.model)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[ROBOT_GROUP] = 0
@@ -76,9 +78,10 @@ class GLDepthRenderer:
                 "set MUJOCO_GL=egl or MUJOCO_GL=osmesa, or use --renderer raycast") from None
         self.renderer.enable_depth_rendering()
 
-    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
-        place_obstacles(self.model, obstacles)
+        if obstacles is not None:
+            place_obstacles(self.model, obstacles)
         _set_robot_pose(self.model, self.data, pose)
         self.renderer.update_scene(self.data, camera="depth", scene_option=self.option)
         return apply_range(self.renderer.render(), self.camera)
@@ -90,9 +93,10 @@ class GLDepthRenderer:
 class RaycastDepthRenderer:
     """Ray casting with ``mujoco.mj_multiRay``: one ray per pixel, no OpenGL needed."""
 
-    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> None:
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int,
+                 model: mujoco.MjModel | None = None) -> None:
         self.camera = camera
-        self.model = build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
+        self.model = model if model is not None else _can_model(robot, camera, n_cans)
         self.data = mujoco.MjData(self.model)
         self.rays = pixel_rays(camera).reshape(-1, 3)
         self.groups = np.ones(6, dtype=np.uint8)
@@ -102,9 +106,10 @@ class RaycastDepthRenderer:
         self.geomid = np.zeros(n, dtype=np.int32)
         self.dist = np.zeros(n, dtype=np.float64)
 
-    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
-        place_obstacles(self.model, obstacles)
+        if obstacles is not None:
+            place_obstacles(self.model, obstacles)
         x, y, heading = pose
         c, s = math.cos(heading), math.sin(heading)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -121,10 +126,18 @@ class RaycastDepthRenderer:
         pass
 
 
-def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: int) -> DepthRenderer:
-    """The renderer called ``kind`` ("gl" or "raycast")."""
+def _can_model(robot: RobotConfig, camera: CameraConfig, n_cans: int) -> mujoco.MjModel:
+    """A model with ``n_cans`` cans parked out of sight, moved per sample by place_obstacles."""
+    return build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
+
+
+def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: int,
+                  mjcf: str | None = None) -> DepthRenderer:
+    """The renderer called ``kind`` ("gl" or "raycast"): of a model with ``n_cans`` movable cans,
+    or of the world ``mjcf`` (from :func:`depthnav.scene.world_mjcf`) as it stands."""
+    model = mujoco.MjModel.from_xml_string(mjcf) if mjcf is not None else None
     if kind == "gl":
-        return GLDepthRenderer(robot, camera, n_cans)
+        return GLDepthRenderer(robot, camera, n_cans, model)
     if kind == "raycast":
-        return RaycastDepthRenderer(robot, camera, n_cans)
+        return RaycastDepthRenderer(robot, camera, n_cans, model)
     raise DepthnavError(f"unknown renderer {kind!r}; use one of {', '.join(RENDERERS)}")

@@ -1,6 +1,5 @@
 """Navigation pieces checked against SciPy, hand computations and episodes built to end one way."""
 
-import copy
 import math
 
 import numpy as np
@@ -8,11 +7,10 @@ import pytest
 from scipy.stats import binomtest, norm
 
 from depthnav.config import GenerateConfig, NavigateConfig
-from depthnav.navigate.episode import run_episode
+from conftest import forest_episode
 from depthnav.navigate.knowledge import make_knowledge, to_local, to_world
 from depthnav.navigate.planners import LocalPlanner
 from depthnav.navigate.report import wilson
-from depthnav.sensor import make_renderer
 from depthnav.trajectory import departure_angles
 
 WORLD = GenerateConfig()
@@ -39,7 +37,7 @@ def _planner(weights: dict[str, float]) -> LocalPlanner:
     cfg.forest.goal = (6.0, 2.0)
     for term in TERMS:
         setattr(cfg.planner, term, weights.get(term, 0.0))
-    knowledge = make_knowledge("perception", WORLD, cfg.forest, cfg.planner)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
     return LocalPlanner("exhaustive", cfg, WORLD, knowledge)
 
 
@@ -95,10 +93,9 @@ def test_naive_planner_drives_straight_into_a_barrel(offset, outcome):
     cfg = NavigateConfig()
     barrels = np.array([[3.0, offset, 0.229, 0.737]])
     model = StraightAhead()
-    knowledge = make_knowledge("perception", WORLD, cfg.forest, cfg.planner)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
     planner = LocalPlanner("naive", cfg, WORLD, knowledge, model)
-    renderer = make_renderer("raycast", WORLD.robot, WORLD.camera, 1)
-    result = run_episode(cfg, WORLD, planner, renderer, barrels, record=True)
+    result = forest_episode(cfg, WORLD, planner, barrels, "raycast")
     assert result.outcome == outcome and model.calls == result.replannings > 0
     assert result.trajectories_checked == 0
     path = result.path
@@ -114,10 +111,9 @@ def test_naive_planner_drives_straight_into_a_barrel(offset, outcome):
 
 def test_timeout_ends_an_episode_that_is_still_moving():
     cfg = NavigateConfig(timeout=2.0)
-    knowledge = make_knowledge("perception", WORLD, cfg.forest, cfg.planner)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
     planner = LocalPlanner("exhaustive", cfg, WORLD, knowledge)
-    renderer = make_renderer("raycast", WORLD.robot, WORLD.camera, 0)
-    result = run_episode(cfg, WORLD, planner, renderer, np.zeros((0, 4)), record=True)
+    result = forest_episode(cfg, WORLD, planner, np.zeros((0, 4)), "raycast")
     assert result.outcome == "TIMED_OUT"
     assert cfg.timeout <= result.time < cfg.timeout + WORLD.trajectory.pose_dt + 1e-9
     assert result.path_length > 0.2 and result.path[-1, 0] < 2.0  # under way, far from the goal

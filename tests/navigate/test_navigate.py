@@ -3,12 +3,12 @@ import csv
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, run_cli, train_config
+from conftest import assert_one_line_error, forest_episode, run_cli, train_config
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.deploy.export import export
 from depthnav.errors import DepthnavError
 from depthnav.learn.train import train
-from depthnav.navigate.episode import StuckDetector, run_episode
+from depthnav.navigate.episode import StuckDetector
 from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
 from depthnav.navigate.planners import LocalPlanner
 from depthnav.navigate.models import ModelSetup
@@ -49,7 +49,7 @@ def test_forests_keep_the_spacing_and_the_spawn_zone():
 def test_costmap_remembers_what_it_saw():
     renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 1)
     barrel = np.array([[3.0, 0.0, 0.229, 0.737]])
-    costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest, CFG.planner)
+    costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner)
     costmap.observe(renderer.render(barrel, (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
     near = np.array([[[2.6, 0.0, 0.0], [3.0, 1.5, 0.0], [1.0, 0.0, 0.0]]])
     assert costmap.collides(near).tolist() == [[True, False, False]]
@@ -73,11 +73,10 @@ def test_stuck_detector():
 @pytest.mark.parametrize("name, knowledge", [("exhaustive", "perception"), ("exhaustive", "costmap"),
                                              ("dwa", "costmap"), ("dwa", "perception")])
 def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
-    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 0)
     from depthnav.navigate.knowledge import make_knowledge
 
-    k = make_knowledge(knowledge, WORLD, CFG.forest, CFG.planner)
-    result = run_episode(CFG, WORLD, LocalPlanner(name, CFG, WORLD, k), renderer, np.zeros((0, 4)), record=True)
+    k = make_knowledge(knowledge, WORLD, CFG.forest.bounds, CFG.planner)
+    result = forest_episode(CFG, WORLD, LocalPlanner(name, CFG, WORLD, k), np.zeros((0, 4)))
     assert result.outcome == "SUCCEEDED"
     assert 7.6 < result.path_length < 9.0 and result.time < 30
     assert result.trajectories_checked == 200 * result.replannings
@@ -86,11 +85,9 @@ def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
 
 def test_exhaustive_search_avoids_a_barrel_dead_ahead():
     barrels = np.array([[3.0, 0.0, 0.229, 0.737]])
-    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 1)
     for knowledge in (PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels),
-                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest, CFG.planner)):
-        result = run_episode(CFG, WORLD, LocalPlanner("exhaustive", CFG, WORLD, knowledge), renderer, barrels,
-                             record=True)
+                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner)):
+        result = forest_episode(CFG, WORLD, LocalPlanner("exhaustive", CFG, WORLD, knowledge), barrels)
         assert result.outcome == "SUCCEEDED", knowledge.kind
         clearance = np.hypot(result.path[:, 0] - 3.0, result.path[:, 1]).min()
         assert clearance > 0.229 + 0.178 + 0.02  # it went round, with the safety margin
@@ -156,9 +153,11 @@ def test_navigation_benchmark_splits_planning_time():
     from depthnav.navigate.bench_navigate import format_report, run_benchmark
 
     bench = run_benchmark("compact", barrels=3, scenes=1)
-    assert set(name for name, _ in bench.rows) == {"exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive"}
+    assert set(name for name, _ in bench.rows) == {"exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian",
+                                                   "naive"}
     for (name, kind), row in bench.rows.items():
         assert row["total"] >= row["generation"] > 0
         assert (row["inference"] > 0) == name.startswith(("learned", "naive"))
-        assert row["checked"] == (0 if name == "naive" else 200 if name in ("exhaustive", "dwa") else row["checked"])
+        expected = {"naive": 0, "exhaustive": 200, "dwa": 200, "mppi": 1001}.get(name, row["checked"])
+        assert row["checked"] == pytest.approx(expected, abs=1.0 if name == "mppi" else 0.0)
     assert "ms per replanning" in format_report(bench)

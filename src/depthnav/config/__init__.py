@@ -10,13 +10,13 @@ from depthnav.config.generate import (WORLD_SECTIONS, CameraConfig, GenerateConf
                                       world_differences, world_of)
 from depthnav.config.loader import (Point, Range, collect_overrides, dump_yaml, from_dict,
                                     load_config, merge_overrides, parse_override, read_yaml, to_dict)
-from depthnav.config.navigate import ForestConfig, NavigateConfig, PlannerConfig
+from depthnav.config.navigate import ForestConfig, NavigateConfig, PlannerConfig, SectorConfig
 from depthnav.config.train import PreprocessConfig, TrainConfig
 
 __all__ = [
     "WORLD_SECTIONS", "CameraConfig", "GenerateConfig", "LabelConfig", "RobotConfig", "SceneConfig",
     "TrajectoryConfig", "validate_world", "world_differences", "world_of", "Point", "Range",
     "collect_overrides", "dump_yaml", "from_dict", "load_config", "merge_overrides", "parse_override",
-    "read_yaml", "to_dict", "ForestConfig", "NavigateConfig", "PlannerConfig", "PreprocessConfig",
+    "read_yaml", "to_dict", "ForestConfig", "NavigateConfig", "PlannerConfig", "SectorConfig", "PreprocessConfig",
     "TrainConfig",
 ]

@@ -40,6 +40,15 @@ class ForestConfig:
     """Barrel height, metres."""
     max_attempts: int = 20000
     """Rejection-sampling draws per scene."""
+    wall_thickness: float = 0.1
+    """Thickness of the walls around the world, metres (just outside world_x x world_y)."""
+    wall_height: float = 1.0
+    """Height of those walls, metres: touching one is a collision like a barrel."""
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the forest's floor, metres."""
+        return (self.world_x[0], self.world_x[1], self.world_y[0], self.world_y[1])
 
     def validate(self, prefix: str) -> None:
         for name in ("world_x", "world_y", "spawn_x", "spawn_y", "dense_spawn_x", "dense_spawn_y"):
@@ -52,12 +61,67 @@ class ForestConfig:
             if not (self.world_x[0] <= xs[0] and xs[1] <= self.world_x[1]
                     and self.world_y[0] <= ys[0] and ys[1] <= self.world_y[1]):
                 raise ConfigError(f"{prefix}{zone}_x/{zone}_y (x {list(xs)}, y {list(ys)}) must lie inside the world")
-        for name in ("min_spacing", "barrel_radius", "barrel_height", "max_attempts"):
+        for name in ("min_spacing", "barrel_radius", "barrel_height", "max_attempts", "wall_thickness", "wall_height"):
             positive(self, name, prefix)
         gx, gy = self.goal
         if not (self.world_x[0] <= gx <= self.world_x[1] and self.world_y[0] <= gy <= self.world_y[1]):
             raise ConfigError(f"{prefix}goal ({gx}, {gy}) lies outside the world (x {list(self.world_x)}, "
                               f"y {list(self.world_y)}); move the goal or widen {prefix}world_x/world_y")
+
+
+@dataclass
+class SectorConfig:
+    """The Sector Worlds (the paper's second experiment; its sizes and objects are unpublished,
+    these are depthnav's): a grid of square sectors, each wall between two neighbours has one
+    door, objects stand inside the sectors and never in a door's approach or at a sector's
+    centre (where episodes start and end). Static: the layout depends on world_seed only."""
+
+    sectors_x: int = 3
+    """Sectors along x."""
+    sectors_y: int = 3
+    """Sectors along y."""
+    sector_size: float = 4.0
+    """Side of one sector, metres (a 12 x 12 m world by default)."""
+    door_width: float = 1.2
+    """Width of each door, metres."""
+    wall_thickness: float = 0.1
+    """Thickness of every wall, metres."""
+    wall_height: float = 1.0
+    """Height of every wall, metres (above the robot and the camera)."""
+    centre_clearance: float = 0.75
+    """No object within this distance of a sector's centre, metres."""
+    door_clearance: float = 0.7
+    """No object within this distance of a door's centre, metres."""
+    object_spacing: float = 0.4
+    """Smallest gap between two objects' footprints, metres (about the robot's width)."""
+    sparse_objects: int = 3
+    """Objects per sector in sector_sparse (world A)."""
+    dense_objects: int = 6
+    """Objects per sector in sector_dense (world B)."""
+    sparse_kinds: list[str] = field(default_factory=lambda: ["box", "cylinder", "pole"])
+    """Object kinds of sector_sparse."""
+    dense_kinds: list[str] = field(default_factory=lambda: ["box", "cylinder", "pole", "table", "low", "can"])
+    """Object kinds of sector_dense."""
+    pairs: int = 35
+    """Start/goal sector pairs per world (the paper's 35)."""
+    world_seed: int = 0
+    """Seed of the static layout (walls' doors and objects)."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("sectors_x", "sectors_y", "sector_size", "door_width", "wall_thickness", "wall_height",
+                     "centre_clearance", "door_clearance", "pairs"):
+            positive(self, name, prefix)
+        for name in ("object_spacing", "sparse_objects", "dense_objects", "world_seed"):
+            non_negative(self, name, prefix)
+        if self.sectors_x * self.sectors_y < 2:
+            raise ConfigError(f"{prefix}sectors_x x sectors_y must be at least 2 (a start and a goal sector)")
+        if self.sectors_x * self.sectors_y > 400 or self.pairs > 10_000 or self.sector_size > 100:
+            raise ConfigError(f"{prefix}at most 400 sectors of at most 100 m and 10000 pairs")
+        if self.door_width >= self.sector_size - 2 * self.wall_thickness:
+            raise ConfigError(f"{prefix}door_width ({self.door_width} m) must be narrower than a sector's wall "
+                              f"({self.sector_size} m)")
+        if self.sparse_objects > 50 or self.dense_objects > 50:
+            raise ConfigError(f"{prefix}sparse_objects and dense_objects must be at most 50 per sector")
 
 
 @dataclass
@@ -100,16 +164,48 @@ class PlannerConfig:
     """How often perception-space planners look for a collision on the current trajectory, s."""
     costmap_resolution: float = 0.05
     """Cell side of the Cartesian cost map, metres."""
+    mppi_samples: int = 1000
+    """Control sequences MPPI samples per replanning (its check count; Nav2's default batch)."""
+    mppi_horizon: float = 2.8
+    """How far ahead MPPI rolls its sequences out, seconds (Nav2: 56 steps of 0.05 s)."""
+    mppi_noise_v: float = 0.2
+    """Std of MPPI's linear-speed perturbations, m/s."""
+    mppi_noise_w: float = 0.4
+    """Std of MPPI's turn-rate perturbations, rad/s."""
+    mppi_temperature: float = 0.03
+    """Softmax temperature of MPPI's averaging. The costs are normalised to [0, 1] first, so
+    Nav2's 0.3 (on its unnormalised critics) weighs the samples almost evenly here: the robot
+    then crept at about 0.2 m/s (33 s against 15 s for 8 m); 0.03 drives at the others' speed."""
+    lookahead: float = 2.0
+    """Distance along the global path from the robot's nearest path point to its carrot (the
+    local planners' goal), metres; the barrel forest's path is the straight line to the goal and
+    its carrot the goal itself."""
+    global_resolution: float = 0.05
+    """Cell side of the global planner's occupancy grid, metres."""
+    rotate_threshold: float = 1.0
+    """Following a global path, the robot first turns in place to face a carrot more than this
+    far off its heading, radians (as Nav2's rotation shim does); 0 turns it off. Never in the
+    barrel forest, whose target is the goal ahead."""
+    path_clearance: float = 0.2
+    """The global path keeps this much more than the robot's checked radius from the walls,
+    metres (SPL's shortest path does not: it is the tightest a robot of that size can drive)."""
 
     def validate(self, prefix: str) -> None:
         for name in ("exhaustive_angles", "dwa_speeds", "dwa_turn_rates", "dwa_window", "dwa_horizon", "k", "sigma",
-                     "integration_dt", "cartesian_period", "check_period", "costmap_resolution"):
+                     "integration_dt", "cartesian_period", "check_period", "costmap_resolution", "mppi_samples",
+                     "mppi_horizon", "mppi_noise_v", "mppi_noise_w", "mppi_temperature", "lookahead",
+                     "global_resolution"):
             positive(self, name, prefix)
-        for name in ("min_free_distance", "goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle"):
+        for name in ("min_free_distance", "goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle",
+                     "path_clearance", "rotate_threshold"):
             non_negative(self, name, prefix)
-        if self.exhaustive_angles > 10_000 or self.dwa_speeds * self.dwa_turn_rates > 10_000:
-            raise ConfigError(f"{prefix}exhaustive_angles and dwa_speeds x dwa_turn_rates must be at most 10000 "
-                              "candidates per replanning")
+        if (self.exhaustive_angles > 10_000 or self.dwa_speeds * self.dwa_turn_rates > 10_000
+                or self.mppi_samples > 10_000):
+            raise ConfigError(f"{prefix}exhaustive_angles, dwa_speeds x dwa_turn_rates and mppi_samples must be at "
+                              "most 10000 candidates per replanning")
+        if self.mppi_horizon > 30 or self.global_resolution < 0.01 or self.lookahead > 100:
+            raise ConfigError(f"{prefix}mppi_horizon must be <= 30 s, global_resolution >= 0.01 m and lookahead "
+                              "<= 100 m")
         if self.integration_dt < 1e-3 or self.costmap_resolution < 0.005:
             raise ConfigError(f"{prefix}integration_dt must be >= 0.001 s and costmap_resolution >= 0.005 m "
                               "(finer ones only cost time and memory)")
@@ -141,7 +237,10 @@ class NavigateConfig:
     """Rotation of one recovery, radians."""
     renderer: Literal["gl", "raycast"] = "gl"
     """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, or mj_multiRay ray casting."""
+    world: str = "forest"
+    """forest (the barrel forest), sector_sparse, sector_dense, or a YAML world file."""
     forest: ForestConfig = field(default_factory=ForestConfig)
+    sector: SectorConfig = field(default_factory=SectorConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def validate(self) -> None:
@@ -155,7 +254,10 @@ class NavigateConfig:
             positive(self, name, "")
         if not self.barrels or any(b < 0 for b in self.barrels):
             raise ConfigError(f"barrels must be a non-empty list of counts >= 0; got {self.barrels}")
+        if not self.world:
+            raise ConfigError("world must be forest, sector_sparse, sector_dense or a YAML world file")
         self.forest.validate("forest.")
+        self.sector.validate("sector.")
         gx, gy = self.forest.goal
         if (gx * gx + gy * gy) ** 0.5 <= self.goal_tolerance:
             raise ConfigError(f"the goal ({gx}, {gy}) is within goal_tolerance ({self.goal_tolerance} m) of the "

@@ -18,8 +18,9 @@ from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import untrained_model
 from depthnav.navigate.episode import run_episode
 from depthnav.navigate.knowledge import make_knowledge
-from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, LocalPlanner
-from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec, scene_barrels
+from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, make_planner
+from depthnav.navigate.route import Route
+from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec, spec_world
 
 
 @dataclass
@@ -57,9 +58,12 @@ def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> N
             replans = 0
             for scene in range(scenes):
                 spec = EpisodeSpec(0, name, kind, "sparse", barrels, scene, cfg.planner.k)
-                knowledge = make_knowledge(kind, world, cfg.forest, cfg.planner)
-                planner = LocalPlanner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")))
-                result = run_episode(cfg, world, planner, runner.renderer, scene_barrels(cfg, world, spec))
+                knowledge = make_knowledge(kind, world, cfg.forest.bounds, cfg.planner)
+                planner = make_planner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")), scene)
+                where = spec_world(cfg, world, spec)
+                route = Route(where, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
+                      cfg.planner.path_clearance)
+                result = run_episode(cfg, world, planner, runner.renderer(where), where, route)
                 for key in ("inference", "generation", "checking"):
                     totals[key] += result.timings[key]
                 totals["total"] += result.planning_seconds

@@ -1,18 +1,22 @@
-"""One navigation episode: the robot follows its planner's trajectories through a barrel forest,
-one pose every pose_dt, with the bumper (its true footprint against the barrels) checked at
-every step. Outcomes: SUCCEEDED, COLLISION, STUCK, TIMED_OUT."""
+"""One navigation episode: the robot follows its planner's trajectories through a world, one
+pose every pose_dt, aiming at its route's target (the goal, or a carrot on the global path), with
+the bumper (its true footprint against every solid, walls included) checked at every step.
+Outcomes: SUCCEEDED, COLLISION, STUCK, TIMED_OUT."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from depthnav.collision import WorldChecker
-from depthnav.config import GenerateConfig, NavigateConfig, RobotConfig
-from depthnav.navigate.planners import LocalPlanner
+from depthnav.config import GenerateConfig, NavigateConfig
+from depthnav.navigate.planners import LocalPlanner, wrap
+from depthnav.navigate.route import Route
+from depthnav.navigate.world import World
+from depthnav.objects import SolidChecker
 
 OUTCOMES = ("SUCCEEDED", "COLLISION", "STUCK", "TIMED_OUT")
 
@@ -34,23 +38,33 @@ class EpisodeResult:
     """(T, 3) the robot's poses, when recorded."""
     candidates: list[np.ndarray] = field(default_factory=list)
     """Each replanning's candidate poses, when recorded."""
+    shortest: float = float("nan")
+    """Shortest path from start to goal with every object in place, metres (SPL's reference)."""
+    global_replans: int = 0
+    """Global replannings (the recovery, when enabled)."""
+    route: np.ndarray | None = None
+    """(K, 2) the global path followed last, when recorded."""
+    rotations: int = 0
+    """Turns in place towards a carrot far off the heading (the rotation shim)."""
 
 
 def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanner, renderer: Any,
-                barrels: np.ndarray, record: bool = False) -> EpisodeResult:
-    """Drive from the origin towards the goal until an outcome.
+                scene: World, route: Route, record: bool = False) -> EpisodeResult:
+    """Drive from the scene's start towards its goal until an outcome.
 
     Args:
         world: the models' generation config (the robot's footprint and the pose step).
-        barrels: (n, 4) obstacles (x, y, radius, height), metres, world frame.
+        renderer: renders the scene's own model (``render(None, pose)``).
+        scene: the episode's world (solids, start, goal).
+        route: what the planner aims at along the way.
     """
     dt = world.trajectory.pose_dt
-    bumper = WorldChecker(RobotConfig(**{**vars(world.robot), "safety_expansion": 0.0,
-                                         "floor_tolerance": 0.0}))
-    goal = np.asarray(cfg.forest.goal, dtype=float)
+    bumper = SolidChecker(world.robot.radius, 0.0, world.robot.height)
+    goal = np.asarray(scene.goal, dtype=float)
     knowledge = planner.knowledge
     cartesian = knowledge.kind == "costmap"
-    pose = np.zeros(3)
+    planner.stop_at_target = not scene.direct
+    pose = np.array(scene.start, dtype=float)
     v = w = 0.0
     t = 0.0
     plan = None
@@ -62,10 +76,21 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
     path = [pose.copy()]
 
     def replan() -> None:
-        nonlocal plan, index, since_plan, since_check
+        nonlocal plan, index, since_plan, since_check, t, v, w
+        target = route.target(pose[:2])
+        if planner.stop_at_target and cfg.planner.rotate_threshold > 0:
+            # The rotation shim: a carrot far off the heading is faced by turning in place first
+            # (the departure angles only reach max_angle either side of the heading).
+            off = float(wrap(math.atan2(target[0][1] - pose[1], target[0][0] - pose[0]) - pose[2]))
+            if abs(off) > cfg.planner.rotate_threshold:
+                pose[2] += off
+                t += abs(off) / world.robot.max_turn_rate
+                v = w = 0.0
+                result.rotations += 1
         started = time.perf_counter()
-        depth = renderer.render(barrels, tuple(pose))
+        depth = renderer.render(None, tuple(pose))
         knowledge.observe(depth, tuple(pose))
+        planner.set_target(*target)
         plan = planner.plan(depth, tuple(pose), v, w)
         result.planning_seconds += time.perf_counter() - started
         result.replannings += 1
@@ -81,8 +106,10 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
     while t < cfg.timeout:
         if plan is None or index >= len(plan.poses) - 1:
             if plan is None and cfg.recovery:
-                pose[2] += cfg.recovery_turn  # rotate in place, then look again
+                pose[2] += cfg.recovery_turn  # rotate in place, plan a new global path, look again
                 t += cfg.recovery_turn / world.robot.max_turn_rate
+                route.replan(pose[:2])
+                result.global_replans += 1
             elif plan is None:
                 t += dt  # no safe candidate: stand still and look again
             if plan is None:
@@ -90,7 +117,7 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
             replan()
             if plan is None:
                 if stuck.add(t, pose):
-                    return _finish(result, "STUCK", t, path, record)
+                    return _finish(result, "STUCK", t, path, record, route)
                 continue
         index += 1
         new_pose = plan.poses[index]
@@ -101,12 +128,12 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
         since_plan += dt
         since_check += dt
         path.append(pose.copy())
-        if bumper.check(pose[None], barrels)[0]:
-            return _finish(result, "COLLISION", t, path, record)
+        if bumper.check(pose[None], scene.solids)[0]:
+            return _finish(result, "COLLISION", t, path, record, route)
         if np.hypot(*(goal - pose[:2])) <= cfg.goal_tolerance:
-            return _finish(result, "SUCCEEDED", t, path, record)
+            return _finish(result, "SUCCEEDED", t, path, record, route)
         if stuck.add(t, pose):
-            return _finish(result, "STUCK", t, path, record)
+            return _finish(result, "STUCK", t, path, record, route)
         if cartesian:
             if since_plan >= cfg.planner.cartesian_period - 1e-9:
                 replan()
@@ -114,11 +141,11 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
             replan()
         elif since_check >= cfg.planner.check_period - 1e-9:
             since_check = 0.0
-            depth = renderer.render(barrels, tuple(pose))
+            depth = renderer.render(None, tuple(pose))
             knowledge.observe(depth, tuple(pose))
             if knowledge.collides(plan.poses[index:][None])[0].any():
                 replan()
-    return _finish(result, "TIMED_OUT", t, path, record)
+    return _finish(result, "TIMED_OUT", t, path, record, route)
 
 
 class StuckDetector:
@@ -141,8 +168,10 @@ class StuckDetector:
         return float(np.hypot(*(self.points[-1] - self.points[self.start]))) < self.distance
 
 
-def _finish(result: EpisodeResult, outcome: str, t: float, path: list[np.ndarray], record: bool) -> EpisodeResult:
+def _finish(result: EpisodeResult, outcome: str, t: float, path: list[np.ndarray], record: bool,
+            route: Route) -> EpisodeResult:
     result.outcome, result.time = outcome, t
     if record:
         result.path = np.stack(path)
+        result.route = route.path
     return result

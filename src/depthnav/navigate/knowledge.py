@@ -7,7 +7,7 @@ import numpy as np
 
 from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
-from depthnav.config import CameraConfig, ForestConfig, GenerateConfig, LabelConfig, PlannerConfig, RobotConfig
+from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, PlannerConfig, RobotConfig
 
 
 def to_world(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -59,13 +59,16 @@ class CostMapKnowledge:
 
     kind = "costmap"
 
-    def __init__(self, robot: RobotConfig, camera: CameraConfig, forest: ForestConfig,
+    def __init__(self, robot: RobotConfig, camera: CameraConfig, bounds: tuple[float, float, float, float],
                  planner: PlannerConfig) -> None:
+        """``bounds``: (x_min, x_max, y_min, y_max) of the world's floor, metres; the map reaches
+        1 m beyond it on every side."""
         self.robot, self.camera = robot, camera
         self.res = planner.costmap_resolution
-        self.x0, self.y0 = forest.world_x[0] - 1.0, forest.world_y[0] - 1.0
-        self.nx = int(np.ceil((forest.world_x[1] - forest.world_x[0] + 2.0) / self.res))
-        self.ny = int(np.ceil((forest.world_y[1] - forest.world_y[0] + 2.0) / self.res))
+        x_min, x_max, y_min, y_max = bounds
+        self.x0, self.y0 = x_min - 1.0, y_min - 1.0
+        self.nx = int(np.ceil((x_max - x_min + 2.0) / self.res))
+        self.ny = int(np.ceil((y_max - y_min + 2.0) / self.res))
         self.occupied = np.zeros((self.nx, self.ny), bool)
         self.inflated = np.zeros((self.nx, self.ny), bool)
         self.rays = pixel_rays(camera)
@@ -106,9 +109,10 @@ class CostMapKnowledge:
         return out
 
 
-def make_knowledge(kind: str, world: GenerateConfig, forest: ForestConfig,
+def make_knowledge(kind: str, world: GenerateConfig, bounds: tuple[float, float, float, float],
                    planner: PlannerConfig) -> PerceptionKnowledge | CostMapKnowledge:
-    """``perception`` (PiPS on the latest image) or ``costmap`` knowledge for ``world``'s robot and camera."""
+    """``perception`` (PiPS on the latest image) or ``costmap`` knowledge (over ``bounds``, the
+    scene's floor) for ``world``'s robot and camera."""
     if kind == "perception":
         return PerceptionKnowledge(world.robot, world.camera, world.labels)
-    return CostMapKnowledge(world.robot, world.camera, forest, planner)
+    return CostMapKnowledge(world.robot, world.camera, bounds, planner)

@@ -21,7 +21,7 @@ from depthnav.labels import first_collision
 from depthnav.navigate.knowledge import to_world
 from depthnav.trajectory import angle_grid, initial_state, integrate
 
-PLANNERS = ("exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive")
+PLANNERS = ("exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian", "naive")
 NEEDS_HEAD = {"learned_to_goal": "collision_free", "learned_gaussian": "collision_free", "naive": "best_angle"}
 
 
@@ -57,8 +57,22 @@ class LocalPlanner:
         self.robot, traj = world.robot, world.trajectory
         self.pose_dt, self.max_angle = traj.pose_dt, traj.max_angle
         self.traj_cfg = type(traj)(**{**vars(traj), "integration_dt": cfg.planner.integration_dt})
-        self.goal = np.asarray(cfg.forest.goal, dtype=float)
-        self.path_heading = math.atan2(self.goal[1], self.goal[0])
+        self.set_target(np.asarray(cfg.forest.goal, dtype=float), np.zeros(2), np.asarray(cfg.forest.goal, dtype=float))
+
+    stop_at_target = False
+    """True when the target is a carrot on a global path: a plan then ends where it comes
+    closest to the carrot (or after min_free_distance), so the robot replans as the carrot
+    moves on; False (the barrel forest) follows the whole free part of the trajectory."""
+
+    def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None:
+        """Aim at ``target`` (x, y), metres, world frame: the final goal or the global path's
+        carrot; the path terms of the score measure against the line through ``path_origin``
+        along ``path_direction`` (the global path's current segment)."""
+        self.goal = np.asarray(target, dtype=float)
+        self.path_origin = np.asarray(path_origin, dtype=float)
+        d = np.asarray(path_direction, dtype=float)
+        self.path_dir = d / max(float(np.linalg.norm(d)), 1e-9)
+        self.path_heading = math.atan2(self.path_dir[1], self.path_dir[0])
 
     # -- candidates -------------------------------------------------------------------------
     def _angle_family(self, angles: np.ndarray, pose: tuple[float, float, float], v: float,
@@ -140,7 +154,11 @@ class LocalPlanner:
         cost = self._score(poses[np.arange(n), closest], free / np.maximum(run[:, -1], 1e-9))
         cost[~alive] = np.inf
         best = int(np.argmin(cost))
-        return Plan(poses[best, : last[best] + 1], vel[best, : last[best] + 1], poses, checked, timings)
+        end = int(last[best])
+        if self.stop_at_target:  # follow the carrot: stop where it comes closest, then plan again
+            least = int(np.searchsorted(run[best], self.cfg.planner.min_free_distance))
+            end = min(end, max(int(closest[best]), least))
+        return Plan(poses[best, : end + 1], vel[best, : end + 1], poses, checked, timings)
 
     def _score(self, ends: np.ndarray, free_share: np.ndarray) -> np.ndarray:
         """The paper's five terms (lower is better) at each candidate's evaluation pose (C, 3)."""
@@ -148,8 +166,18 @@ class LocalPlanner:
         to_goal = self.goal[None, :] - ends[:, :2]
         goal_heading = np.abs(wrap(ends[:, 2] - np.arctan2(to_goal[:, 1], to_goal[:, 0])))
         path_heading = np.abs(wrap(ends[:, 2] - self.path_heading))
-        direction = self.goal / max(np.linalg.norm(self.goal), 1e-9)
-        path_distance = np.abs(ends[:, 0] * direction[1] - ends[:, 1] * direction[0])
+        rel = ends[:, :2] - self.path_origin
+        path_distance = np.abs(rel[:, 0] * self.path_dir[1] - rel[:, 1] * self.path_dir[0])
         goal_distance = np.linalg.norm(to_goal, axis=1)
         return (p.goal_heading * goal_heading + p.path_heading * path_heading + p.path_distance * path_distance
                 + p.goal_distance * goal_distance + p.obstacle * (1.0 - free_share))
+
+
+def make_planner(name: str, cfg: NavigateConfig, world: GenerateConfig, knowledge: Any, model: Any = None,
+                 seed: int = 0) -> Any:
+    """The planner called ``name``: MPPI (seeded by ``seed``), or a :class:`LocalPlanner`."""
+    if name == "mppi":
+        from depthnav.navigate.mppi import MPPIPlanner
+
+        return MPPIPlanner(cfg, world, knowledge, seed)
+    return LocalPlanner(name, cfg, world, knowledge, model)

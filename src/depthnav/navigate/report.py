@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-from depthnav.config import NavigateConfig
 from depthnav.figures import pyplot, save_figure
 from depthnav.navigate.episode import OUTCOMES, EpisodeResult
 
@@ -26,19 +25,29 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(centre - half, 0.0), min(centre + half, 1.0)  # exact 0 and 1 despite rounding
 
 
+PAPER_SECTOR = {"sector_sparse": (93.3, 57.6), "sector_dense": (70.0, 66.0)}
+"""The paper's Table III, learned PiPS to-goal: success %, mean time to goal s (worlds A and B)."""
+PAPER_TEB = {"sector_sparse": (86.6, 55.8), "sector_dense": (90.0, 63.4)}
+"""The paper's TEB in the same worlds (a ROS C++ planner depthnav does not have)."""
+
+
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One line per (planner, knowledge, density, k, barrels): success rate with its 95% CI,
-    trajectories checked and planning time per replanning, outcome counts."""
+    """One line per (world, planner, knowledge, density, k, barrels): success rate with its 95%
+    CI, mean time to goal of the successes, SPL, trajectories checked and planning time per
+    replanning, outcome counts."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["planner"], row["knowledge"], row["density"], row["k"], row["barrels"]), []).append(row)
+        key = (row.get("world", "forest"), row["planner"], row["knowledge"], row["density"], row["k"], row["barrels"])
+        groups.setdefault(key, []).append(row)
     out = []
-    for (planner, knowledge, density, k, barrels), members in groups.items():
+    for (world, planner, knowledge, density, k, barrels), members in groups.items():
         n = len(members)
-        wins = sum(m["outcome"] == "SUCCEEDED" for m in members)
-        lo, hi = wilson(wins, n)
-        out.append({"planner": planner, "knowledge": knowledge, "density": density, "k": k, "barrels": barrels,
-                    "episodes": n, "success": wins / n, "ci_low": lo, "ci_high": hi,
+        wins = [m for m in members if m["outcome"] == "SUCCEEDED"]
+        lo, hi = wilson(len(wins), n)
+        out.append({"world": world, "planner": planner, "knowledge": knowledge, "density": density, "k": k,
+                    "barrels": barrels, "episodes": n, "success": len(wins) / n, "ci_low": lo, "ci_high": hi,
+                    "time_to_goal_s": float(np.mean([m["time_s"] for m in wins])) if wins else math.nan,
+                    "spl": float(np.mean([m.get("spl", 0.0) for m in members])),
                     "checked_per_replanning": float(np.mean([m["checked_per_replanning"] for m in members])),
                     "planning_ms": float(np.mean([m["planning_ms_per_replanning"] for m in members])),
                     **{o.lower(): sum(m["outcome"] == o for m in members) for o in OUTCOMES}})
@@ -46,29 +55,39 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def format_summary(summary: list[dict[str, Any]]) -> str:
-    lines = [f"{'planner':<18}{'knowledge':<11}{'forest':<8}{'k':>3}{'barrels':>8}{'n':>5}"
-             f"{'success':>9}{'95% CI':>15}{'checked':>9}{'plan ms':>9}  outcomes (S/C/St/T)"]
+    lines = [f"{'world':<14}{'planner':<18}{'knowledge':<11}{'zone':<7}{'k':>3}{'barrels':>8}{'n':>5}"
+             f"{'success':>9}{'95% CI':>12}{'to goal s':>10}{'SPL':>6}{'checked':>9}{'plan ms':>9}"
+             f"  outcomes (S/C/St/T)  paper"]
     for s in summary:
         ci = "[%.0f, %.0f]" % (100 * s["ci_low"], 100 * s["ci_high"])
-        lines.append(f"{s['planner']:<18}{s['knowledge']:<11}{s['density']:<8}{s['k']:>3}{s['barrels']:>8}"
-                     f"{s['episodes']:>5}{100 * s['success']:>8.0f}%{ci:>15}"
-                     f"{s['checked_per_replanning']:>9.1f}{s['planning_ms']:>9.1f}  "
-                     f"{s['succeeded']}/{s['collision']}/{s['stuck']}/{s['timed_out']}")
+        paper = ""
+        if s["planner"] == "learned_to_goal" and s["knowledge"] == "perception" and s["world"] in PAPER_SECTOR:
+            paper = "%.1f%% / %.1f s" % PAPER_SECTOR[s["world"]]
+        lines.append(f"{s['world']:<14}{s['planner']:<18}{s['knowledge']:<11}{s['density']:<7}{s['k']:>3}"
+                     f"{s['barrels']:>8}{s['episodes']:>5}{100 * s['success']:>8.0f}%{ci:>12}"
+                     f"{s['time_to_goal_s']:>10.1f}{s['spl']:>6.2f}{s['checked_per_replanning']:>9.1f}"
+                     f"{s['planning_ms']:>9.1f}  {s['succeeded']}/{s['collision']}/{s['stuck']}/{s['timed_out']}"
+                     f"{'':>13}{paper}")
+    worlds = [w for w in PAPER_TEB if any(s["world"] == w for s in summary)]
+    if worlds:
+        lines.append("paper, TEB (ROS, not in depthnav): " + "; ".join(
+            f"{w} %.1f%% / %.1f s" % PAPER_TEB[w] for w in worlds))
     return "\n".join(lines)
 
 
 def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
-    """Grouped bars: success rate (with 95% CI) per planner and knowledge, per barrel count."""
+    """Grouped bars: success rate (with 95% CI) per planner and knowledge, per barrel count (the
+    forest) or per world."""
     plt = pyplot()
     names = sorted({(s["planner"], s["knowledge"], s["k"]) for s in summary})
-    counts = sorted({s["barrels"] for s in summary})
-    lookup = {(s["planner"], s["knowledge"], s["k"], s["barrels"]): s for s in summary}
-    fig, ax = plt.subplots(figsize=(max(7, 0.5 * len(names) * len(counts) + 3), 4.5))
+    groups = sorted({(s["world"], s["barrels"]) for s in summary})
+    lookup = {(s["planner"], s["knowledge"], s["k"], s["world"], s["barrels"]): s for s in summary}
+    fig, ax = plt.subplots(figsize=(max(7, 0.5 * len(names) * len(groups) + 3), 4.5))
     width = 0.8 / max(len(names), 1)
     for i, name in enumerate(names):
         xs, ys, lo, hi = [], [], [], []
-        for j, b in enumerate(counts):
-            s = lookup.get((*name, b))
+        for j, g in enumerate(groups):
+            s = lookup.get((*name, *g))
             if s is None:
                 continue
             xs.append(j + (i - (len(names) - 1) / 2) * width)
@@ -77,33 +96,53 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
             hi.append(max(100 * (s["ci_high"] - s["success"]), 0.0))
         label = f"{name[0]} ({name[1]}" + (f", k={name[2]})" if name[0].startswith("learned") else ")")
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=label)
-    ax.set_xticks(range(len(counts)), [f"{b} barrels" for b in counts])
+    ax.set_xticks(range(len(groups)), [f"{b} barrels" if w == "forest" else w for w, b in groups])
     ax.set_ylabel("success rate (%), 95% CI")
     ax.set_ylim(0, 105)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title("barrel forest: success rate by planner")
+    ax.set_title("success rate by planner")
     fig.tight_layout()
     save_figure(fig, out)
 
 
-def episode_plot(cfg: NavigateConfig, barrels: np.ndarray, result: EpisodeResult, title: str, out: Path) -> None:
-    """Top-down: barrels, start and goal, every replanning's candidates (thin) and the path."""
+def draw_world(ax: Any, scene: Any) -> None:
+    """The scene's solids top-down: walls dark grey, objects brown (table tops light)."""
+    from matplotlib.patches import Circle, Polygon
+
+    n_walls = len(scene.walls)
+    for i, (kind, x, y, z0, z1, a, b, yaw) in enumerate(scene.solids.tolist()):
+        wall = i >= len(scene.solids) - n_walls
+        colour = "0.25" if wall else ("tan" if z0 > 0.2 else "tab:brown")
+        if kind == 0:
+            ax.add_patch(Circle((x, y), a, color=colour))
+        else:
+            c, s_ = math.cos(yaw), math.sin(yaw)
+            corners = [(x + c * u - s_ * v, y + s_ * u + c * v) for u, v in ((a, b), (-a, b), (-a, -b), (a, -b))]
+            ax.add_patch(Polygon(corners, closed=True, color=colour, alpha=0.6 if z0 > 0.2 else 1.0))
+
+
+def episode_plot(scene: Any, goal_tolerance: float, result: EpisodeResult, title: str, out: Path,
+                 route: np.ndarray | None = None) -> None:
+    """Top-down: the world's solids, start and goal, every replanning's candidates (thin), the
+    global path (dashed) and the path driven."""
     plt = pyplot()
     from matplotlib.patches import Circle
 
-    fig, ax = plt.subplots(figsize=(10, 6.5))
+    x0, x1, y0, y1 = scene.bounds
+    fig, ax = plt.subplots(figsize=(10, 10 * (y1 - y0 + 0.4) / (x1 - x0 + 0.4) + 0.8))
     for cands in result.candidates:
         for c in cands:
             ax.plot(c[:, 0], c[:, 1], color="tab:blue", alpha=0.08, linewidth=0.6)
-    for x, y, r, _ in barrels:
-        ax.add_patch(Circle((x, y), r, color="tab:brown"))
+    draw_world(ax, scene)
+    if route is not None:
+        ax.plot(route[:, 0], route[:, 1], "--", color="tab:green", linewidth=1.0, label="global path")
     if result.path is not None:
         ax.plot(result.path[:, 0], result.path[:, 1], color="black", linewidth=1.8, label="path")
-    gx, gy = cfg.forest.goal
-    ax.add_patch(Circle((gx, gy), cfg.goal_tolerance, fill=False, color="green", linewidth=1.5))
-    ax.plot([0], [0], "o", color="black")
-    ax.set_xlim(*cfg.forest.world_x)
-    ax.set_ylim(*cfg.forest.world_y)
+    gx, gy = scene.goal
+    ax.add_patch(Circle((gx, gy), goal_tolerance, fill=False, color="green", linewidth=1.5))
+    ax.plot([scene.start[0]], [scene.start[1]], "o", color="black")
+    ax.set_xlim(x0 - 0.2, x1 + 0.2)
+    ax.set_ylim(y0 - 0.2, y1 + 0.2)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

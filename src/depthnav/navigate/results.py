@@ -21,12 +21,13 @@ from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
 from depthnav.errors import DepthnavError
 from depthnav.provenance import provenance
 
-CSV_FIELDS = ("episode", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
-              "time_s", "path_length_m", "replannings", "trajectories_checked",
+CSV_FIELDS = ("episode", "world", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
+              "time_s", "path_length_m", "shortest_path_m", "spl", "collisions", "replannings", "global_replans",
+              "trajectories_checked",
               "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
               "generation_ms_per_replanning", "checking_ms_per_replanning")
-INT_FIELDS = ("episode", "barrels", "scene", "k", "replannings", "trajectories_checked")
-FLOAT_FIELDS = ("time_s", "path_length_m", "checked_per_replanning", "planning_ms_per_replanning",
+INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked")
+FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", "planning_ms_per_replanning",
                 "inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
 
@@ -36,6 +37,8 @@ def settings(cfg: NavigateConfig, world: GenerateConfig, planners: list[str], ks
     """File name -> text of the files that define a run."""
     run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())},
            "model_sha256": {h: _sha256(p) for h, p in sorted(models.items())}}
+    if Path(cfg.world).is_file():  # a world file: its contents define the run too
+        run["world_sha256"] = _sha256(Path(cfg.world))
     return {"config.yaml": dump_yaml(cfg), "world.yaml": dump_yaml(world),
             "run.yaml": yaml.safe_dump(run, sort_keys=True)}
 
@@ -89,15 +92,32 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def spl(succeeded: bool, shortest: float, taken: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018) of one episode: S l / max(p, l),
+    with l the shortest path's length and p the path taken, metres."""
+    if not succeeded or not shortest > 0:
+        return 0.0
+    return shortest / max(taken, shortest)
+
+
 def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
     """One CSV row of episode ``spec`` with result ``r``."""
     n = max(r.replannings, 1)
-    return {"episode": spec.episode, "planner": spec.planner, "knowledge": spec.knowledge, "density": spec.density,
-            "barrels": spec.barrels, "scene": spec.scene, "scene_seed": f"{cfg.seed}/{spec.density}/{spec.barrels}/{spec.scene}",
+    return {"episode": spec.episode, "world": world_label(cfg), "planner": spec.planner, "knowledge": spec.knowledge,
+            "density": spec.density, "barrels": spec.barrels, "scene": spec.scene,
+            "scene_seed": f"{cfg.seed}/{spec.density}/{spec.barrels}/{spec.scene}",
             "k": spec.k, "outcome": r.outcome, "time_s": round(r.time, 2), "path_length_m": round(r.path_length, 3),
-            "replannings": r.replannings, "trajectories_checked": r.trajectories_checked,
+            "shortest_path_m": round(r.shortest, 3),
+            "spl": round(spl(r.outcome == "SUCCEEDED", r.shortest, r.path_length), 4),
+            "collisions": int(r.outcome == "COLLISION"), "replannings": r.replannings,
+            "global_replans": r.global_replans, "trajectories_checked": r.trajectories_checked,
             "checked_per_replanning": round(r.trajectories_checked / n, 2),
             "planning_ms_per_replanning": round(1000 * r.planning_seconds / n, 3),
             "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
             "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
             "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3)}
+
+
+def world_label(cfg: NavigateConfig) -> str:
+    """The world's name in tables: forest, sector_sparse, sector_dense, or the world file's stem."""
+    return cfg.world if cfg.world in ("forest", "sector_sparse", "sector_dense") else Path(cfg.world).stem

@@ -28,13 +28,23 @@ from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.models import (ModelSetup, check_planner_steps, resolve_models, resolve_planners,
                                       split_overrides)
-from depthnav.navigate.planners import NEEDS_HEAD, LocalPlanner
-from depthnav.navigate.world import sample_forest, scene_rng
+from depthnav import objects
+from depthnav.navigate.planners import NEEDS_HEAD, make_planner
+from depthnav.navigate.route import Route, shortest_length
+from depthnav.navigate.world import World, check_world_name, episode_world, world_episodes
 from depthnav.navigate import results
-from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
+from depthnav.paths import OutputLock, aside, prepare_output, replace_directory, require_new_file
+from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
 
 KNOWLEDGE = ("perception", "costmap")
+
+
+def n_world_episodes(cfg: NavigateConfig, world: GenerateConfig) -> int:
+    """Start/goal pairs per planner of a sector or file world (0 for the forest)."""
+    return 0 if cfg.world == "forest" else world_episodes(cfg, world.robot)
+
+
 @dataclass(frozen=True)
 class EpisodeSpec:
     episode: int
@@ -46,63 +56,74 @@ class EpisodeSpec:
     k: int
 
 
-def episode_specs(cfg: NavigateConfig, planners: list[str], ks: list[int] | None) -> list[EpisodeSpec]:
-    """Every episode to run: the barrel-count benchmark, or the k sweep on the dense forest."""
+def episode_specs(cfg: NavigateConfig, planners: list[str], ks: list[int] | None,
+                  world_episodes: int = 0) -> list[EpisodeSpec]:
+    """Every episode to run: in the forest the barrel-count benchmark (or the k sweep on the
+    denser forest); in a sector or file world its ``world_episodes`` start/goal pairs."""
     specs: list[EpisodeSpec] = []
-    if ks:  # the paper's candidate-count table: learned planners on the denser forest
-        combos = [(p, kn, "dense", b, k) for k in ks for p in planners if p in ("learned_to_goal", "learned_gaussian")
-                  for kn in KNOWLEDGE for b in cfg.barrels]
+    forest = cfg.world == "forest"
+    learned = ("learned_to_goal", "learned_gaussian")
+    if ks:  # the paper's candidate-count table: learned planners (on the denser forest)
+        combos = [(p, kn, "dense" if forest else "-", b, k) for k in ks for p in planners if p in learned
+                  for kn in KNOWLEDGE for b in (cfg.barrels if forest else [0])]
     else:
-        combos = [(p, kn, "sparse", b, cfg.planner.k) for p in planners
-                  for kn in (("none",) if p == "naive" else KNOWLEDGE) for b in cfg.barrels]
+        combos = [(p, kn, "sparse" if forest else "-", b, cfg.planner.k) for p in planners
+                  for kn in (("none",) if p == "naive" else KNOWLEDGE) for b in (cfg.barrels if forest else [0])]
     for planner, knowledge, density, barrels, k in combos:
-        for scene in range(cfg.scenes):
+        for scene in range(cfg.scenes if forest else world_episodes):
             specs.append(EpisodeSpec(len(specs), planner, knowledge, density, barrels, scene, k))
     return specs
 
 
-def scene_barrels(cfg: NavigateConfig, world: GenerateConfig, spec: EpisodeSpec) -> np.ndarray:
-    """(n, 4) barrels of the episode's scene, metres."""
-    return sample_forest(cfg.forest, world.robot, spec.barrels,
-                         scene_rng(cfg.seed, spec.density, spec.barrels, spec.scene), spec.density == "dense")
+def spec_world(cfg: NavigateConfig, world: GenerateConfig, spec: EpisodeSpec) -> World:
+    """The world of the episode (its scene, or its start/goal pair)."""
+    return episode_world(cfg, world.robot, spec.density, spec.barrels, spec.scene)
+
+
+def scene_mjcf(scene: World, world: GenerateConfig) -> str:
+    """The MJCF of an episode's world with the robot and its camera (openable in MuJoCo's viewer)."""
+    return world_mjcf(objects.mjcf_geoms(scene.solids), world.robot, world.camera, f"depthnav_{scene.name}")
 
 
 class EpisodeRunner:
-    """Per-process state: the renderer and the loaded model files."""
+    """Per-process state: the loaded model files and the renderer of the last world."""
 
     def __init__(self, cfg: NavigateConfig, world: GenerateConfig, models: dict[str, Path]) -> None:
         from depthnav.deploy.modelfile import load_model
 
         self.cfg, self.world = cfg, world
-        self.most = max(cfg.barrels + [0])
-        self.renderer = make_renderer(cfg.renderer, world.robot, world.camera, self.most)
         self.models = {head: load_model(path) for head, path in models.items()}
         for model in self.models.values():
             model.warm_up()
+        self._mjcf: str | None = None
+        self._renderer: Any = None
+
+    def renderer(self, scene: World) -> Any:
+        """A renderer of ``scene``'s model (reused while the world stays the same)."""
+        mjcf = scene_mjcf(scene, self.world)
+        if mjcf != self._mjcf:
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = make_renderer(self.cfg.renderer, self.world.robot, self.world.camera, 0, mjcf)
+            self._mjcf = mjcf
+        return self._renderer
 
     def run(self, spec: EpisodeSpec, record: bool = False) -> tuple[EpisodeSpec, EpisodeResult]:
         cfg = self.cfg
         if spec.k != cfg.planner.k:
             cfg = copy.deepcopy(cfg)
             cfg.planner.k = spec.k
-        barrels = scene_barrels(cfg, self.world, spec)
-        renderer = self.renderer if len(barrels) == self.most else _PaddedRenderer(self.renderer, self.most)
+        scene = spec_world(cfg, self.world, spec)
         kind = "perception" if spec.knowledge == "none" else spec.knowledge
-        knowledge = make_knowledge(kind, self.world, cfg.forest, cfg.planner)
-        planner = LocalPlanner(spec.planner, cfg, self.world, knowledge, self.models.get(NEEDS_HEAD.get(spec.planner, "")))
-        return spec, run_episode(cfg, self.world, planner, renderer, barrels, record)
-
-
-class _PaddedRenderer:
-    """Renders fewer barrels with the one model built for the most, parking the rest far away."""
-
-    def __init__(self, renderer: Any, n: int) -> None:
-        self.renderer, self.n = renderer, n
-
-    def render(self, obstacles: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-        padded = np.tile([[1000.0, 1000.0, 0.2, 0.5]], (self.n, 1))
-        padded[: len(obstacles)] = obstacles
-        return self.renderer.render(padded, pose)
+        knowledge = make_knowledge(kind, self.world, scene.bounds, cfg.planner)
+        seed = int(np.random.SeedSequence(entropy=cfg.seed, spawn_key=(9, spec.barrels, spec.scene)).generate_state(1)[0])
+        planner = make_planner(spec.planner, cfg, self.world, knowledge,
+                               self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed)
+        route = Route(scene, self.world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
+                      cfg.planner.path_clearance)
+        result = run_episode(cfg, self.world, planner, self.renderer(scene), scene, route, record)
+        result.shortest = shortest_length(scene, self.world.robot, cfg.planner.global_resolution)
+        return spec, result
 
 
 _RUNNER: EpisodeRunner | None = None
@@ -124,10 +145,14 @@ def _run(spec: EpisodeSpec) -> tuple[EpisodeSpec, EpisodeResult]:
 
 
 def check_scenes(cfg: NavigateConfig, world: GenerateConfig, specs: list[EpisodeSpec]) -> None:
-    """Fail before any work when the barrels of a forest cannot be placed."""
+    """Fail before any work when a forest's barrels cannot be placed or a world cannot be built."""
+    if cfg.world != "forest":
+        if specs:
+            spec_world(cfg, world, specs[0])
+        return
     for density in {s.density for s in specs}:
         for b in cfg.barrels:
-            scene_barrels(cfg, world, EpisodeSpec(0, "", "", density, b, 0, cfg.planner.k))
+            spec_world(cfg, world, EpisodeSpec(0, "", "", density, b, 0, cfg.planner.k))
 
 
 def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], out: Path,
@@ -140,7 +165,7 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
     world = setup.world
     check_planner_steps(cfg, world)
-    specs = episode_specs(cfg, planners, ks)
+    specs = episode_specs(cfg, planners, ks, n_world_episodes(cfg, world))
     check_scenes(cfg, world, specs)
     make_renderer(cfg.renderer, world.robot, world.camera, 0).close()  # a missing OpenGL fails here, once
     files = results.settings(cfg, world, planners, ks, setup.models)
@@ -183,7 +208,7 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
 
 def navigate(config: Path | None, overrides: list[str], model_paths: list[Path], planners: str, out: Path,
              workers: int, ks: str | None, episode: int | None, force: bool, overwrite: bool,
-             resume: bool = False) -> str:
+             resume: bool = False, save_mjcf: Path | None = None) -> str:
     """`depthnav navigate`: resolve the models and their world, run every episode (or, with
     ``resume``, those an interrupted run left), write the report; returns the text to print
     (notes and warnings go to stderr)."""
@@ -193,6 +218,9 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     nav_overrides, world_overrides = split_overrides(overrides)
     cfg = load_config(NavigateConfig, config, nav_overrides)
+    check_world_name(cfg.world)
+    if save_mjcf is not None:
+        require_new_file(save_mjcf, "--save-mjcf", (".xml", ".mjcf"), ())
     try:
         k_list = [int(v) for v in ks.split(",")] if ks else None
     except ValueError:
@@ -206,7 +234,7 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
     if k_list is not None and len(set(k_list)) != len(k_list):
         raise DepthnavError(f"--k {ks!r} gives a candidate count twice; give each once")
     chosen, notes = resolve_planners(planners, setup.models)
-    specs = episode_specs(cfg, chosen, k_list)
+    specs = episode_specs(cfg, chosen, k_list, n_world_episodes(cfg, setup.world))
     if episode is not None and not 0 <= episode < len(specs):
         raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")
     for line in warned + notes:
@@ -221,10 +249,17 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
                 spec = specs[episode]
                 _, result = runner.run(spec, record=True)
                 png = work / f"episode_{episode}.png"
-                report.episode_plot(cfg, scene_barrels(cfg, setup.world, spec), result,
-                                    f"episode {episode}: {spec.planner} ({spec.knowledge}), {spec.barrels} "
-                                    f"barrels, scene {spec.scene}", png)
+                scene = spec_world(cfg, setup.world, spec)
+                where = (f"{spec.barrels} barrels, scene {spec.scene}" if cfg.world == "forest"
+                         else f"{results.world_label(cfg)}, pair {spec.scene}")
+                report.episode_plot(scene, cfg.goal_tolerance, result,
+                                    f"episode {episode}: {spec.planner} ({spec.knowledge}), {where}", png,
+                                    result.route)
                 text += f"\nepisode {episode} drawn to {out / png.name}"
+            if save_mjcf is not None:
+                spec = specs[episode if episode is not None else 0]
+                save_mjcf.write_text(scene_mjcf(spec_world(cfg, setup.world, spec), setup.world))
+                text += f"\nworld of episode {spec.episode} written to {save_mjcf} (open it in MuJoCo's viewer)"
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 where = aside(out) if replacing else out
