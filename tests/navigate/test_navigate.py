@@ -161,3 +161,18 @@ def test_navigation_benchmark_splits_planning_time():
         expected = {"naive": 0, "exhaustive": 200, "dwa": 200, "mppi": 1001}.get(name, row["checked"])
         assert row["checked"] == pytest.approx(expected, abs=1.0 if name == "mppi" else 0.0)
     assert "ms per replanning" in format_report(bench)
+
+
+def test_every_planner_reaches_the_goal_in_an_empty_sector_world(tmp_path, models):
+    """Two sectors, one door, no objects: every checked planner, in both knowledge modes, follows
+    the global path through the door (the naive planner checks nothing, so it is left out)."""
+    cfg = load_config(NavigateConfig, None, ["world=sector_sparse", "sector.sectors_x=2", "sector.sectors_y=1",
+                                             "sector.sparse_objects=0", "sector.pairs=1", "renderer=raycast",
+                                             "planner.exhaustive_angles=50", "planner.mppi_samples=300"])
+    heads = ModelSetup(WORLD, {"collision_free": models["collision_free"]})
+    planners = ["exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian"]
+    rows, _ = run_navigation(cfg, heads, planners, tmp_path / "sector", workers=2, progress=False)
+    assert len(rows) == len(planners) * 2
+    assert all(r["outcome"] == "SUCCEEDED" for r in rows), [(r["planner"], r["knowledge"], r["outcome"]) for r in rows]
+    straight = 4.0  # sector centre to sector centre through the door, at least
+    assert all(r["shortest_path_m"] >= straight - 1e-6 and 0.5 < r["spl"] <= 1.0 for r in rows)
