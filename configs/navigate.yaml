@@ -1,6 +1,7 @@
-# depthnav navigate: the paper's barrel-forest benchmark. Keys documented in
-# src/depthnav/config/navigate.py (NavigateConfig, ForestConfig, PlannerConfig). The robot, camera,
-# trajectory family and labels are not here: they come from the --model files.
+# depthnav navigate: the paper's barrel-forest benchmark and its Sector Worlds. Keys documented in
+# src/depthnav/config/navigate.py (NavigateConfig, ForestConfig, SectorConfig, PlannerConfig). The
+# robot, camera, trajectory family and labels are not here: they come from the --model files.
+world: forest           # forest | sector_sparse | sector_dense | a YAML world file
 scenes: 50
 barrels: [3, 5, 7]
 seed: 0
@@ -22,6 +23,24 @@ forest:
   min_spacing: 1.0      # m between barrel centres
   barrel_radius: 0.229
   barrel_height: 0.737
+  wall_thickness: 0.1   # m: walls just outside world_x x world_y; touching one is a collision
+  wall_height: 1.0
+sector:                 # the Sector Worlds (sector_sparse = world A, sector_dense = world B)
+  sectors_x: 3          # a 3 x 3 grid of 4 m sectors: 12 x 12 m
+  sectors_y: 3
+  sector_size: 4.0      # m
+  door_width: 1.2       # m, one door in each wall between two sectors
+  wall_thickness: 0.1
+  wall_height: 1.0
+  centre_clearance: 0.75  # m: no object this near a sector centre (episodes start and end there)
+  door_clearance: 0.7     # m: nor this near a door
+  object_spacing: 0.4     # m between object footprints
+  sparse_objects: 3       # per sector
+  dense_objects: 6
+  sparse_kinds: [box, cylinder, pole]
+  dense_kinds: [box, cylinder, pole, table, low, can]
+  pairs: 35               # start/goal sector pairs per world (the paper's 35)
+  world_seed: 0           # the static layout's seed
 planner:
   exhaustive_angles: 200
   dwa_speeds: 10        # 10 x 20 = 200 arcs
@@ -41,3 +60,12 @@ planner:
   perception_fraction: 0.6
   check_period: 0.5         # s
   costmap_resolution: 0.05  # m
+  mppi_samples: 1000        # MPPI control sequences per replanning (Nav2's batch)
+  mppi_horizon: 2.8         # s
+  mppi_noise_v: 0.2         # m/s
+  mppi_noise_w: 0.4         # rad/s
+  mppi_temperature: 0.03    # on costs normalised to [0, 1]
+  lookahead: 2.0            # m: the carrot's distance along the global path
+  global_resolution: 0.05   # m: the global planner's grid
+  rotate_threshold: 1.0     # rad: turn in place first towards a carrot this far off the heading
+  path_clearance: 0.2       # m: the global path's extra distance from the walls

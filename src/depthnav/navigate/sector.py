@@ -16,7 +16,7 @@ from the centre of one sector to the centre of another, both drawn from (seed, p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, SectorConfig
 from depthnav.errors import DepthnavError
 from depthnav.navigate.global_planner import OccupancyGrid
+from depthnav.navigate.world import Layout, boundary_walls
 
 WORLD_KEYS = {"sector_sparse": 2, "sector_dense": 3}
 LAYOUT_ATTEMPTS = 20
@@ -36,24 +37,13 @@ SIZE_ORDER = ("table", "box", "wall", "low", "cylinder", "can", "pole")
 
 
 @dataclass
-class SectorLayout:
-    """The static part of a Sector World."""
+class SectorLayout(Layout):
+    """The static part of a Sector World: its layout, sector centres and doors."""
 
-    name: str
-    bounds: tuple[float, float, float, float]
-    walls: np.ndarray
-    """(m, 8) boundary and interior walls (doors are the gaps)."""
-    objects: list[np.ndarray]
-    """Each object's (k, 8) solids."""
-    kinds: list[str]
-    centres: np.ndarray
+    centres: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """(S, 2) sector centres, metres."""
-    doors: np.ndarray
+    doors: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """(D, 2) door centres, metres."""
-
-    @property
-    def solids(self) -> np.ndarray:
-        return np.concatenate(self.objects + [self.walls]) if self.objects else self.walls
 
 
 def _interior_walls(cfg: SectorConfig, rng: np.random.Generator) -> tuple[list[np.ndarray], list[tuple[float, float]]]:
@@ -87,8 +77,6 @@ def build_layout(name: str, cfg: SectorConfig, robot: RobotConfig, resolution: f
     Raises:
         DepthnavError: when no layout of LAYOUT_ATTEMPTS keeps every sector reachable.
     """
-    from depthnav.navigate.world import boundary_walls
-
     dense = name == "sector_dense"
     count = cfg.dense_objects if dense else cfg.sparse_objects
     kinds = cfg.dense_kinds if dense else cfg.sparse_kinds

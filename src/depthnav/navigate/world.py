@@ -52,6 +52,26 @@ class World:
     """The kind of every object (walls excluded), for the pictures and the counts."""
 
 
+@dataclass
+class Layout:
+    """The static part of a world: its floor, walls and objects."""
+
+    name: str
+    bounds: tuple[float, float, float, float]
+    """(x_min, x_max, y_min, y_max) of the floor, metres."""
+    walls: np.ndarray
+    """(m, 8) boundary and interior walls."""
+    objects: list[np.ndarray]
+    """Each object's (k, 8) solids."""
+    kinds: list[str]
+    """Each object's kind."""
+
+    @property
+    def solids(self) -> np.ndarray:
+        """(n, 8) the objects' solids, then the walls'."""
+        return np.concatenate(self.objects + [self.walls]) if self.objects else self.walls
+
+
 def boundary_walls(bounds: tuple[float, float, float, float], thickness: float, height: float) -> np.ndarray:
     """(4, 8) walls just outside ``bounds``, closed at the corners."""
     x0, x1, y0, y1 = bounds

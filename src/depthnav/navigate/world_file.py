@@ -22,7 +22,7 @@ start or goal outside the floor or inside an obstacle, a goal the start cannot r
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +33,17 @@ from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, read_yaml
 from depthnav.errors import DepthnavError
 from depthnav.navigate.global_planner import OccupancyGrid, shortest_path
+from depthnav.navigate.world import Layout, boundary_walls
 
 TOP_KEYS = ("name", "bounds", "wall_thickness", "wall_height", "walls", "objects", "episodes")
 
 
 @dataclass
-class FileWorld:
-    """A world file's contents, checked."""
+class FileWorld(Layout):
+    """A world file's contents, checked: its layout and episodes."""
 
-    name: str
-    bounds: tuple[float, float, float, float]
-    walls: np.ndarray
-    objects: list[np.ndarray]
-    kinds: list[str]
-    episodes: list[tuple[tuple[float, float, float], tuple[float, float]]]
-
-    @property
-    def solids(self) -> np.ndarray:
-        return np.concatenate(self.objects + [self.walls]) if self.objects else self.walls
+    episodes: list[tuple[tuple[float, float, float], tuple[float, float]]] = field(default_factory=list)
+    """Each episode's start (x, y, heading) and goal (x, y), metres and radians."""
 
 
 def _numbers(value: Any, n: int, what: str) -> tuple[float, ...]:
@@ -78,8 +71,6 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWo
     Raises:
         DepthnavError: one line naming the file and the item at fault.
     """
-    from depthnav.navigate.world import boundary_walls
-
     where = str(path)
     if path.is_dir():
         raise DepthnavError(f"--world {path} is a directory; give a YAML world file or one of forest, "
@@ -120,7 +111,7 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWo
             raise DepthnavError(f"{where}: object {i} ({spec.get('kind')}) overlaps a wall; move it")
         objs.append(obj)
         kinds.append(str(spec.get("kind")))
-    world = FileWorld(str(data.get("name") or path.stem), bounds, solids_walls, objs, kinds, [])
+    world = FileWorld(str(data.get("name") or path.stem), bounds, solids_walls, objs, kinds)
     raw = _list(data, "episodes", where)
     if not raw:
         raise DepthnavError(f"{where}: give at least one episode, e.g. episodes: [{{start: [1, 1, 0], goal: [9, 7]}}]")
