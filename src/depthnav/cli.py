@@ -137,6 +137,8 @@ def train(
                                          help="Train only the new layers on cached backbone features."),
     resume: bool = typer.Option(False, help="Continue the run in --out from its last checkpoint."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out."),
+    force: bool = typer.Option(False, help="Accept a --val generated for another robot, camera intrinsics or "
+                               "labels (warns, recorded in the checkpoints' provenance)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set dropout=0.3"),
 ) -> None:
     """Fine-tune a network on a dataset, evaluating on the held-out file after every epoch."""
@@ -145,7 +147,7 @@ def train(
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
                                   freeze_backbone=freeze_backbone)
-    typer.echo(run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite))
+    typer.echo(run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force))
 
 
 @app.command()

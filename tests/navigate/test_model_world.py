@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from conftest import assert_one_line_error, run_cli, tiny_config, train_config
+from conftest import ROOT, assert_one_line_error, run_cli, tiny_config, train_config
 from depthnav.deploy.export import export
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate
@@ -86,4 +86,13 @@ def test_two_models_for_different_worlds_are_refused(tmp_path, wide_slow_model, 
     mixed = run_cli("train", "--data", str(tiny_dataset), "--val", str(wide_val), "--out", str(tmp_path / "mixed"),
                     "--arch", "compact", "--epochs", "1")
     assert_one_line_error(mixed, "were generated for different worlds")
-    assert not (tmp_path / "mixed").exists()
+    assert "or pass --force" in mixed.stderr and not (tmp_path / "mixed").exists()
+    both = run_cli("train", "--data", str(tiny_dataset), "--val", str(wide_val), "--out", str(tmp_path / "both"),
+                   "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--arch", "compact", "--epochs", "1",
+                   "--force")
+    assert both.returncode == 0, both.stderr
+    assert "warning: " in both.stderr and "trained anyway (--force" in both.stderr
+    from depthnav.learn.checkpoint import load_checkpoint
+
+    recorded = load_checkpoint(tmp_path / "both" / "best.pt")["provenance"]["forced_mismatches"]
+    assert "robot.radius 0.178 vs 0.25" in recorded[0]

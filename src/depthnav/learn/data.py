@@ -70,8 +70,10 @@ def _finite(values: np.ndarray, path: Path, key: str) -> np.ndarray:
     return values
 
 
-def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
-    """Refuse a validation file that cannot be compared with the training file."""
+def check_compatible(train: DatasetMeta, val: DatasetMeta, force: bool = False) -> list[str]:
+    """Refuse a validation file that cannot be compared with the training file; with ``force``
+    a different robot, camera intrinsics or labels (same image size and angles) is accepted and
+    returned as the lines to warn about and record."""
     if train.schema_version != val.schema_version:
         raise DepthnavError(f"schema versions differ: {train.path} is {train.schema_version}, "
                             f"{val.path} is {val.schema_version}; regenerate one of them")
@@ -81,14 +83,18 @@ def check_compatible(train: DatasetMeta, val: DatasetMeta) -> None:
     if not np.allclose(train.angles, val.angles):
         raise DepthnavError(f"{train.path} and {val.path} use different angle grids; generate both "
                             "with the same trajectory config")
-    differ = world_differences(train.world, val.world)
-    if differ:
-        raise DepthnavError(f"{train.path} and {val.path} were generated for different worlds "
-                            f"({'; '.join(differ[:4])}); generate both with the same robot, camera, "
-                            "trajectory and labels")
     if (train.seed, train.split) == (val.seed, val.split):
         raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
                             f"{val.split}); make the held-out file with --split test")
+    differ = world_differences(train.world, val.world)
+    if not differ:
+        return []
+    message = (f"{train.path} and {val.path} were generated for different worlds "
+               f"({'; '.join(differ[:4])})")
+    if not force:
+        raise DepthnavError(message + "; generate both with the same robot, camera, trajectory and labels, "
+                            "or pass --force")
+    return [message]
 
 
 def targets_for(meta: DatasetMeta, head: str, tie_tolerance: float) -> np.ndarray:

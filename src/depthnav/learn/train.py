@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,11 +146,12 @@ def predict(model: DepthNavNet, loader: DataLoader, frozen: bool, device: torch.
 
 
 def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = False,
-          overwrite: bool = False, progress: bool = True) -> TrainResult:
+          overwrite: bool = False, progress: bool = True, force: bool = False) -> TrainResult:
     """Train ``cfg`` on ``data``, evaluate on ``val`` every epoch, checkpoint into ``out``.
 
     ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
-    ``OUT.new`` and replaces ``out`` only when the run is complete."""
+    ``OUT.new`` and replaces ``out`` only when the run is complete. ``force`` accepts a ``val``
+    generated for another world (warned, and recorded in the checkpoints' provenance)."""
     out = Path(out)
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
@@ -157,7 +159,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
         replacing = overwrite and not resume and out.is_dir()
         existed = out.exists()
         try:
-            return _train(cfg, data, val, out, resume, overwrite, progress)
+            return _train(cfg, data, val, out, resume, overwrite, progress, force)
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
@@ -170,10 +172,12 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
 
 
 def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
-           progress: bool) -> TrainResult:
+           progress: bool, force: bool = False) -> TrainResult:
     cfg.validate()
     train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
-    check_compatible(train_meta, val_meta)
+    forced = check_compatible(train_meta, val_meta, force)
+    for line in forced:
+        print(f"warning: {line}; trained anyway (--force, recorded in the checkpoints)", file=sys.stderr)
     ckpt = _resume_checkpoint(out, resume)
     if ckpt is not None:
         cfg = _check_resume(cfg, ckpt)
@@ -250,7 +254,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
             result.history.append(record)
             if val_loss < best_loss:
                 best_loss, best_epoch = val_loss, epoch
-            payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data)
+            payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data, forced)
             payload["best_epoch"] = best_epoch
             payload["val_dataset"] = {"path": str(val), "seed": val_meta.seed, "split": val_meta.split,
                                       "n_samples": val_meta.n_samples}
@@ -351,7 +355,7 @@ def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.op
 
 def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
              best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
-             data: Path) -> dict[str, Any]:
+             data: Path, forced: list[str] | None = None) -> dict[str, Any]:
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
         "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
@@ -365,7 +369,7 @@ def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainCon
         "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
                     "split": meta.split, "n_samples": meta.n_samples},
         "prior": prior, "metrics": _plain(record),
-        "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__)),
+        "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),
     }
 
 
@@ -381,10 +385,10 @@ def _plain(value: Any) -> Any:
 
 
 def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: Path, resume: bool,
-        overwrite: bool) -> str:
+        overwrite: bool, force: bool = False) -> str:
     """`depthnav train`: load the config, train, and return the lines to print."""
     cfg = load_config(TrainConfig, config, overrides)
-    result = train(cfg, data, val, out, resume=resume, overwrite=overwrite)
+    result = train(cfg, data, val, out, resume=resume, overwrite=overwrite, force=force)
     lines = []
     if result.history:
         last = result.history[-1]
