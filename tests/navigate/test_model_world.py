@@ -96,3 +96,10 @@ def test_two_models_for_different_worlds_are_refused(tmp_path, wide_slow_model, 
 
     recorded = load_checkpoint(tmp_path / "both" / "best.pt")["provenance"]["forced_mismatches"]
     assert "robot.radius 0.178 vs 0.25" in recorded[0]
+    # export's parity check on data of another world: refused, or warned with --force.
+    ckpt = str(tmp_path / "run" / "best.pt")
+    assert_one_line_error(run_cli("export", "--checkpoint", ckpt, "--out", str(tmp_path / "x.pt"), "--data",
+                                  str(wide_val)), "or pass --force")
+    parity = run_cli("export", "--checkpoint", ckpt, "--out", str(tmp_path / "x.pt"), "--data", str(wide_val),
+                     "--force")
+    assert parity.returncode == 0 and "used for the parity check anyway" in parity.stderr

@@ -89,8 +89,10 @@ def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
     return meta
 
 
-def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> tuple[torch.Tensor, str]:
-    """(n, H, W) held-out depth images: from ``data``, else the run's validation file."""
+def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8,
+                        force: bool = False) -> tuple[torch.Tensor, str]:
+    """(n, H, W) held-out depth images: from ``data``, else the run's validation file. Data of
+    another world than the checkpoint's is refused unless ``force`` (then warned)."""
     candidates = [Path(data)] if data is not None else [Path(p) for p in [ckpt.get("val_dataset", {}).get("path", "")] if p]
     for path in candidates:
         if path.is_file() and h5py.is_hdf5(path):
@@ -99,9 +101,12 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8) -> 
                     if data is not None and "config" in f.attrs:
                         differ = world_differences(checkpoint_world(ckpt), stored_config(f))
                         if differ:
-                            raise DepthnavError(f"--data {path} was generated for another world than the "
-                                                f"checkpoint ({'; '.join(differ[:4])}); give held-out data "
-                                                "of the model's own settings")
+                            line = (f"--data {path} was generated for another world than the checkpoint "
+                                    f"({'; '.join(differ[:4])})")
+                            if not force:
+                                raise DepthnavError(line + "; give held-out data of the model's own settings, "
+                                                    "or pass --force")
+                            print(f"warning: {line}; used for the parity check anyway (--force)", file=sys.stderr)
                     images = f[DEPTH][: min(n, f[DEPTH].shape[0])]
                     if images.size and np.isfinite(images).mean() < 0.01:
                         print(f"warning: the {len(images)} parity-check images of {path} are almost all "
@@ -125,7 +130,7 @@ def _check_out(out: Path, fmt: str, overwrite: bool, checkpoint: Path) -> None:
 
 
 def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | None = None,
-           overwrite: bool = False) -> ExportResult:
+           overwrite: bool = False, force: bool = False) -> ExportResult:
     """Write ``out`` in ``fmt`` from ``checkpoint`` and verify it (see the module docstring)."""
     if fmt not in FORMATS:
         raise DepthnavError(f"unknown --format {fmt!r}; use one of {', '.join(FORMATS)}")
@@ -135,7 +140,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
         _require_onnx()
     ckpt = load_checkpoint(checkpoint)
     wrapper = DeployedModel(model_from_checkpoint(ckpt)).eval()
-    images, source = verification_images(ckpt, data)
+    images, source = verification_images(ckpt, data, force=force)
     meta = json.dumps(metadata(ckpt, fmt), default=float)
     _require_space(wrapper, out)
     tmp = out.with_name(out.stem + ".partial" + out.suffix)  # runtimes check the suffix
@@ -166,9 +171,9 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
     return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
 
 
-def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: bool) -> str:
+def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: bool, force: bool = False) -> str:
     """`depthnav export`: write and verify the file; returns the lines to print."""
-    r = export(checkpoint, out, fmt, data, overwrite)
+    r = export(checkpoint, out, fmt, data, overwrite, force)
     lines = [f"wrote {r.out} ({r.format})",
              f"verified on {r.samples} held-out images from {r.source}: eager vs converted max |diff| "
              f"{r.max_diff_scripted:.1e}, eager vs reloaded in a fresh process {r.max_diff_reloaded:.1e} "
