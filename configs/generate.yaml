@@ -38,6 +38,10 @@ scene:                  # three trash cans ahead of the robot
   min_spacing: 0.0             # m between can surfaces
   robot_clearance: 0.1         # m between a can and the expanded start footprint
   max_attempts: 10000
+  family: cans                 # cans (the paper's) | mixed (objects of the library, below)
+  kinds: [can, cylinder, pole, box, table, low]   # mixed only: each object's kind, uniform
+  min_objects: 1               # mixed only: objects per scene, uniform in [min, max]
+  max_objects: 5
 
 trajectory:             # near-identity controller on the unicycle (PiPS trajectory family)
   n_angles: 51

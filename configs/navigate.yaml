@@ -2,6 +2,7 @@
 # src/depthnav/config/navigate.py (NavigateConfig, ForestConfig, SectorConfig, PlannerConfig). The
 # robot, camera, trajectory family and labels are not here: they come from the --model files.
 world: forest           # forest | sector_sparse | sector_dense | a YAML world file
+knowledge: [perception, costmap]  # each checked planner runs with each
 scenes: 50
 barrels: [3, 5, 7]
 seed: 0

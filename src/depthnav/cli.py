@@ -225,6 +225,7 @@ def navigate(
     resume: bool = typer.Option(False, help="Finish an interrupted run in --out, reusing its finished episodes."),
     world: Optional[str] = typer.Option(None, help="forest (default), sector_sparse, sector_dense, or a "
                                         "YAML world file."),
+    knowledge: Optional[str] = typer.Option(None, help="perception,costmap (default: both), or one of them."),
     save_mjcf: Optional[Path] = typer.Option(None, help="Also write the world of --episode (or episode 0) "
                                              "as MJCF, for MuJoCo's viewer."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
@@ -233,7 +234,8 @@ def navigate(
     informed sampling against exhaustive search, DWA and MPPI."""
     from depthnav.navigate.runner import navigate as run
 
-    overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world)
+    overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
+                                  knowledge=knowledge)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
                    k, episode, force, overwrite, resume, save_mjcf))
 

@@ -1,7 +1,9 @@
 """The HDF5 dataset: its schema's key names in one place, the writer and a validating opener.
 
 ``data/README.md`` is the written spec of this schema; keep the two in step and bump
-SCHEMA_VERSION on any change a reader would notice.
+SCHEMA_VERSION on any change a reader would notice. A mixed-scene file (``scene.family: mixed``)
+stores its scenes as ``scene/solids`` and ``scene/object_index`` instead of ``scene/obstacles``;
+everything else, and every cans file, is as in version 1.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import h5py
 import numpy as np
 import yaml
 
-from depthnav.config import GenerateConfig, dump_yaml, from_dict
+from depthnav.config import GenerateConfig, SceneConfig, from_dict, to_dict
 from depthnav.errors import DepthnavError
+from depthnav.objects import SOLID_COLUMNS
 from depthnav.stats import PixelStats
 
 SCHEMA = "depthnav.dataset"
@@ -24,6 +27,8 @@ SCHEMA_VERSION = 1
 
 DEPTH = "depth"
 OBSTACLES = "scene/obstacles"
+SOLIDS = "scene/solids"
+OBJECT_INDEX = "scene/object_index"
 ANGLES = "trajectories/angles"
 POSES = "trajectories/poses"
 TIMES = "trajectories/times"
@@ -40,9 +45,48 @@ def label_key(checker: str, name: str) -> str:
     return f"{LABELS}/{checker}/{name}"
 
 
-def per_sample_keys() -> list[str]:
-    """Paths of every per-sample array except the depth images (leading dimension: sample)."""
-    return [OBSTACLES] + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS]
+def scene_keys(family: str = "cans") -> list[str]:
+    """Paths of the per-sample scene arrays of a file of scene ``family`` ("cans" or "mixed")."""
+    return [SOLIDS, OBJECT_INDEX] if family == "mixed" else [OBSTACLES]
+
+
+def per_sample_keys(family: str = "cans") -> list[str]:
+    """Paths of every per-sample array except the depth images (leading dimension: sample), for a
+    file of scene ``family``."""
+    return scene_keys(family) + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS]
+
+
+def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """One mixed scene as stored: (slots, 8) float64 solids with NaN rows after the scene's own,
+    and (slots,) int16 object index with -1 there.
+
+    Args:
+        solids: (m, 8) solids, m <= slots.
+        object_index: (m,) the object each solid belongs to.
+    """
+    m = len(solids)
+    assert m <= slots and len(object_index) == m, (m, slots, len(object_index))
+    padded = np.full((slots, len(SOLID_COLUMNS)), np.nan)
+    padded[:m] = solids
+    index = np.full(slots, -1, dtype=np.int16)
+    index[:m] = object_index
+    return padded, index
+
+
+def unpad_solids(solids: np.ndarray) -> np.ndarray:
+    """A stored scene's solids without the NaN padding: (slots, 8) -> (m, 8)."""
+    solids = np.asarray(solids, dtype=np.float64)
+    return solids[~np.isnan(solids[:, 0])]
+
+
+def config_yaml(cfg: GenerateConfig) -> str:
+    """The config as stored in a dataset (and a run's manifest): YAML as ``dump_yaml`` writes it,
+    except that a cans config leaves out SceneConfig.MIXED_KEYS, so a cans file is exactly what
+    it was before the mixed family existed (the keys load back as their defaults)."""
+    data = to_dict(cfg)
+    if cfg.scene.family == "cans":
+        data["scene"] = {k: v for k, v in data["scene"].items() if k not in SceneConfig.MIXED_KEYS}
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
 def deflate_chunk(image: np.ndarray, level: int) -> bytes:
@@ -69,7 +113,7 @@ class DatasetWriter:
         f.attrs["seed"] = cfg.seed
         f.attrs["split"] = cfg.split
         f.attrs["renderer"] = cfg.renderer
-        f.attrs["config"] = dump_yaml(cfg)
+        f.attrs["config"] = config_yaml(cfg)
         f.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
         depth = f.create_dataset(DEPTH, shape=(n, h, w), dtype="<f4", chunks=(1, h, w),
                                  compression="gzip",
@@ -78,10 +122,14 @@ class DatasetWriter:
         depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
         rows = min(cfg.block_size, n)  # per-sample arrays: one chunk per written block, gzip
         packed = {"compression": "gzip", "compression_opts": cfg.compression_level}
-        obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
-                                     **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
-        obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
-        obstacles.attrs["units"] = "m"
+        self.family = cfg.scene.family
+        if self.family == "mixed":
+            _create_solids(f, n, cfg.scene.solid_slots, rows, packed)
+        else:
+            obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
+                                         **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
+            obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
+            obstacles.attrs["units"] = "m"
         n_angles = len(angles)
         labels = f.create_group(LABELS)
         labels.attrs["collision_free_threshold"] = cfg.labels.collision_free_threshold
@@ -111,13 +159,14 @@ class DatasetWriter:
 
         Args:
             chunks: each sample's depth image encoded by :func:`deflate_chunk`.
-            arrays: every key of :func:`per_sample_keys` with a leading dimension of len(chunks).
+            arrays: every key of :func:`per_sample_keys` (of the file's scene family) with a
+                leading dimension of len(chunks).
         """
         depth = self.file[DEPTH]
         for i, chunk in enumerate(chunks):
             depth.id.write_direct_chunk((start + i, 0, 0), chunk)
         stop = start + len(chunks)
-        for key in per_sample_keys():
+        for key in per_sample_keys(self.family):
             self.file[key][start:stop] = arrays[key]
 
     def finish(self, stats: PixelStats) -> None:
@@ -133,6 +182,19 @@ class DatasetWriter:
 
     def close(self) -> None:
         self.file.close()
+
+
+def _create_solids(f: h5py.File, n: int, slots: int, rows: int, packed: dict[str, Any]) -> None:
+    """The mixed scene datasets: (n, slots, 8) float64 solids, NaN-padded, and (n, slots) int16
+    object index, -1-padded; chunks of ``rows`` samples, compressed as ``packed`` says."""
+    solids = f.create_dataset(SOLIDS, shape=(n, slots, len(SOLID_COLUMNS)), dtype="<f8",
+                              chunks=(rows, slots, len(SOLID_COLUMNS)), fillvalue=np.nan, **packed)
+    solids.attrs["columns"] = list(SOLID_COLUMNS)
+    solids.attrs["units"] = "m; yaw rad; kind a code"
+    solids.attrs["kinds"] = "0 cylinder (radius half_a), 1 box (half-lengths half_a, half_b, turned by yaw)"
+    index = f.create_dataset(OBJECT_INDEX, shape=(n, slots), dtype="<i2", chunks=(rows, slots),
+                             fillvalue=-1, **packed)
+    index.attrs["kind"] = "the object (0, 1, ...) each solid belongs to; -1 for padding"
 
 
 def open_dataset(path: Path) -> h5py.File:
@@ -160,7 +222,8 @@ def open_dataset(path: Path) -> h5py.File:
         f.close()
         raise DepthnavError(f"{path} has dataset schema version {version}, this depthnav reads "
                             f"{SCHEMA_VERSION}; regenerate it with this version")
-    missing = [k for k in (DEPTH, ANGLES, POSES, STATS, OBSTACLES) if k not in f]  # labels: per use
+    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(_family(f)))  # labels: per use
+    missing = [k for k in required if k not in f]
     if missing or not f.attrs.get("complete", False):
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
@@ -180,8 +243,12 @@ def _inconsistency(f: h5py.File) -> str | None:
         return "its stored config cannot be read"
     n = int(f.attrs.get("n_samples", -1))
     a, p = cfg.trajectory.n_angles, int(round(cfg.trajectory.horizon / cfg.trajectory.pose_dt)) + 1
-    expected = {DEPTH: (n, cfg.camera.height, cfg.camera.width), ANGLES: (a,), POSES: (a, p, 3),
-                OBSTACLES: (n, cfg.scene.n_cans, 4)}
+    expected = {DEPTH: (n, cfg.camera.height, cfg.camera.width), ANGLES: (a,), POSES: (a, p, 3)}
+    if cfg.scene.family == "mixed":
+        expected[SOLIDS] = (n, cfg.scene.solid_slots, len(SOLID_COLUMNS))
+        expected[OBJECT_INDEX] = (n, cfg.scene.solid_slots)
+    else:
+        expected[OBSTACLES] = (n, cfg.scene.n_cans, 4)
     for checker in CHECKERS:
         expected[label_key(checker, "last_free_index")] = (n, a)
         expected[label_key(checker, "last_free_pose")] = (n, a, 3)
@@ -190,6 +257,15 @@ def _inconsistency(f: h5py.File) -> str | None:
         if key in f and tuple(f[key].shape) != shape:
             return f"{key} has shape {tuple(f[key].shape)}, its config and n_samples say {shape}"
     return None
+
+
+def _family(f: h5py.File) -> str:
+    """The scene family an open file's stored config names; "cans" when the config cannot be read
+    (the consistency check then says so)."""
+    try:
+        return stored_config(f).scene.family
+    except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return "cans"
 
 
 def stored_config(f: h5py.File) -> GenerateConfig:

@@ -1,12 +1,18 @@
-"""Scenes: random trash-can layouts and the MuJoCo model that holds them.
+"""Scenes: random trash-can (or mixed-object) layouts and the MuJoCo model that holds them.
 
-A scene is an obstacle array of shape (n_cans, 4) with columns (x, y, radius, height) in metres,
-in the robot's start frame (x forward, y left, z up, origin at the base centre on the floor). It is
-the whole of a sample's scene: :func:`build_mjcf` turns it (with the robot and camera config) into
-the MJCF that was rendered, so every sample can be rebuilt from the file alone.
+A cans scene is an obstacle array of shape (n_cans, 4) with columns (x, y, radius, height) in
+metres, in the robot's start frame (x forward, y left, z up, origin at the base centre on the
+floor). It is the whole of a sample's scene: :func:`build_mjcf` turns it (with the robot and
+camera config) into the MJCF that was rendered, so every sample can be rebuilt from the file alone.
+
+A mixed scene (``scene.family: mixed``) is a solids array (m, 8) of :mod:`depthnav.objects`
+(columns SOLID_COLUMNS) with the (m,) index of the object each solid belongs to; its MJCF is
+``world_mjcf(objects.mjcf_geoms(solids), ...)``.
 
 For speed a worker builds one model per dataset and moves the cans per sample with
-:func:`place_obstacles`; a test checks this renders exactly like a model built from the MJCF.
+:func:`place_obstacles` (or, for mixed scenes, moves and resizes the slots of
+:func:`build_mixed_model` with :func:`place_solids`); tests check both render exactly like a
+model built from the MJCF.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import numpy as np
 
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
+from depthnav.objects import (BOX, CYLINDER, KIND, SOLID_COLUMNS, box, cylinder, footprint_distance,
+                              footprint_radius, footprints_overlap, mjcf_geoms, sample_object)
 
 OBSTACLE_COLUMNS = ("x", "y", "radius", "height")
 """Column names of an obstacle array, all in metres."""
@@ -30,6 +38,15 @@ CAN_PREFIX = "can"
 
 FLOOR_HALF_SIZE = 50.0
 """Half side of the rendered floor plane, metres."""
+
+BOX_SLOT_PREFIX = "mixbox"
+"""The box slots of a mixed model are named mixbox0, mixbox1, ..."""
+CYLINDER_SLOT_PREFIX = "mixcyl"
+"""The cylinder slots of a mixed model are named mixcyl0, mixcyl1, ..."""
+PARK_X = 100.0
+"""Unused slots wait this far ahead, metres: beyond the far clip plane (20 m) and the floor's edge."""
+PARK_HALF = 0.1
+"""Half size of a parked slot (each half-length, and a cylinder's radius), metres."""
 
 
 def sample_obstacles(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator) -> np.ndarray:
@@ -67,6 +84,68 @@ def sample_obstacles(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Genera
     if not placed:
         return np.zeros((0, 4))
     return np.stack(placed)
+
+
+def sample_solids(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Draw one mixed scene's objects by rejection sampling.
+
+    The count is uniform in [min_objects, max_objects]; each object's centre is uniform in
+    ``x_range`` x ``y_range``, its kind uniform over ``kinds`` and its size from
+    :func:`depthnav.objects.sample_object`. An object is rejected when its footprint comes within
+    ``min_spacing`` of another's (:func:`depthnav.objects.footprints_overlap`) or within
+    ``robot_clearance`` of the robot's safety-expanded starting footprint (a circle of radius
+    robot.radius + robot.safety_expansion about the origin).
+
+    Returns:
+        (m, 8) float64 solids (metres, radians) and (m,) int16 index of the object each solid
+        belongs to (0 .. count - 1, objects in drawing order).
+
+    Raises:
+        DepthnavError: when ``max_attempts`` draws cannot place all objects.
+    """
+    footprint = robot.radius + robot.safety_expansion
+    count = int(rng.integers(cfg.min_objects, cfg.max_objects + 1))
+    placed: list[np.ndarray] = []
+    bounds: list[tuple[float, float, float]] = []  # each placed object's bounding circle
+    attempts = 0
+    while len(placed) < count:
+        attempts += 1
+        if attempts > cfg.max_attempts:
+            raise DepthnavError(
+                f"cannot place {count} objects of scene.kinds [{', '.join(cfg.kinds)}] with scene.min_spacing="
+                f"{cfg.min_spacing} m in x {list(cfg.x_range)} m, y {list(cfg.y_range)} m after "
+                f"{cfg.max_attempts} draws; lower scene.max_objects or min_spacing, or widen the region")
+        x = rng.uniform(*cfg.x_range)
+        y = rng.uniform(*cfg.y_range)
+        kind = cfg.kinds[int(rng.integers(len(cfg.kinds)))]
+        solids = sample_object(kind, x, y, rng)
+        if footprint_distance(solids, np.zeros(2)).min() < footprint + cfg.robot_clearance:
+            continue
+        circle = _bounding_circle(solids)
+        if any(_circles_within(circle, near, cfg.min_spacing)
+               and footprints_overlap(solids, other, cfg.min_spacing) for near, other in zip(bounds, placed)):
+            continue
+        placed.append(solids)
+        bounds.append(circle)
+    if not placed:
+        return np.zeros((0, len(SOLID_COLUMNS))), np.zeros(0, dtype=np.int16)
+    owner = np.concatenate([np.full(len(p), i, dtype=np.int16) for i, p in enumerate(placed)])
+    return np.concatenate(placed), owner
+
+
+def _bounding_circle(solids: np.ndarray) -> tuple[float, float, float]:
+    """(x, y, radius) of a circle holding an object's footprint, metres: about the centre that
+    :func:`depthnav.objects.footprint_radius` measures from (the solid's own for one solid, the
+    mean of the solids' centres for several)."""
+    x, y = solids[0, 1:3] if len(solids) == 1 else solids[:, 1:3].mean(axis=0)
+    return float(x), float(y), footprint_radius(solids)
+
+
+def _circles_within(a: tuple[float, float, float], b: tuple[float, float, float], margin: float) -> bool:
+    """Whether two bounding circles (x, y, radius; metres) come within ``margin`` of each other: a
+    cheap test the exact footprint test can only pass when this one does."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= a[2] + b[2] + margin
 
 
 def fovy_degrees(camera: CameraConfig) -> float:
@@ -144,3 +223,68 @@ def place_obstacles(model: mujoco.MjModel, obstacles: np.ndarray) -> None:
         model.geom_pos[gid] = (x, y, h / 2)
         model.geom_aabb[gid] = (0.0, 0.0, 0.0, r, r, h / 2)
         model.geom_rbound[gid] = math.hypot(r, h / 2)
+
+
+def build_mixed_mjcf(robot: RobotConfig, camera: CameraConfig, max_objects: int) -> str:
+    """The MJCF of the mixed-scene model: floor, robot and camera as in :func:`world_mjcf`, and
+    slots for ``max_objects`` objects, all parked at x = PARK_X: max_objects * SOLIDS_PER_OBJECT
+    box geoms (BOX_SLOT_PREFIX{i}) and max_objects cylinder geoms (CYLINDER_SLOT_PREFIX{i}).
+    :func:`place_solids` moves and resizes them per sample."""
+    side = 2 * PARK_HALF
+    boxes = np.tile(box(PARK_X, 0.0, side, side, side), (SceneConfig.SOLIDS_PER_OBJECT * max_objects, 1))
+    cylinders = np.tile(cylinder(PARK_X, 0.0, PARK_HALF, side), (max_objects, 1))
+    geoms = "\n".join(filter(None, (mjcf_geoms(boxes, BOX_SLOT_PREFIX),
+                                      mjcf_geoms(cylinders, CYLINDER_SLOT_PREFIX))))
+    return world_mjcf(geoms, robot, camera, name="depthnav_mixed_scene")
+
+
+def build_mixed_model(robot: RobotConfig, camera: CameraConfig, max_objects: int) -> mujoco.MjModel:
+    """Compile :func:`build_mixed_mjcf` into a model."""
+    return mujoco.MjModel.from_xml_string(build_mixed_mjcf(robot, camera, max_objects))
+
+
+def _slot_ids(model: mujoco.MjModel, prefix: str) -> list[int]:
+    """Geom ids of the slots ``{prefix}0``, ``{prefix}1``, ... of a mixed model, in order."""
+    ids: list[int] = []
+    while (gid := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{prefix}{len(ids)}")) >= 0:
+        ids.append(gid)
+    return ids
+
+
+def place_solids(model: mujoco.MjModel, solids: np.ndarray) -> None:
+    """Move and resize the slots of a :func:`build_mixed_model` model to ``solids``, in place.
+
+    The i-th box solid goes to box slot i, the j-th cylinder to cylinder slot j; the slots left
+    over are parked as :func:`build_mixed_mjcf` built them. Rows whose kind is NaN (a stored
+    scene's padding) are skipped. Updates the geom sizes, positions, orientations (yaw about z;
+    the box slots' ``geom_sameframe`` is cleared, else MuJoCo would keep the orientation the
+    compiler saw) and the bounding volumes that ray casting uses, with the arithmetic of
+    :func:`depthnav.objects.mjcf_geoms`, so the model renders exactly like one compiled from that
+    MJCF. Call ``mujoco.mj_kinematics`` afterwards so the data's geom poses follow.
+
+    Args:
+        solids: (m, 8) solids, metres and radians; no more boxes or cylinders than slots.
+    """
+    solids = np.asarray(solids, dtype=np.float64).reshape(-1, len(SOLID_COLUMNS))
+    solids = solids[~np.isnan(solids[:, KIND])]
+    side = 2 * PARK_HALF
+    parked = {BOX: box(PARK_X, 0.0, side, side, side), CYLINDER: cylinder(PARK_X, 0.0, PARK_HALF, side)}
+    for kind, prefix in ((BOX, BOX_SLOT_PREFIX), (CYLINDER, CYLINDER_SLOT_PREFIX)):
+        ids = _slot_ids(model, prefix)
+        mine = solids[solids[:, KIND] == kind]
+        assert len(mine) <= len(ids), f"{len(mine)} solids of kind {kind} for {len(ids)} {prefix} slots"
+        slots = np.concatenate([mine, np.tile(parked[kind], (len(ids) - len(mine), 1))])
+        if kind == BOX:
+            model.geom_sameframe[ids] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+        for gid, (_, x, y, z0, z1, a, b, yaw) in zip(ids, slots.tolist()):
+            half = (z1 - z0) / 2
+            model.geom_pos[gid] = (x, y, (z1 + z0) / 2)
+            if kind == BOX:
+                model.geom_size[gid] = (a, b, half)
+                model.geom_quat[gid] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+                model.geom_aabb[gid] = (0.0, 0.0, 0.0, a, b, half)
+                model.geom_rbound[gid] = math.sqrt(a * a + b * b + half * half)
+            else:
+                model.geom_size[gid] = (a, half, 0.0)
+                model.geom_aabb[gid] = (0.0, 0.0, 0.0, a, a, half)
+                model.geom_rbound[gid] = math.hypot(a, half)

@@ -10,15 +10,16 @@ from __future__ import annotations
 import math
 import os
 import warnings
-from typing import Protocol
+from typing import Callable, Protocol
 
 import mujoco
 import numpy as np
 
 from depthnav.camera import pixel_rays
-from depthnav.config import CameraConfig, RobotConfig
+from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
-from depthnav.scene import ROBOT_GROUP, build_model, check_gl_intrinsics, place_obstacles
+from depthnav.scene import (ROBOT_GROUP, build_mixed_model, build_model, check_gl_intrinsics,
+                            place_obstacles, place_solids)
 
 RENDERERS = ("gl", "raycast")
 
@@ -29,7 +30,8 @@ class DepthRenderer(Protocol):
     def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
         """(height, width) float32 metres, NaN for no return; pose is the robot's (x, y, heading).
-        ``obstacles`` (n, 4) moves the model's cans first; None renders the model as it is."""
+        ``obstacles`` moves the model's obstacles first: (n, 4) cans for a cans model, (m, 8)
+        solids (NaN rows skipped) for a mixed one; None renders the model as it is."""
         ...
 
     def close(self) -> None:
@@ -58,10 +60,16 @@ class GLDepthRenderer:
     """MuJoCo's offscreen OpenGL depth renderer (headless EGL or OSMesa via MUJOCO_GL)."""
 
     def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int,
-                 model: mujoco.MjModel | None = None) -> None:
+                 model: mujoco.MjModel | None = None, mixed_objects: int | None = None) -> None:
+        """Args:
+            n_cans: the cans of the model built when neither ``model`` nor ``mixed_objects`` is given.
+            model: render this model instead of building one.
+            mixed_objects: build (without ``model``) the mixed model with slots for this many
+                objects, and take (m, 8) solids in :meth:`render`.
+        """
         check_gl_intrinsics(camera)
         self.camera = camera
-        self.model = model if model is not None else _can_model(robot, camera, n_cans)
+        self.model, self.place = _scene_model(robot, camera, n_cans, model, mixed_objects)
         self.data = mujoco.MjData(self.model)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[ROBOT_GROUP] = 0
@@ -81,7 +89,7 @@ class GLDepthRenderer:
     def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
         if obstacles is not None:
-            place_obstacles(self.model, obstacles)
+            self.place(self.model, obstacles)
         _set_robot_pose(self.model, self.data, pose)
         self.renderer.update_scene(self.data, camera="depth", scene_option=self.option)
         return apply_range(self.renderer.render(), self.camera)
@@ -94,9 +102,10 @@ class RaycastDepthRenderer:
     """Ray casting with ``mujoco.mj_multiRay``: one ray per pixel, no OpenGL needed."""
 
     def __init__(self, robot: RobotConfig, camera: CameraConfig, n_cans: int,
-                 model: mujoco.MjModel | None = None) -> None:
+                 model: mujoco.MjModel | None = None, mixed_objects: int | None = None) -> None:
+        """Args as :class:`GLDepthRenderer`."""
         self.camera = camera
-        self.model = model if model is not None else _can_model(robot, camera, n_cans)
+        self.model, self.place = _scene_model(robot, camera, n_cans, model, mixed_objects)
         self.data = mujoco.MjData(self.model)
         self.rays = pixel_rays(camera).reshape(-1, 3)
         self.groups = np.ones(6, dtype=np.uint8)
@@ -109,7 +118,7 @@ class RaycastDepthRenderer:
     def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
                ) -> np.ndarray:
         if obstacles is not None:
-            place_obstacles(self.model, obstacles)
+            self.place(self.model, obstacles)
         x, y, heading = pose
         c, s = math.cos(heading), math.sin(heading)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -131,13 +140,39 @@ def _can_model(robot: RobotConfig, camera: CameraConfig, n_cans: int) -> mujoco.
     return build_model(np.tile([[100.0, 0.0, 0.2, 0.5]], (n_cans, 1)), robot, camera)
 
 
+Placer = Callable[[mujoco.MjModel, np.ndarray], None]
+"""Moves a scene's obstacles into a model: place_obstacles (cans) or place_solids (mixed)."""
+
+
+def _scene_model(robot: RobotConfig, camera: CameraConfig, n_cans: int, model: mujoco.MjModel | None,
+                 mixed_objects: int | None) -> tuple[mujoco.MjModel, Placer]:
+    """A renderer's model and the function that places a scene's obstacles in it: the given model
+    or a new one (mixed slots for ``mixed_objects`` objects, else ``n_cans`` cans)."""
+    place = place_solids if mixed_objects is not None else place_obstacles
+    if model is not None:
+        return model, place
+    if mixed_objects is not None:
+        return build_mixed_model(robot, camera, mixed_objects), place
+    return _can_model(robot, camera, n_cans), place
+
+
 def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: int,
-                  mjcf: str | None = None) -> DepthRenderer:
+                  mjcf: str | None = None, mixed_objects: int | None = None) -> DepthRenderer:
     """The renderer called ``kind`` ("gl" or "raycast"): of a model with ``n_cans`` movable cans,
-    or of the world ``mjcf`` (from :func:`depthnav.scene.world_mjcf`) as it stands."""
+    of the mixed model with slots for ``mixed_objects`` objects (render takes (m, 8) solids), or
+    of the world ``mjcf`` (from :func:`depthnav.scene.world_mjcf`) as it stands."""
     model = mujoco.MjModel.from_xml_string(mjcf) if mjcf is not None else None
     if kind == "gl":
-        return GLDepthRenderer(robot, camera, n_cans, model)
+        return GLDepthRenderer(robot, camera, n_cans, model, mixed_objects)
     if kind == "raycast":
-        return RaycastDepthRenderer(robot, camera, n_cans, model)
+        return RaycastDepthRenderer(robot, camera, n_cans, model, mixed_objects)
     raise DepthnavError(f"unknown renderer {kind!r}; use one of {', '.join(RENDERERS)}")
+
+
+def scene_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, scene: SceneConfig) -> DepthRenderer:
+    """The renderer ``kind`` of a generation config's scene family: ``scene.n_cans`` cans (render
+    takes (n, 4) obstacles) or, for ``mixed``, slots for ``scene.max_objects`` objects (render
+    takes (m, 8) solids)."""
+    if scene.family == "mixed":
+        return make_renderer(kind, robot, camera, 0, mixed_objects=scene.max_objects)
+    return make_renderer(kind, robot, camera, scene.n_cans)

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
 from depthnav.errors import ConfigError
+from depthnav.objects import OBJECT_KINDS
 
 MAX_POSES = 100_000
 """Poses per trajectory (and RK4 steps per pose) beyond this are refused: memory, not physics."""
@@ -111,7 +112,13 @@ class CameraConfig:
 
 @dataclass
 class SceneConfig:
-    """How each sample's obstacles (trash cans) are drawn, in the robot's start frame."""
+    """How each sample's obstacles are drawn, in the robot's start frame.
+
+    Family ``cans`` (the paper's, the default): ``n_cans`` upright trash cans. Family ``mixed``:
+    ``min_objects`` to ``max_objects`` objects of the library in :mod:`depthnav.objects` (kinds
+    from ``kinds``, sizes from its sampler). Both share the region, spacing, clearance and
+    attempt keys.
+    """
 
     n_cans: int = 3
     """Number of cans per scene."""
@@ -120,15 +127,38 @@ class SceneConfig:
     can_height: Range = (0.737, 0.737)
     """Uniform range of can heights, metres."""
     x_range: Range = (1.0, 5.0)
-    """Uniform range of can centres ahead of the robot, metres."""
+    """Uniform range of can (or object) centres ahead of the robot, metres."""
     y_range: Range = (-3.0, 3.0)
-    """Uniform range of can centres to the robot's left, metres."""
+    """Uniform range of can (or object) centres to the robot's left, metres."""
     min_spacing: float = 0.0
-    """Smallest gap between two cans' surfaces, metres (0: they may touch, never overlap)."""
+    """Smallest gap between two cans' surfaces (or two objects' footprints), metres (0: they may
+    touch, never overlap)."""
     robot_clearance: float = 0.1
-    """Smallest gap between a can and the robot's safety-expanded starting footprint, metres."""
+    """Smallest gap between a can (or an object's footprint) and the robot's safety-expanded
+    starting footprint, metres."""
     max_attempts: int = 10000
     """Rejection-sampling draws per scene before it is declared infeasible."""
+    family: Literal["cans", "mixed"] = "cans"
+    """Which scenes: ``cans`` (n_cans trash cans) or ``mixed`` (objects of ``kinds``)."""
+    kinds: list[str] = field(default_factory=lambda: ["can", "cylinder", "pole", "box", "table", "low"])
+    """Object kinds a mixed scene draws from, each object's kind uniform over this list."""
+    min_objects: int = 1
+    """Fewest objects in a mixed scene (the count is uniform in [min_objects, max_objects])."""
+    max_objects: int = 5
+    """Most objects in a mixed scene."""
+
+    MIXED_KEYS: ClassVar[tuple[str, ...]] = ("family", "kinds", "min_objects", "max_objects")
+    """The keys added with the mixed family; a cans dataset's stored config leaves them out, so
+    cans files stay exactly as they were (the keys load back as their defaults)."""
+    MAX_OBJECTS: ClassVar[int] = 50
+    """Largest max_objects: the rendered model holds SOLIDS_PER_OBJECT slots per object."""
+    SOLIDS_PER_OBJECT: ClassVar[int] = 5
+    """Most solids one object of the library has (a table: four legs and its top)."""
+
+    @property
+    def solid_slots(self) -> int:
+        """Solid rows a mixed scene is stored and rendered with: max_objects * SOLIDS_PER_OBJECT."""
+        return self.max_objects * self.SOLIDS_PER_OBJECT
 
     def validate(self, prefix: str) -> None:
         non_negative(self, "n_cans", prefix)
@@ -139,6 +169,20 @@ class SceneConfig:
             check_range(self, name, prefix, positive=True)
         for name in ("x_range", "y_range"):
             check_range(self, name, prefix, positive=False)
+        valid = ", ".join(OBJECT_KINDS)
+        unknown = [kind for kind in self.kinds if kind not in OBJECT_KINDS]
+        if unknown:
+            raise ConfigError(f"{prefix}kinds has unknown kind(s) {', '.join(map(repr, unknown))}; "
+                              f"use any of {valid}")
+        if not self.kinds:
+            raise ConfigError(f"{prefix}kinds is empty; name at least one of {valid}")
+        non_negative(self, "min_objects", prefix)
+        positive(self, "max_objects", prefix)
+        if self.min_objects > self.max_objects:
+            raise ConfigError(f"{prefix}min_objects ({self.min_objects}) must be at most {prefix}max_objects "
+                              f"({self.max_objects}); lower min_objects or raise max_objects")
+        if self.max_objects > self.MAX_OBJECTS:
+            raise ConfigError(f"{prefix}max_objects ({self.max_objects}) must be at most {self.MAX_OBJECTS}")
 
 
 @dataclass

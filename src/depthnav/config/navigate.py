@@ -237,6 +237,9 @@ class NavigateConfig:
     """Rotation of one recovery, radians."""
     renderer: Literal["gl", "raycast"] = "gl"
     """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, or mj_multiRay ray casting."""
+    knowledge: list[str] = field(default_factory=lambda: ["perception", "costmap"])
+    """What the checked planners know, each run separately: perception (PiPS on the current
+    image) and/or costmap (every obstacle point seen)."""
     world: str = "forest"
     """forest (the barrel forest), sector_sparse, sector_dense, or a YAML world file."""
     forest: ForestConfig = field(default_factory=ForestConfig)
@@ -254,6 +257,9 @@ class NavigateConfig:
             positive(self, name, "")
         if not self.barrels or any(b < 0 for b in self.barrels):
             raise ConfigError(f"barrels must be a non-empty list of counts >= 0; got {self.barrels}")
+        if not self.knowledge or any(k not in ("perception", "costmap") for k in self.knowledge) \
+                or len(set(self.knowledge)) != len(self.knowledge):
+            raise ConfigError(f"knowledge must list perception and/or costmap, each once; got {self.knowledge}")
         if not self.world:
             raise ConfigError("world must be forest, sector_sparse, sector_dense or a YAML world file")
         self.forest.validate("forest.")

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, STATS, label_key,
-                              open_dataset, stored_config)
+from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, SOLIDS, STATS, label_key,
+                              open_dataset, stored_config, unpad_solids)
 from depthnav.camera import project_floor_points
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
@@ -19,6 +19,9 @@ from depthnav.labels import collision_free
 
 HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
 """Bin edges of the printed distance histogram, metres."""
+
+SOLID_ALPHA = 0.5
+"""Opacity of a mixed scene's solids in the top-down view (a table's legs show through its top)."""
 
 
 @dataclass
@@ -100,7 +103,8 @@ def format_summary(s: Summary) -> str:
 def draw_sample(path: Path, index: int, out: Path) -> None:
     """The paper's training-sample figure for sample ``index``: the depth image with each
     trajectory's collision-free poses (perception labels) projected into it in green, beside a
-    top-down view of the scene with both checkers' free stretches."""
+    top-down view of the scene (cans as circles; a mixed scene's solids as circles and turned
+    rectangles) with both checkers' free stretches."""
     import matplotlib
 
     plt = pyplot()
@@ -112,7 +116,8 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
             raise DepthnavError(f"--index {index} is out of range; {path} holds samples 0..{n - 1}")
         cfg = stored_config(f)
         depth = f[DEPTH][index]
-        obstacles = f[OBSTACLES][index]
+        mixed = cfg.scene.family == "mixed"
+        scene = unpad_solids(f[SOLIDS][index]) if mixed else f[OBSTACLES][index]
         poses = f[POSES][:]
         last = {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS}
         threshold = float(f["labels"].attrs["collision_free_threshold"])
@@ -133,8 +138,12 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
     ax_img.set_xlim(-0.5, cam.width - 0.5)
     ax_img.set_ylim(cam.height - 0.5, -0.5)
 
-    for x, y, r, _ in obstacles:
-        ax_top.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
+    if mixed:
+        for patch in solid_patches(scene):
+            ax_top.add_patch(patch)
+    else:
+        for x, y, r, _ in scene:
+            ax_top.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
     radius = cfg.robot.radius
     ax_top.add_patch(Circle((0, 0), radius, fill=False, color="black"))
     half_fov = np.arctan(cam.width / 2 / cam.fx)
@@ -158,6 +167,32 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
                      fontsize=9)
     fig.tight_layout()
     save_figure(fig, out, dpi=110)
+
+
+def solid_outline(solid: np.ndarray) -> np.ndarray:
+    """(4, 2) corners (x, y) of a box solid's footprint, metres: its half-lengths half_a, half_b
+    along its own axes, turned by yaw about its centre."""
+    _, x, y, _, _, a, b, yaw = solid
+    c, s = np.cos(yaw), np.sin(yaw)
+    local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
+    return np.array([x, y]) + local @ np.array([[c, s], [-s, c]])
+
+
+def solid_patches(solids: np.ndarray) -> list[Any]:
+    """Matplotlib patches of solids (m, 8) seen from above, in the top-down axes' (y, x) order:
+    circles for cylinders, turned rectangles for boxes."""
+    from matplotlib.patches import Circle, Polygon
+
+    from depthnav.objects import CYLINDER, HALF_A, KIND, X, Y
+
+    patches = []
+    for solid in solids:
+        if solid[KIND] == CYLINDER:
+            patches.append(Circle((solid[Y], solid[X]), solid[HALF_A], color="tab:brown", alpha=SOLID_ALPHA))
+        else:
+            patches.append(Polygon(solid_outline(solid)[:, ::-1], closed=True, color="tab:brown",
+                                   alpha=SOLID_ALPHA))
+    return patches
 
 
 def run(file: Path, png: Path | None, index: int | None, json_out: Path | None) -> str:

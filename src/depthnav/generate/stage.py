@@ -21,17 +21,19 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from depthnav.collision import PerceptionChecker, WorldChecker
+from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
-from depthnav.dataset import (CHECKERS, OBSTACLES, SCHEMA_VERSION, DatasetWriter, label_key,
-                              open_dataset, per_sample_keys, deflate_chunk)
+from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, DatasetWriter,
+                              config_yaml, label_key, open_dataset, pad_solids, per_sample_keys,
+                              deflate_chunk)
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
 from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.objects import SolidChecker
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.provenance import provenance
-from depthnav.scene import sample_obstacles
-from depthnav.sensor import make_renderer
+from depthnav.scene import sample_obstacles, sample_solids
+from depthnav.sensor import scene_renderer
 from depthnav.stats import PixelStats
 from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
 
@@ -54,6 +56,18 @@ def n_blocks(cfg: GenerateConfig) -> int:
     return -(-cfg.samples // cfg.block_size)
 
 
+def sample_scene(cfg: GenerateConfig, index: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Sample ``index``'s scene: what the renderer and the world checker take ((n, 4) cans, or
+    (m, 8) solids for a mixed scene), and its per-sample scene arrays as stored."""
+    rng = sample_rng(cfg, index)
+    if cfg.scene.family == "mixed":
+        solids, owner = sample_solids(cfg.scene, cfg.robot, rng)
+        padded, padded_owner = pad_solids(solids, owner, cfg.scene.solid_slots)
+        return solids, {SOLIDS: padded, OBJECT_INDEX: padded_owner}
+    obstacles = sample_obstacles(cfg.scene, cfg.robot, rng)
+    return obstacles, {OBSTACLES: obstacles}
+
+
 class SampleGenerator:
     """Everything one process needs to turn sample indices into labelled depth images."""
 
@@ -62,11 +76,13 @@ class SampleGenerator:
             poses: (n_angles, n_poses, 3) the trajectory family, if already integrated.
         """
         self.cfg = cfg
-        self.renderer = make_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene.n_cans)
+        self.renderer = scene_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene)
         self.angles = departure_angles(cfg.trajectory)
         self.poses = trajectory_poses(cfg.trajectory, cfg.robot) if poses is None else poses
         self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels)
-        self.world = WorldChecker(cfg.robot)
+        self.world: WorldChecker | SolidChecker = (
+            SolidChecker(checked_radius(cfg.robot), cfg.robot.floor_tolerance, cfg.robot.height)
+            if cfg.scene.family == "mixed" else WorldChecker(cfg.robot))
         self.timings = dict.fromkeys(STAGES, 0.0)
 
     def block(self, block: int) -> dict[str, np.ndarray]:
@@ -76,10 +92,10 @@ class SampleGenerator:
         stop = min(start + cfg.block_size, cfg.samples)
         t = self.timings
         images, chunks = [], []
-        columns: dict[str, list[np.ndarray]] = {k: [] for k in per_sample_keys()}
+        columns: dict[str, list[np.ndarray]] = {k: [] for k in per_sample_keys(cfg.scene.family)}
         for index in range(start, stop):
             t0 = time.perf_counter()
-            obstacles = sample_obstacles(cfg.scene, cfg.robot, sample_rng(cfg, index))
+            obstacles, stored = sample_scene(cfg, index)
             t1 = time.perf_counter()
             depth = self.renderer.render(obstacles)
             t2 = time.perf_counter()
@@ -91,7 +107,8 @@ class SampleGenerator:
                 labels = label_from_collisions(collides[checker], self.poses)
                 for name, value in vars(labels).items():
                     columns[label_key(checker, name)].append(value)
-            columns[OBSTACLES].append(obstacles)
+            for key, value in stored.items():
+                columns[key].append(value)
             t5 = time.perf_counter()
             chunks.append(deflate_chunk(depth, cfg.compression_level))
             images.append(depth)
@@ -142,7 +159,7 @@ def _run_block(block: int) -> tuple[int, int, dict[str, float]]:
 
 
 def _manifest(cfg: GenerateConfig) -> dict[str, object]:
-    return {"schema_version": SCHEMA_VERSION, "config": dump_yaml(cfg)}
+    return {"schema_version": SCHEMA_VERSION, "config": config_yaml(cfg)}
 
 
 def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> PartialRun:
@@ -190,9 +207,10 @@ def _check_labels(cfg: GenerateConfig, poses: np.ndarray) -> None:
 
 
 def _check_scenes_feasible(cfg: GenerateConfig) -> None:
-    """Fail before any work when the cans cannot be placed (a few scenes are drawn as a probe)."""
+    """Fail before any work when the cans (or objects) cannot be placed (a few scenes are drawn
+    as a probe)."""
     for index in range(min(cfg.samples, 8)):
-        sample_obstacles(cfg.scene, cfg.robot, sample_rng(cfg, index))
+        sample_scene(cfg, index)
 
 
 def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
@@ -207,7 +225,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     _check_scenes_feasible(cfg)
     local = SampleGenerator(cfg) if workers == 1 else None  # also probes the renderer early
     if local is None and cfg.renderer == "gl":
-        make_renderer("gl", cfg.robot, cfg.camera, cfg.scene.n_cans).close()
+        scene_renderer("gl", cfg.robot, cfg.camera, cfg.scene).close()
     poses = local.poses if local is not None else trajectory_poses(cfg.trajectory, cfg.robot)
     _check_labels(cfg, poses)
     with OutputLock(out):

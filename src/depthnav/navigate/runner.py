@@ -63,12 +63,13 @@ def episode_specs(cfg: NavigateConfig, planners: list[str], ks: list[int] | None
     specs: list[EpisodeSpec] = []
     forest = cfg.world == "forest"
     learned = ("learned_to_goal", "learned_gaussian")
+    kinds = [kn for kn in KNOWLEDGE if kn in cfg.knowledge]
     if ks:  # the paper's candidate-count table: learned planners (on the denser forest)
         combos = [(p, kn, "dense" if forest else "-", b, k) for k in ks for p in planners if p in learned
-                  for kn in KNOWLEDGE for b in (cfg.barrels if forest else [0])]
+                  for kn in kinds for b in (cfg.barrels if forest else [0])]
     else:
         combos = [(p, kn, "sparse" if forest else "-", b, cfg.planner.k) for p in planners
-                  for kn in (("none",) if p == "naive" else KNOWLEDGE) for b in (cfg.barrels if forest else [0])]
+                  for kn in (("none",) if p == "naive" else kinds) for b in (cfg.barrels if forest else [0])]
     for planner, knowledge, density, barrels, k in combos:
         for scene in range(cfg.scenes if forest else world_episodes):
             specs.append(EpisodeSpec(len(specs), planner, knowledge, density, barrels, scene, k))
