@@ -153,6 +153,20 @@ def test_sigterm_during_training_says_what_exists(tmp_path, tiny_dataset, tiny_v
     assert not list(out.glob("*.tmp")) and (out / "best.pt").is_file()
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_the_group_with_loader_workers_is_one_line(tmp_path, tiny_dataset, tiny_val, sig):
+    """Images read from the file by two DataLoader workers: the signal reaches them too."""
+    out = tmp_path / "run"
+    proc = _start("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(tiny_dataset),
+                  "--val", str(tiny_val), "--out", str(out), "--arch", "compact", "--epochs", "400",
+                  "--set", "memory_budget_mb=0", "--set", "num_workers=2", start_new_session=True)
+    _wait_for(lambda: (out / "last.pt").is_file())
+    code, err = _finish(proc, sig, group=True)
+    assert code == (143 if sig == signal.SIGTERM else 130), err[-600:]
+    assert "Traceback" not in err and "Exception ignored" not in err, err[-600:]
+    assert "last.pt holds epoch" in _last_line(err)
+
+
 def test_an_interrupt_before_the_first_checkpoint_says_so(tmp_path, tiny_dataset, tiny_val):
     from depthnav.errors import Interrupted
     from depthnav.learn import train as train_module
@@ -267,6 +281,9 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
     (["generate", "--set", "camera.width=1", "--set", "camera.height=1"], "must be at least 16 pixels"),
+    (["generate", "--set", "camera.cx=-100000"], "must lie inside the image"),
+    (["generate", "--set", "samples=nan", "--samples", "5"], "both set samples"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "timeout=1e20"], "timeout (1e+20 s) must be at most"),
 ])
 def test_meaningless_values_are_refused(tmp_path, args, pattern):
     out = tmp_path / ("x.h5" if args[0] == "generate" else "nav")
@@ -284,6 +301,15 @@ def test_inputs_that_would_be_ignored_are_refused(tmp_path, tiny_dataset):
                           "--index 3 chooses the sample drawn to --png")
     assert_one_line_error(run_cli("bench", "train", "--data", str(tiny_dataset), "--arch", "compact",
                                   "--batch-size", "500", "--steps", "1"), "is larger than")
+
+
+@pytest.mark.parametrize("setting, pattern", [("lr=1e-300", "lr must be in [1e-8, 10]"),
+                                              ("preprocess.fill=-5", "fill (-5.0) must be a depth in [0, 20] m")])
+def test_meaningless_training_values_are_refused(tmp_path, tiny_dataset, tiny_val, setting, pattern):
+    proc = run_cli("train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--out", str(tmp_path / "run"),
+                   "--arch", "compact", "--set", setting)
+    assert_one_line_error(proc, pattern)
+    assert not (tmp_path / "run").exists()
 
 
 def test_two_quick_ctrl_c_still_say_what_was_kept(tmp_path):

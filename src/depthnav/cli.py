@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import functools
+import os
 import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Any, Callable, Optional
 
 import typer
 
 from depthnav.config.loader import collect_overrides
-from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, os_error_line,
-                             signal_name)
+from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, last_opened,
+                             os_error_line, signal_name)
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
@@ -35,6 +37,28 @@ def _terminate(signum: int, frame: Any) -> None:
     raise Terminated()
 
 
+def _redeliver(unraisable: Any) -> None:
+    """A signal whose exception Python had to swallow (it arrived inside a weakref callback or a
+    __del__, so it "is ignored") is raised again at the next safe point instead of being lost
+    with a traceback; anything else is reported as Python would."""
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt) and _REDELIVERED[0] < 3:
+        # Sent again from another thread a moment later, so it lands in ordinary code, not in the
+        # clean-up that swallowed it; at most three times, so it can never loop.
+        _REDELIVERED[0] += 1
+        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        timer = threading.Timer(0.05, os.kill, (os.getpid(), sig))
+        timer.daemon = True
+        timer.start()
+        return
+    if isinstance(exc, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+_REDELIVERED = [0]
+
+
 def _quiet_cleanup() -> None:
     """After an interrupt, objects the signal caught half-built (a progress bar, say) are freed as
     the process ends; their __del__ errors are noise, not news, so they are not printed."""
@@ -49,6 +73,7 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         signal.signal(signal.SIGTERM, _terminate)
+        sys.unraisablehook = _redeliver
         try:
             value = fn(*args, **kwargs)
             hold_interrupts()  # done and printed: a late Ctrl-C must not make a finished run look failed
@@ -64,11 +89,10 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         except KeyboardInterrupt as exc:
             hold_interrupts()
             _quiet_cleanup()
-            typer.echo(f"interrupted ({signal_name(exc)}): stopped; no output was left half-written (a rerun "
-                       "with --resume keeps the blocks, epochs or episodes already finished)", err=True)
+            typer.echo(f"interrupted ({signal_name(exc)}): stopped; no output was left half-written", err=True)
             raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
         except OSError as exc:
-            typer.echo(f"error: {os_error_line(exc)}", err=True)
+            typer.echo(f"error: {os_error_line(exc, last_opened())}", err=True)
             raise typer.Exit(2) from None
         except MemoryError:
             typer.echo("error: not enough memory for this run; lower its sizes (samples, batch size, angles, "

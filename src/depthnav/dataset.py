@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from depthnav.config import GenerateConfig, SceneConfig, from_dict, to_dict
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, opening
 from depthnav.objects import SOLID_COLUMNS
 from depthnav.stats import PixelStats
 
@@ -200,6 +200,7 @@ def _create_solids(f: h5py.File, n: int, slots: int, rows: int, packed: dict[str
 def open_dataset(path: Path) -> h5py.File:
     """Open a finished depthnav dataset read-only, or raise a one-line DepthnavError saying why not."""
     path = Path(path)
+    opening(path)
     if path.is_dir():
         raise DepthnavError(f"{path} is a directory; give a dataset file written by `depthnav generate`")
     if not path.is_file():

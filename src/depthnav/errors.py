@@ -60,8 +60,24 @@ def signal_name(exc: KeyboardInterrupt) -> str:
     return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
 
 
-def os_error_line(exc: OSError) -> str:
-    """One line for an operating-system error: what failed, on which file, and the remedy."""
+_OPENED: list[str] = []
+
+
+def opening(path: object) -> None:
+    """Note the data or model file about to be read, so an error that names no file (HDF5's read
+    errors do not) can still say which one."""
+    _OPENED.append(str(path))
+    del _OPENED[:-1]
+
+
+def last_opened() -> str | None:
+    """The file last noted by :func:`opening`, or None."""
+    return _OPENED[-1] if _OPENED else None
+
+
+def os_error_line(exc: OSError, fallback: str | None = None) -> str:
+    """One line for an operating-system error: what failed, on which file (``fallback`` when the
+    error names none), and the remedy."""
     import errno
     import os
     import re
@@ -79,8 +95,12 @@ def os_error_line(exc: OSError) -> str:
     if name is None:
         found = re.search(r"filename = '([^']*)'", text)
         name = found.group(1) if found else None
+    if name is None and fallback is not None:
+        name = fallback
     where = f" on {name}" if name else ""
     remedy = {errno.ENOSPC: "free some space or choose another output", errno.EDQUOT: "free some space",
               errno.EACCES: "check the permissions or choose another path",
               errno.EROFS: "choose a writable path"}.get(code if code is not None else -1, "check the file and retry")
+    if "filter returned failure" in text or "inflate" in text.lower():
+        remedy = "the file is damaged (a compressed chunk cannot be decoded); regenerate or re-copy it"
     return f"{what}{where}; {remedy}"

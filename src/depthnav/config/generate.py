@@ -108,6 +108,12 @@ class CameraConfig:
         if self.max_range <= self.min_range:
             raise ConfigError(f"{prefix}max_range ({self.max_range}) must exceed "
                               f"{prefix}min_range ({self.min_range})")
+        if not (0.0 <= self.cx <= self.width - 1 and 0.0 <= self.cy <= self.height - 1):
+            raise ConfigError(f"{prefix}cx, cy ({self.cx}, {self.cy}) must lie inside the image (0..{self.width - 1}, "
+                              f"0..{self.height - 1}); the centred value is ((width-1)/2, (height-1)/2)")
+        if self.fx > 100 * self.width or self.fy > 100 * self.height:
+            raise ConfigError(f"{prefix}fx, fy ({self.fx}, {self.fy}) are over 100 times the image size: a field "
+                              "of view under 0.6 degrees sees nothing to plan with")
 
 
 @dataclass

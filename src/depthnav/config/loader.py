@@ -110,18 +110,22 @@ def collect_overrides(sets: list[str], **named: Any) -> list[str]:
     """The ``--set`` overrides followed by ``key=value`` for each named option that was given
     (None means not given; True becomes ``true``), so a named flag wins over a --set."""
     out = list(sets)
+    given = {text.split("=", 1)[0].strip() for text in sets}
     for key, value in named.items():
         if value is None or value is False:
             continue
+        if key in given:
+            raise ConfigError(f"--set {key}=... and --{key.replace('_', '-')} both set {key}; give it once")
         out.append(f"{key}={'true' if value is True else value}")
     return out
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
     """The mapping in a YAML config file, or a one-line ConfigError saying what is wrong."""
+    if path.is_dir():
+        raise ConfigError(f"config file {path} is a directory; pass a YAML file from configs/")
     if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist; pass one from configs/ "
-                          "(e.g. configs/generate.yaml)")
+        raise ConfigError(f"config file {path} does not exist; pass one from configs/")
     try:
         loaded = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader
     except UnicodeDecodeError:

@@ -255,6 +255,9 @@ class NavigateConfig:
             raise ConfigError(f"scenes ({self.scenes}) must be at most 1,000,000 per barrel count")
         for name in ("goal_tolerance", "timeout", "stuck_time", "stuck_distance"):
             positive(self, name, "")
+        if self.timeout > 100_000 or self.stuck_time > self.timeout:
+            raise ConfigError(f"timeout ({self.timeout} s) must be at most 100000 s and stuck_time "
+                              f"({self.stuck_time} s) at most the timeout")
         if not self.barrels or any(b < 0 for b in self.barrels):
             raise ConfigError(f"barrels must be a non-empty list of counts >= 0; got {self.barrels}")
         if not self.knowledge or any(k not in ("perception", "costmap") for k in self.knowledge) \

@@ -22,6 +22,9 @@ class PreprocessConfig:
 
     def validate(self, prefix: str) -> None:
         positive(self, "min_std", prefix)
+        if not 0.0 <= self.fill <= 20.0:
+            raise ConfigError(f"{prefix}fill ({self.fill}) must be a depth in [0, 20] m (the sensor's reach; "
+                              "no return reads as far away)")
         positive(self, "input_size", prefix)
 
 
@@ -79,6 +82,8 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be at most {most}; got {getattr(self, name)}")
         for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb"):
             non_negative(self, name, "")
+        if not 1e-8 <= self.lr <= 10.0:
+            raise ConfigError(f"lr must be in [1e-8, 10] (Adam; the paper's is 1e-3); got {self.lr}")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"dropout must be in [0, 1); got {self.dropout}")
         if self.freeze_backbone and self.arch != "alexnet":

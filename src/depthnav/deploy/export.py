@@ -93,6 +93,8 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8,
                         force: bool = False) -> tuple[torch.Tensor, str]:
     """(n, H, W) held-out depth images: from ``data``, else the run's validation file. Data of
     another world than the checkpoint's is refused unless ``force`` (then warned)."""
+    if data is not None and not Path(data).exists():
+        raise DepthnavError(f"--data {data} does not exist; give a held-out file from `depthnav generate --split test`")
     candidates = [Path(data)] if data is not None else [Path(p) for p in [ckpt.get("val_dataset", {}).get("path", "")] if p]
     for path in candidates:
         if path.is_file() and h5py.is_hdf5(path):

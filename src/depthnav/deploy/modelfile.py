@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from depthnav.config import GenerateConfig, from_dict, to_dict
-from depthnav.errors import ConfigError, DepthnavError
+from depthnav.errors import ConfigError, DepthnavError, opening
 from depthnav.trajectory import departure_angles
 
 META_FILE = "depthnav.json"
@@ -88,6 +88,7 @@ def in_memory_model(module: Any, meta: dict[str, Any]) -> LoadedModel:
 def load_model(path: Path) -> LoadedModel:
     """Load a file written by `depthnav export` (any format), or raise a one-line error."""
     path = Path(path)
+    opening(path)
     if path.is_dir():
         raise DepthnavError(f"model file {path} is a directory; give a file written by `depthnav export`")
     if not path.is_file():

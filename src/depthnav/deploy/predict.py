@@ -116,8 +116,8 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     """Rank the angles of one image; returns the prediction, the depth image and the model."""
     if top_k < 1:
         raise DepthnavError(f"--top-k must be at least 1; got {top_k}")
-    if not 0 < sigma < float("inf"):
-        raise DepthnavError(f"--sigma must be a positive number of radians; got {sigma}")
+    if not 0 < sigma <= 2 * np.pi:
+        raise DepthnavError(f"--sigma must be in (0, 2 pi] radians (the paper's goal bias is narrow, 0.3); got {sigma}")
     model = load_model(model_path)
     if top_k > len(model.angles):
         raise DepthnavError(f"--top-k must be in 1..{len(model.angles)} (the model's angles); got {top_k}")
@@ -125,6 +125,12 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
         raise DepthnavError("--goal 0,0 is the robot's own position; give a goal X,Y away from it")
     camera = model.world.camera
     depth = read_depth(spec, (camera.height, camera.width), model.world)
+    with np.errstate(invalid="ignore"):
+        valid = float(np.mean((depth >= camera.min_range) & (depth <= camera.max_range)))
+    if valid < 0.01:
+        print(f"warning: {spec} has {100 * valid:.1f}% of its pixels in the sensor's range ({camera.min_range}-"
+              f"{camera.max_range} m): the model sees an almost empty image; check the units (metres) and the input",
+              file=sys.stderr)
     out = model.run(depth[None])[0]
     head, angles = model.meta["head"], model.angles
     if head == "regression":

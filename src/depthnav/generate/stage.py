@@ -8,6 +8,7 @@ gives the same file as an uninterrupted one.
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -204,6 +205,14 @@ def _check_labels(cfg: GenerateConfig, poses: np.ndarray) -> None:
     if cfg.trajectory.n_angles % 2 == 0 and cfg.trajectory.max_angle > 0:
         print(f"warning: trajectory.n_angles={cfg.trajectory.n_angles} is even, so no angle points straight "
               "ahead (the paper's 51 does)", file=sys.stderr)
+    if cfg.trajectory.speed > cfg.robot.max_speed:
+        print(f"warning: trajectory.speed ({cfg.trajectory.speed} m/s) exceeds robot.max_speed "
+              f"({cfg.robot.max_speed} m/s): the robot saturates and lags its desired point", file=sys.stderr)
+    half_fov = math.atan(max(cfg.camera.cx, cfg.camera.width - 1 - cfg.camera.cx) / cfg.camera.fx)
+    if cfg.trajectory.max_angle > half_fov:
+        print(f"warning: trajectory.max_angle ({cfg.trajectory.max_angle:.3f} rad) is beyond the camera's half "
+              f"field of view ({half_fov:.3f} rad): the outer trajectories leave the image, where PiPS sees "
+              "them free", file=sys.stderr)
 
 
 def _check_scenes_feasible(cfg: GenerateConfig) -> None:

@@ -19,7 +19,7 @@ import torch
 import yaml
 
 from depthnav.config import GenerateConfig, TrainConfig, from_dict
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, opening
 from depthnav.learn.model import DepthNavNet
 from depthnav.learn.preprocess import Preprocess
 
@@ -38,6 +38,7 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """Load and check a depthnav checkpoint, or raise a one-line DepthnavError."""
     path = Path(path)
+    opening(path)
     if path.is_dir():
         raise DepthnavError(f"checkpoint {path} is a directory; give a checkpoint file such as {path / 'best.pt'}")
     if not path.is_file():

@@ -6,6 +6,8 @@ cross a fork. Targets are small and computed once from the stored distances.
 
 from __future__ import annotations
 
+import signal
+
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +57,9 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
         n = int(f[DEPTH].shape[0])
         if n == 0:
             raise DepthnavError(f"{path} holds no samples; generate it with --samples > 0")
+        if not np.any(f[STATS]["valid_fraction"][:] > 0):
+            raise DepthnavError(f"{path} holds no valid depth at all (every pixel of every image is no-return); "
+                                "check its camera settings and regenerate it")
         return DatasetMeta(
             path=Path(path), n_samples=n, image_size=tuple(f[DEPTH].shape[1:]),
             angles=f[ANGLES][:], threshold=float(f["labels"].attrs["collision_free_threshold"]),
@@ -201,6 +206,30 @@ def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, generator: tor
     ``__getitems__`` when the dataset has it, and worker processes only read from the file."""
     batched = hasattr(dataset, "__getitems__")
     in_memory = getattr(dataset, "images", None) is not None
-    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, generator=generator,
-                      num_workers=0 if in_memory else num_workers,
-                      collate_fn=_whole_batch if batched else None)
+    workers = 0 if in_memory else num_workers
+    return _QuietLoader(dataset, batch_size=batch_size, shuffle=shuffle, generator=generator,
+                        num_workers=workers, collate_fn=_whole_batch if batched else None,
+                        worker_init_fn=_ignore_ctrl_c if workers else None)
+
+
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+class _QuietLoader(DataLoader):
+    """A DataLoader whose worker processes never see Ctrl-C: Ctrl-C and SIGTERM are blocked while
+    they start (a signal arriving then waits for the main process), and each worker ignores
+    Ctrl-C before unblocking them. The main process stops the workers and says what was kept."""
+
+    def __iter__(self) -> Any:
+        if not self.num_workers:
+            return super().__iter__()
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            return super().__iter__()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _ignore_ctrl_c(worker_id: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)

@@ -46,6 +46,9 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
     another world is refused unless ``force`` (then a warning is printed and recorded)."""
     if not checkpoints:
         raise DepthnavError("give at least one --checkpoint")
+    seen = [str(Path(c).resolve()) for c in checkpoints]
+    if len(set(seen)) != len(seen):
+        raise DepthnavError("a --checkpoint is given twice; give each checkpoint once")
     report = EvalReport(str(data))
     for i, path in enumerate(checkpoints):
         ckpt = load_checkpoint(path)

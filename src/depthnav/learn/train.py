@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -163,12 +164,24 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
-        except Exception:
+        except Exception as exc:
+            killed = _loader_killed_by(exc) if isinstance(exc, RuntimeError) else None
+            if killed is not None:
+                with interrupts_held():  # a signal to the process group reached a loader worker first
+                    raise Interrupted(_kept(aside(out) if replacing else out, out), killed) from None
             if not resume:  # a fresh run that failed before its first checkpoint leaves nothing behind
                 work = aside(out) if existed else out
                 if work.is_dir() and not (work / LAST).is_file():
                     shutil.rmtree(work, ignore_errors=True)
             raise
+
+
+def _loader_killed_by(exc: RuntimeError) -> str | None:
+    """"SIGTERM" or "Ctrl-C" when ``exc`` is a DataLoader worker killed by that signal, else None."""
+    text = str(exc)
+    if "DataLoader worker" not in text or "killed by signal" not in text:
+        return None
+    return "Ctrl-C" if "Interrupt" in text else "SIGTERM"
 
 
 def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
@@ -190,6 +203,9 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     run_dir = out
     if ckpt is None:  # inputs checked first
         run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True, inputs=(data, val))
+    if cfg.batch_size > train_meta.n_samples:
+        print(f"warning: batch_size {cfg.batch_size} exceeds the {train_meta.n_samples} samples of {data}: each "
+              "epoch is a single batch", file=sys.stderr)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction,
                         len(train_meta.angles), state).to(device)
@@ -304,6 +320,9 @@ def _copy_atomically(src: Path, dst: Path) -> None:
 
 def _kept(run_dir: Path, out: Path) -> str:
     """What an interrupted run leaves, and how to go on (only options that exist)."""
+    # The DataLoader's SIGCHLD handler raises when a worker dies (as the workers do when the
+    # whole group is signalled); it must not fire while the checkpoint is read back here.
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     last = run_dir / LAST
     epoch = None
     if last.is_file():

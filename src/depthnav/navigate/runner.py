@@ -238,6 +238,10 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
     specs = episode_specs(cfg, chosen, k_list, n_world_episodes(cfg, setup.world))
     if episode is not None and not 0 <= episode < len(specs):
         raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")
+    gx, gy = cfg.forest.goal
+    if cfg.world == "forest" and gx <= 0:
+        warned.append(f"warning: forest.goal ({gx}, {gy}) lies behind the start (the robot faces +x): the planners "
+                      "must first turn round, which the paper's forest never asks of them")
     for line in warned + notes:
         print(line, file=sys.stderr)
     with OutputLock(out):
