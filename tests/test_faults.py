@@ -303,7 +303,7 @@ def test_inputs_that_would_be_ignored_are_refused(tmp_path, tiny_dataset):
                                   "--batch-size", "500", "--steps", "1"), "is larger than")
 
 
-@pytest.mark.parametrize("setting, pattern", [("lr=1e-300", "lr must be in [1e-8, 10]"),
+@pytest.mark.parametrize("setting, pattern", [("lr=1e-300", "lr must be at least 1e-8"),
                                               ("preprocess.fill=-5", "fill (-5.0) must be a depth in [0, 20] m")])
 def test_meaningless_training_values_are_refused(tmp_path, tiny_dataset, tiny_val, setting, pattern):
     proc = run_cli("train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--out", str(tmp_path / "run"),

@@ -82,8 +82,8 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be at most {most}; got {getattr(self, name)}")
         for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb"):
             non_negative(self, name, "")
-        if not 1e-8 <= self.lr <= 10.0:
-            raise ConfigError(f"lr must be in [1e-8, 10] (Adam; the paper's is 1e-3); got {self.lr}")
+        if not self.lr >= 1e-8:  # too small to move the weights (too large is caught as a NaN loss)
+            raise ConfigError(f"lr must be at least 1e-8 (Adam; the paper's is 1e-3); got {self.lr}")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"dropout must be in [0, 1); got {self.dropout}")
         if self.freeze_backbone and self.arch != "alexnet":
