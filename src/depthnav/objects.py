@@ -447,6 +447,21 @@ def footprints_overlap(a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> boo
 
 # --- MuJoCo -----------------------------------------------------------------------------------
 
+
+def bounding_circle(solids: np.ndarray) -> tuple[float, float, float]:
+    """(x, y, radius) of a circle holding an object's footprint, metres: about the centre that
+    :func:`footprint_radius` measures from (the solid's own for one solid, the mean of the
+    solids' centres for several)."""
+    solids = _as_solids(solids)
+    x, y = solids[0, 1:3] if len(solids) == 1 else solids[:, 1:3].mean(axis=0)
+    return float(x), float(y), footprint_radius(solids)
+
+
+def circles_within(a: tuple[float, float, float], b: tuple[float, float, float], margin: float) -> bool:
+    """Whether two bounding circles (x, y, radius; metres) come within ``margin`` of each other: a
+    cheap test that :func:`footprints_overlap` can only pass when this one does."""
+    return math.hypot(a[0] - b[0], a[1] - b[1]) <= a[2] + b[2] + margin
+
 def mjcf_geoms(solids: np.ndarray, prefix: str = "obj", rgba: str = "0.55 0.45 0.35 1") -> str:
     """MJCF ``<geom>`` lines for a ``<worldbody>``, one per solid, named ``{prefix}{i}``.
 

@@ -24,8 +24,8 @@ import numpy as np
 
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
-from depthnav.objects import (BOX, CYLINDER, KIND, SOLID_COLUMNS, box, cylinder, footprint_distance,
-                              footprint_radius, footprints_overlap, mjcf_geoms, sample_object)
+from depthnav.objects import (BOX, CYLINDER, KIND, SOLID_COLUMNS, bounding_circle, box, circles_within, cylinder,
+                              footprint_distance, footprints_overlap, mjcf_geoms, sample_object)
 
 OBSTACLE_COLUMNS = ("x", "y", "radius", "height")
 """Column names of an obstacle array, all in metres."""
@@ -122,8 +122,8 @@ def sample_solids(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator
         solids = sample_object(kind, x, y, rng)
         if footprint_distance(solids, np.zeros(2)).min() < footprint + cfg.robot_clearance:
             continue
-        circle = _bounding_circle(solids)
-        if any(_circles_within(circle, near, cfg.min_spacing)
+        circle = bounding_circle(solids)
+        if any(circles_within(circle, near, cfg.min_spacing)
                and footprints_overlap(solids, other, cfg.min_spacing) for near, other in zip(bounds, placed)):
             continue
         placed.append(solids)
@@ -132,20 +132,6 @@ def sample_solids(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator
         return np.zeros((0, len(SOLID_COLUMNS))), np.zeros(0, dtype=np.int16)
     owner = np.concatenate([np.full(len(p), i, dtype=np.int16) for i, p in enumerate(placed)])
     return np.concatenate(placed), owner
-
-
-def _bounding_circle(solids: np.ndarray) -> tuple[float, float, float]:
-    """(x, y, radius) of a circle holding an object's footprint, metres: about the centre that
-    :func:`depthnav.objects.footprint_radius` measures from (the solid's own for one solid, the
-    mean of the solids' centres for several)."""
-    x, y = solids[0, 1:3] if len(solids) == 1 else solids[:, 1:3].mean(axis=0)
-    return float(x), float(y), footprint_radius(solids)
-
-
-def _circles_within(a: tuple[float, float, float], b: tuple[float, float, float], margin: float) -> bool:
-    """Whether two bounding circles (x, y, radius; metres) come within ``margin`` of each other: a
-    cheap test the exact footprint test can only pass when this one does."""
-    return math.hypot(a[0] - b[0], a[1] - b[1]) <= a[2] + b[2] + margin
 
 
 def fovy_degrees(camera: CameraConfig) -> float:

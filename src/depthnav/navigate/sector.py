@@ -122,13 +122,12 @@ def _place(kind: str, centre: np.ndarray, cfg: SectorConfig, walls: np.ndarray, 
             continue
         if len(doors) and objects.footprint_distance(obj, doors).min() < cfg.door_clearance:
             continue
-        middle, reach = obj[:, 1:3].mean(axis=0), objects.footprint_radius(obj)
-        near = np.hypot(*(walls[:, 1:3] - middle).T) < np.hypot(walls[:, 5], walls[:, 6]) + reach + cfg.object_spacing
-        if near.any() and objects.footprints_overlap(obj, walls[near], cfg.object_spacing):
+        circle = objects.bounding_circle(obj)
+        near = [w for w in walls if objects.circles_within(circle, objects.bounding_circle(w[None]), cfg.object_spacing)]
+        if near and objects.footprints_overlap(obj, np.stack(near), cfg.object_spacing):
             continue
-        if any(np.hypot(*(other[:, 1:3].mean(axis=0) - middle)) < reach + objects.footprint_radius(other)
-               + cfg.object_spacing and objects.footprints_overlap(obj, other, cfg.object_spacing)
-               for other in placed):
+        if any(objects.circles_within(circle, objects.bounding_circle(other), cfg.object_spacing)
+               and objects.footprints_overlap(obj, other, cfg.object_spacing) for other in placed):
             continue
         return obj
     return None
