@@ -71,8 +71,8 @@ def test_a_second_generate_on_the_same_output_is_refused_naming_the_first(tmp_pa
         second = run_cli("generate", "--config", str(TINY), "--samples", "20", "--out", str(out), "--overwrite")
         assert_one_line_error(second, f"is being written by another depthnav run (PID {first.pid})")
     finally:
-        code, _ = _finish(first, signal.SIGINT)
-    assert code == 130 and not out.exists()
+        code, err = _finish(first, signal.SIGINT)
+    assert code == 130 and not out.exists(), err[-800:]
 
 
 @pytest.mark.parametrize("command", ["train", "navigate", "export"])

@@ -13,8 +13,8 @@ from typing import Any, Callable, Optional
 import typer
 
 from depthnav.config.loader import collect_overrides
-from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, last_opened,
-                             os_error_line, signal_name)
+from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind,
+                             last_opened, os_error_line, signal_name)
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
@@ -91,13 +91,22 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             _quiet_cleanup()
             typer.echo(f"interrupted ({signal_name(exc)}): stopped; no output was left half-written", err=True)
             raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
-        except OSError as exc:
-            typer.echo(f"error: {os_error_line(exc, last_opened())}", err=True)
-            raise typer.Exit(2) from None
-        except MemoryError:
-            typer.echo("error: not enough memory for this run; lower its sizes (samples, batch size, angles, "
-                       "poses, candidates)", err=True)
-            raise typer.Exit(2) from None
+        except Exception as exc:
+            behind = interrupt_behind(exc)
+            if behind is not None:  # the interrupt surfaced as another error from a clean-up it hit
+                hold_interrupts()
+                _quiet_cleanup()
+                typer.echo(f"interrupted ({signal_name(behind)}): stopped; no output was left half-written",
+                           err=True)
+                raise typer.Exit(143 if isinstance(behind, Terminated) else 130) from None
+            if isinstance(exc, OSError):
+                typer.echo(f"error: {os_error_line(exc, last_opened())}", err=True)
+                raise typer.Exit(2) from None
+            if isinstance(exc, MemoryError):
+                typer.echo("error: not enough memory for this run; lower its sizes (samples, batch size, angles, "
+                           "poses, candidates)", err=True)
+                raise typer.Exit(2) from None
+            raise
 
     return wrapper
 

@@ -55,6 +55,19 @@ def interrupts_held() -> Iterator[None]:
         release()
 
 
+def interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM that ``exc`` was raised while handling, if any: an interrupt that
+    lands inside library clean-up (a zip file being closed, say) can surface as another error."""
+    seen: set[int] = set()
+    node: BaseException | None = exc
+    while node is not None and id(node) not in seen:
+        if isinstance(node, KeyboardInterrupt):
+            return node
+        seen.add(id(node))
+        node = node.__cause__ or node.__context__
+    return None
+
+
 def signal_name(exc: KeyboardInterrupt) -> str:
     """"SIGTERM" or "Ctrl-C", for the interrupt messages."""
     return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"

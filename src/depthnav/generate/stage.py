@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, NoReturn
 
 import numpy as np
 import yaml
@@ -27,7 +27,7 @@ from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, DatasetWriter,
                               config_yaml, label_key, open_dataset, pad_solids, per_sample_keys,
                               deflate_chunk)
-from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
+from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
 from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.objects import SolidChecker
@@ -241,16 +241,25 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         partial = _prepare(cfg, out, resume, overwrite)
         try:
             return _fill(cfg, out, partial, local, poses, workers, progress)
+        except Exception as exc:
+            behind = interrupt_behind(exc)
+            if behind is None:
+                raise
+            _interrupted(cfg, out, partial, behind)
         except KeyboardInterrupt as exc:
-            with interrupts_held():  # a second Ctrl-C must not cut this line short
-                kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
-                if out.exists():
-                    how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
-                           "the new one and replace it")
-                else:
-                    how = "rerun the same command (or add --resume) to finish"
-                raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}",
-                                  signal_name(exc)) from None
+            _interrupted(cfg, out, partial, exc)
+
+
+def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, exc: KeyboardInterrupt) -> NoReturn:
+    """Raise the one line that says what an interrupted run kept and how to go on."""
+    with interrupts_held():  # a second Ctrl-C must not cut this line short
+        kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
+        if out.exists():
+            how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
+                   "the new one and replace it")
+        else:
+            how = "rerun the same command (or add --resume) to finish"
+        raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}", signal_name(exc)) from None
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,
