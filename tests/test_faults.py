@@ -380,6 +380,19 @@ def test_damaged_or_inconsistent_datasets_are_refused(tmp_path, tiny_dataset):
     with h5py.File(config, "r+") as f:
         f.attrs["config"] = "samples: [1, 2"
     assert_one_line_error(run_cli("inspect", str(config)), "its stored config cannot be read")
+    stats = tmp_path / "stats.h5"
+    shutil.copy(tiny_dataset, stats)
+    with h5py.File(stats, "r+") as f:
+        f["stats/mean"][0, 0] = np.nan
+    assert_one_line_error(run_cli("inspect", str(stats)), "stats/mean holds NaN or infinite values")
+    infinite = tmp_path / "inf.h5"
+    shutil.copy(tiny_dataset, infinite)
+    with h5py.File(infinite, "r+") as f:
+        f["depth"][3, 10, 10] = np.inf
+    from depthnav.learn.data import DepthDataset
+
+    with pytest.raises(DepthnavError, match="hold infinite values"):
+        DepthDataset(infinite, np.zeros(30)).__getitems__([1, 3])
 
 
 def test_messages_name_the_real_problem(tmp_path, tiny_val):

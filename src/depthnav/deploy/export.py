@@ -110,6 +110,9 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8,
                                                     "or pass --force")
                             print(f"warning: {line}; used for the parity check anyway (--force)", file=sys.stderr)
                     images = f[DEPTH][: min(n, f[DEPTH].shape[0])]
+                    if np.isinf(images).any():
+                        raise DepthnavError(f"--data {path} is damaged: its depth images hold infinite values (no "
+                                            "return is NaN); regenerate it with `depthnav generate`")
                     if images.size and np.isfinite(images).mean() < 0.01:
                         print(f"warning: the {len(images)} parity-check images of {path} are almost all "
                               "no-return (NaN): the check compares the model on blank inputs only; give --data "

@@ -50,8 +50,14 @@ def summarize(path: Path) -> Summary:
         attrs["provenance"] = json.loads(f.attrs["provenance"])
         checkers: dict[str, dict[str, Any]] = {}
         free = {}
+        for key in (STATS + "/mean", STATS + "/std", STATS + "/valid_fraction"):
+            if not np.isfinite(f[key][:]).all():
+                raise DepthnavError(f"{path} is damaged: {key} holds NaN or infinite values; regenerate it")
         for checker in CHECKERS:
             distance = f[label_key(checker, "distance")][:]
+            if not np.isfinite(distance).all():
+                raise DepthnavError(f"{path} is damaged: {label_key(checker, 'distance')} holds NaN or infinite "
+                                    "distances; regenerate it")
             free[checker] = collision_free(distance, threshold)
             hist, _ = np.histogram(distance, bins=HISTOGRAM_EDGES)
             checkers[checker] = {

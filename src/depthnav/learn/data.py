@@ -167,6 +167,9 @@ class DepthDataset(Dataset):
             except (OSError, ValueError, zlib.error) as exc:
                 raise DepthnavError(f"{self.path} is damaged: depth image {i} cannot be read "
                                     f"({str(exc).splitlines()[0][:80]}); regenerate it with `depthnav generate`") from None
+        if np.isinf(out).any():
+            raise DepthnavError(f"{self.path} is damaged: its depth images hold infinite values (no return is NaN); "
+                                "regenerate it with `depthnav generate`")
         return torch.from_numpy(out), self.targets[idx]
 
     def __getstate__(self) -> dict:
