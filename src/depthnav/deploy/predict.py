@@ -43,6 +43,9 @@ def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | N
             depth = f[DEPTH][index]
     else:
         path = Path(spec)
+        if path.is_dir():
+            raise DepthnavError(f"input {path} is a directory; give a .npy (metres), a 16-bit .png (millimetres) "
+                                "or FILE.h5:INDEX")
         if not path.is_file():
             raise DepthnavError(f"input {path} does not exist; give a .npy (metres), a 16-bit .png "
                                 "(millimetres) or FILE.h5:INDEX")

@@ -41,6 +41,9 @@ def load_alexnet_weights(spec: str) -> dict[str, torch.Tensor] | None:
                     "pass --weights none (random init) or --weights FILE") from None
     else:
         path = Path(spec)
+        if path.is_dir():
+            raise DepthnavError(f"weights file {path} is a directory; pass an AlexNet state-dict file, "
+                                "--weights imagenet or --weights none")
         if not path.is_file():
             raise DepthnavError(f"weights file {path} does not exist; pass an AlexNet state-dict "
                                 "file, --weights imagenet or --weights none")
