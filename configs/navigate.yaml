@@ -49,6 +49,7 @@ planner:
   dwa_window: 1.0       # s
   dwa_horizon: 3.0      # s
   k: 5
+  fallback: none        # none (the paper's) | widen | exhaustive: when every learned candidate is rejected
   sigma: 0.3            # rad, Gaussian goal bias
   integration_dt: 0.05  # s
   min_free_distance: 0.5  # m

@@ -12,6 +12,7 @@ from depthnav.navigate.knowledge import make_knowledge, to_local, to_world
 from depthnav.navigate.planners import LocalPlanner
 from depthnav.navigate.report import wilson
 from depthnav.trajectory import departure_angles
+from depthnav.sensor import make_renderer
 
 WORLD = GenerateConfig()
 TERMS = ("goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle")
@@ -134,3 +135,30 @@ def test_world_and_local_frames_round_trip():
     assert to_world(np.array([[1.0, 0.0, 0.0]]), frame) == pytest.approx(np.array([[1.0, 3.0, math.pi / 2]]))
     assert to_world(np.array([[0.0, 1.0, 0.5]]), frame) == pytest.approx(np.array([[0.0, 2.0, math.pi / 2 + 0.5]]))
     assert to_local(np.array([[1.0, 3.0, math.pi / 2]]), frame) == pytest.approx(np.array([[1.0, 0.0, 0.0]]))
+
+
+@pytest.mark.parametrize("fallback", ["none", "widen", "exhaustive"])
+def test_the_fallback_is_reached_when_every_learned_candidate_is_rejected(fallback):
+    """A barrel 2.2 m dead ahead: the k = 5 most confident (straightest) angles are all stopped
+    short of the required 2 m free; widening reaches the outer angles that pass it."""
+    from depthnav.navigate.runner import scene_mjcf
+    from depthnav.navigate.world import forest_world
+
+    cfg = NavigateConfig()
+    cfg.planner.min_free_distance = 2.0
+    cfg.planner.fallback = fallback
+    scene = forest_world(cfg.forest, np.array([[2.2, 0.0, 0.229, 0.737]]))
+    renderer = make_renderer("raycast", WORLD.robot, WORLD.camera, 0, scene_mjcf(scene, WORLD))
+    depth = renderer.render(None, (0.0, 0.0, 0.0))
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
+    knowledge.observe(depth, (0.0, 0.0, 0.0))
+    planner = LocalPlanner("learned_gaussian", cfg, WORLD, knowledge, StraightAhead())
+    plan = planner.plan(depth, (0.0, 0.0, 0.0), 0.0, 0.0)
+    if fallback == "none":
+        assert plan is None
+        return
+    assert plan is not None and abs(plan.poses[-1, 1]) > 0.2  # round the barrel
+    if fallback == "widen":
+        assert 5 < plan.checked < 51 and plan.checked % 5 == 0  # stages of k until one survives
+    else:
+        assert plan.checked == 5 + cfg.planner.exhaustive_angles

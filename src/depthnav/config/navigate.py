@@ -140,6 +140,10 @@ class PlannerConfig:
     """How far ahead each DWA arc is simulated, seconds (constant arcs curl into circles beyond)."""
     k: int = 5
     """Angles the learned planners take from the model."""
+    fallback: Literal["none", "widen", "exhaustive"] = "none"
+    """When every learned candidate is rejected: none (the paper's table), widen (the next k most
+    confident angles, then the next, then the exhaustive family) or exhaustive (that family at
+    once); the extra checks are counted."""
     sigma: float = 0.3
     """Std of the Gaussian goal bias, radians (unpublished in the paper)."""
     integration_dt: float = 0.05

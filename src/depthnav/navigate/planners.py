@@ -110,25 +110,56 @@ class LocalPlanner:
             chosen = [int(np.argmax(out))]
         elif self.name == "learned_to_goal":
             chosen = to_goal_angles(np.asarray(out), angles, local_goal, k)
+            self._ranking = np.asarray(most_confident(np.asarray(out), len(angles)))
         else:
             biased = gaussian_goal_bias(np.asarray(out), angles, local_goal, self.cfg.planner.sigma)
             chosen = most_confident(biased, k)
+            self._ranking = np.asarray(most_confident(biased, len(angles)))
         return angles[np.asarray(chosen, dtype=int)], spent
 
     # -- planning ---------------------------------------------------------------------------
     def plan(self, depth: np.ndarray, pose: tuple[float, float, float], v: float, w: float) -> Plan | None:
-        """The best surviving candidate from this state, or None when none survives."""
+        """The best surviving candidate from this state, or None when none survives.
+
+        A learned planner whose candidates are all rejected falls back as ``planner.fallback``
+        says (the paper's failure analysis): ``widen`` checks the next k most confident angles,
+        then the next, until every model angle was tried, then the exhaustive family;
+        ``exhaustive`` goes to the exhaustive family at once. Every extra check is counted."""
         timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
         if self.name in NEEDS_HEAD:
             angles, timings["inference"] = self._model_angles(depth, pose)
         elif self.name == "exhaustive":
             angles = angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles)
+        plan = self._best(angles if self.name != "dwa" else None, pose, v, w, timings)
+        checked = plan.checked if isinstance(plan, Plan) else plan
+        fallback = self.cfg.planner.fallback
+        if isinstance(plan, Plan) or self.name not in ("learned_to_goal", "learned_gaussian") or fallback == "none":
+            return plan if isinstance(plan, Plan) else None
+        stages = []
+        if fallback == "widen":
+            tried = {round(float(a), 12) for a in angles}
+            rest = [a for a in self.model.angles[self._ranking] if round(float(a), 12) not in tried]
+            k = self.cfg.planner.k
+            stages = [np.asarray(rest[i:i + k]) for i in range(0, len(rest), k)]
+        stages.append(angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles))
+        for stage in stages:
+            found = self._best(stage, pose, v, w, timings)
+            checked += found.checked if isinstance(found, Plan) else found
+            if isinstance(found, Plan):
+                found.checked = checked
+                return found
+        return None
+
+    def _best(self, angles: np.ndarray | None, pose: tuple[float, float, float], v: float, w: float,
+              timings: dict[str, float]) -> Plan | int:
+        """The best surviving candidate of the departure ``angles`` (None: the DWA arcs), or the
+        number of trajectories checked when none survives."""
         t0 = time.perf_counter()
-        if self.name == "dwa":
+        if angles is None:
             poses, vel = self._dwa_arcs(pose, v, w)
         else:
             poses, vel = self._angle_family(angles, pose, v, w)
-        timings["generation"] = time.perf_counter() - t0
+        timings["generation"] += time.perf_counter() - t0
         n, p = poses.shape[:2]
         if self.name == "naive":
             first = np.full(n, p)  # executed without a check
@@ -136,7 +167,7 @@ class LocalPlanner:
         else:
             t0 = time.perf_counter()
             collides = self.knowledge.collides(poses)
-            timings["checking"] = time.perf_counter() - t0
+            timings["checking"] += time.perf_counter() - t0
             first = first_collision(collides)
             checked = n
         step = np.linalg.norm(np.diff(poses[..., :2], axis=1), axis=-1)
@@ -145,7 +176,7 @@ class LocalPlanner:
         free = run[np.arange(n), last]
         alive = free >= self.cfg.planner.min_free_distance if self.name != "naive" else np.ones(n, bool)
         if not alive.any():
-            return None
+            return checked
         # Score each candidate where its free part comes closest to the goal (a trajectory that
         # passes the goal is not penalised for what it would do after).
         gap = np.linalg.norm(poses[..., :2] - self.goal, axis=-1)
