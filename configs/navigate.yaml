@@ -3,6 +3,7 @@
 # robot, camera, trajectory family and labels are not here: they come from the --model files.
 world: forest           # forest | sector_sparse | sector_dense | a YAML world file
 knowledge: [perception, costmap]  # each checked planner runs with each
+threads: 1              # intra-op inference threads per worker process (workers x threads <= cores)
 scenes: 50
 barrels: [3, 5, 7]
 seed: 0

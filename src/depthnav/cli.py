@@ -227,11 +227,12 @@ def predict(
                                        "to-goal and Gaussian goal-bias rules."),
     sigma: float = typer.Option(0.3, help="Std of the Gaussian goal bias, radians."),
     png: Optional[Path] = typer.Option(None, help="Draw the rays coloured by confidence to this PNG."),
+    threads: int = typer.Option(1, help="Intra-op threads of the inference (1: best for one image)."),
 ) -> None:
     """Rank the departure angles of one depth image with an exported model."""
     from depthnav.deploy.predict import run_predict
 
-    typer.echo(run_predict(model, input, top_k, goal, sigma, png))
+    typer.echo(run_predict(model, input, top_k, goal, sigma, png, threads))
 
 
 @app.command()
@@ -259,6 +260,7 @@ def navigate(
     world: Optional[str] = typer.Option(None, help="forest (default), sector_sparse, sector_dense, or a "
                                         "YAML world file."),
     knowledge: Optional[str] = typer.Option(None, help="perception,costmap (default: both), or one of them."),
+    threads: Optional[int] = typer.Option(None, help="Intra-op inference threads per worker process (default 1)."),
     save_mjcf: Optional[Path] = typer.Option(None, help="Also write the world of --episode (or episode 0) "
                                              "as MJCF, for MuJoCo's viewer."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
@@ -268,7 +270,7 @@ def navigate(
     from depthnav.navigate.runner import navigate as run
 
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
-                                  knowledge=knowledge)
+                                  knowledge=knowledge, threads=threads)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
                    k, episode, force, overwrite, resume, save_mjcf))
 

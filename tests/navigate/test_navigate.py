@@ -109,6 +109,13 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     learned = [r for r in one if r["planner"] == "learned_gaussian"]
     assert all(r["checked_per_replanning"] <= cfg.planner.k for r in learned)
     assert all(r["trajectories_checked"] == 0 for r in one if r["planner"] == "naive")
+    # Inference ran with one intra-op thread in the main process and in both spawned workers.
+    assert {r["inference_threads"] for r in one + two} == {1}
+    import os
+
+    busy = load_config(NavigateConfig, None, ["scenes=1", "barrels=[3]", f"threads={os.cpu_count()}"])
+    with pytest.raises(DepthnavError, match="oversubscribes"):
+        run_navigation(busy, heads, planners, tmp_path / "busy", workers=2, progress=False)
 
 
 def test_navigate_cli_end_to_end(tmp_path, models):

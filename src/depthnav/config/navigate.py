@@ -241,6 +241,10 @@ class NavigateConfig:
     """Rotation of one recovery, radians."""
     renderer: Literal["gl", "raycast"] = "gl"
     """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, or mj_multiRay ray casting."""
+    threads: int = 1
+    """Intra-op threads of model inference in each worker process (batch-1 planning gains nothing
+    from more, and on a busy machine more multiply its latency); workers x threads beyond the
+    cores is refused."""
     knowledge: list[str] = field(default_factory=lambda: ["perception", "costmap"])
     """What the checked planners know, each run separately: perception (PiPS on the current
     image) and/or costmap (every obstacle point seen)."""
@@ -252,6 +256,9 @@ class NavigateConfig:
 
     def validate(self) -> None:
         positive(self, "scenes", "")
+        positive(self, "threads", "")
+        if self.threads > 256:
+            raise ConfigError(f"threads must be at most 256; got {self.threads}")
         non_negative(self, "seed", "")
         if self.recovery:
             positive(self, "recovery_turn", "")

@@ -85,8 +85,11 @@ def in_memory_model(module: Any, meta: dict[str, Any]) -> LoadedModel:
     return LoadedModel(None, meta, run)
 
 
-def load_model(path: Path) -> LoadedModel:
-    """Load a file written by `depthnav export` (any format), or raise a one-line error."""
+def load_model(path: Path, threads: int | None = None) -> LoadedModel:
+    """Load a file written by `depthnav export` (any format), or raise a one-line error.
+
+    ``threads``: intra-op threads of its inference (torch's, process-wide, or the ONNX
+    session's); None leaves the runtime's default (every core)."""
     path = Path(path)
     opening(path)
     if path.is_dir():
@@ -98,9 +101,13 @@ def load_model(path: Path) -> LoadedModel:
         raise DepthnavError(f"{path} is a training checkpoint, not an exported model; export it with "
                             f"`depthnav export --checkpoint {path} --out MODEL.pt`")
     if path.suffix == ".onnx":
-        module, text = _load_onnx(path, not_ours)
+        module, text = _load_onnx(path, not_ours, threads)
     else:
         module, text = _load_torch(path, not_ours)
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(threads)
     meta = _parse_meta(path, text, not_ours)
     if path.suffix == ".onnx":
         return LoadedModel(path, meta, module)
@@ -145,7 +152,8 @@ def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
     return module, extra[META_FILE]
 
 
-def _load_onnx(path: Path, not_ours: DepthnavError) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
+def _load_onnx(path: Path, not_ours: DepthnavError,
+               threads: int | None = None) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
     try:
         import onnx
         import onnxruntime as ort
@@ -153,7 +161,10 @@ def _load_onnx(path: Path, not_ours: DepthnavError) -> tuple[Callable[[np.ndarra
         raise DepthnavError("ONNX models need onnx and onnxruntime; pip install 'depthnav[onnx]'") from None
     try:
         props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
-        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        options = ort.SessionOptions()
+        if threads is not None:
+            options.intra_op_num_threads = threads
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     except Exception:
         raise not_ours from None
     name = session.get_inputs()[0].name

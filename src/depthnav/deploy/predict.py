@@ -115,13 +115,17 @@ class Prediction:
 
 
 def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, float] | None = None,
-            sigma: float = 0.3) -> tuple[Prediction, np.ndarray, LoadedModel]:
-    """Rank the angles of one image; returns the prediction, the depth image and the model."""
+            sigma: float = 0.3, threads: int = 1) -> tuple[Prediction, np.ndarray, LoadedModel]:
+    """Rank the angles of one image; returns the prediction, the depth image and the model.
+    ``threads``: intra-op threads of the inference (1: a batch of one gains nothing from more,
+    and a busy machine multiplies its latency)."""
     if top_k < 1:
         raise DepthnavError(f"--top-k must be at least 1; got {top_k}")
     if not 0 < sigma <= 2 * np.pi:
         raise DepthnavError(f"--sigma must be in (0, 2 pi] radians (the paper's goal bias is narrow, 0.3); got {sigma}")
-    model = load_model(model_path)
+    if not 1 <= threads <= 256:
+        raise DepthnavError(f"--threads must be in 1..256; got {threads}")
+    model = load_model(model_path, threads)
     if top_k > len(model.angles):
         raise DepthnavError(f"--top-k must be in 1..{len(model.angles)} (the model's angles); got {top_k}")
     if goal is not None and goal[0] == 0 and goal[1] == 0:
@@ -183,12 +187,13 @@ def format_prediction(p: Prediction) -> str:
 
 
 def run_predict(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
-                png: Path | None) -> str:
+                png: Path | None, threads: int = 1) -> str:
     """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given."""
     if png is not None:
         inputs = (model_path, *([Path(spec)] if Path(spec).is_file() else []))
         require_new_file(png, "--png", (".png",), inputs)
-    prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma)
+    prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma,
+                                       threads)
     report = format_prediction(prediction)
     if png is not None:
         from depthnav.deploy.draw import draw_prediction

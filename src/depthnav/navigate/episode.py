@@ -46,6 +46,8 @@ class EpisodeResult:
     """(K, 2) the global path followed last, when recorded."""
     rotations: int = 0
     """Turns in place towards a carrot far off the heading (the rotation shim)."""
+    threads: int = 0
+    """Intra-op threads of the model inference in the process that ran it (0: no model)."""
 
 
 def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanner, renderer: Any,

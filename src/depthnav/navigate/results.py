@@ -25,8 +25,9 @@ CSV_FIELDS = ("episode", "world", "planner", "knowledge", "density", "barrels", 
               "time_s", "path_length_m", "shortest_path_m", "spl", "collisions", "replannings", "global_replans",
               "trajectories_checked",
               "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
-              "generation_ms_per_replanning", "checking_ms_per_replanning")
-INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked")
+              "generation_ms_per_replanning", "checking_ms_per_replanning", "inference_threads")
+INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked",
+              "inference_threads")
 FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", "planning_ms_per_replanning",
                 "inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
@@ -115,7 +116,8 @@ def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
             "planning_ms_per_replanning": round(1000 * r.planning_seconds / n, 3),
             "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
             "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
-            "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3)}
+            "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3),
+            "inference_threads": r.threads}
 
 
 def world_label(cfg: NavigateConfig) -> str:

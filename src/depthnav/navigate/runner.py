@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import csv
 import multiprocessing as mp
+import os
 import signal
 import sys
 import warnings
@@ -93,7 +94,7 @@ class EpisodeRunner:
         from depthnav.deploy.modelfile import load_model
 
         self.cfg, self.world = cfg, world
-        self.models = {head: load_model(path) for head, path in models.items()}
+        self.models = {head: load_model(path, cfg.threads) for head, path in models.items()}
         for model in self.models.values():
             model.warm_up()
         self._mjcf: str | None = None
@@ -123,8 +124,15 @@ class EpisodeRunner:
         route = Route(scene, self.world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
                       cfg.planner.path_clearance)
         result = run_episode(cfg, self.world, planner, self.renderer(scene), scene, route, record)
+        result.threads = _inference_threads() if self.models else 0
         result.shortest = shortest_length(scene, self.world.robot, cfg.planner.global_resolution)
         return spec, result
+
+
+def _inference_threads() -> int:
+    """The intra-op threads torch uses in this process (0 when torch is not loaded)."""
+    torch = sys.modules.get("torch")
+    return int(torch.get_num_threads()) if torch is not None else 0
 
 
 _RUNNER: EpisodeRunner | None = None
@@ -164,6 +172,10 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
     cfg.validate()
     if workers < 1:
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
+    cores = os.cpu_count() or 1
+    if setup.models and workers * cfg.threads > cores:
+        raise DepthnavError(f"--workers {workers} x --threads {cfg.threads} oversubscribes this machine's {cores} "
+                            f"cores; lower one of them (e.g. --threads {max(cores // workers, 1)})")
     world = setup.world
     check_planner_steps(cfg, world)
     specs = episode_specs(cfg, planners, ks, n_world_episodes(cfg, world))
