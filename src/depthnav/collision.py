@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from depthnav.config import CameraConfig, LabelConfig, RobotConfig
+from depthnav.objects import SOLID_COLUMNS, SolidChecker, cylinder
 
 
 def checked_radius(robot: RobotConfig) -> float:
@@ -26,12 +27,10 @@ def checked_radius(robot: RobotConfig) -> float:
 
 class WorldChecker:
     """Exact checks of the checked cylinder (floor_tolerance to height above the floor) against
-    upright cylindrical obstacles."""
+    upright cylindrical obstacles: :class:`depthnav.objects.SolidChecker` on the cans' solids."""
 
     def __init__(self, robot: RobotConfig) -> None:
-        self.radius = checked_radius(robot)
-        self.bottom = robot.floor_tolerance
-        self.top = robot.height
+        self.solids = SolidChecker(checked_radius(robot), robot.floor_tolerance, robot.height)
 
     def check(self, poses: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
         """Which poses collide.
@@ -43,16 +42,8 @@ class WorldChecker:
         Returns:
             (...) bool, True where the checked cylinder overlaps an obstacle.
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        px = np.ascontiguousarray(poses[..., 0])
-        py = np.ascontiguousarray(poses[..., 1])
-        hit = np.zeros(px.shape, dtype=bool)
-        for x, y, r, h in np.asarray(obstacles, dtype=np.float64).reshape(-1, 4).tolist():
-            if h <= self.bottom:  # shorter obstacles pass under the checked solid
-                continue
-            reach = self.radius + r
-            hit |= (px - x) ** 2 + (py - y) ** 2 < reach * reach
-        return hit
+        cans = [cylinder(x, y, r, h) for x, y, r, h in np.asarray(obstacles, dtype=np.float64).reshape(-1, 4).tolist()]
+        return self.solids.check(poses, np.concatenate(cans) if cans else np.zeros((0, len(SOLID_COLUMNS))))
 
 
 class PerceptionChecker:

@@ -73,12 +73,6 @@ def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tupl
     return padded, index
 
 
-def unpad_solids(solids: np.ndarray) -> np.ndarray:
-    """A stored scene's solids without the NaN padding: (slots, 8) -> (m, 8)."""
-    solids = np.asarray(solids, dtype=np.float64)
-    return solids[~np.isnan(solids[:, 0])]
-
-
 def config_yaml(cfg: GenerateConfig) -> str:
     """The config as stored in a dataset (and a run's manifest): YAML as ``dump_yaml`` writes it,
     except that a cans config leaves out SceneConfig.MIXED_KEYS, so a cans file is exactly what
@@ -223,24 +217,27 @@ def open_dataset(path: Path) -> h5py.File:
         f.close()
         raise DepthnavError(f"{path} has dataset schema version {version}, this depthnav reads "
                             f"{SCHEMA_VERSION}; regenerate it with this version")
-    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(_family(f)))  # labels: per use
+    try:
+        cfg: GenerateConfig | None = stored_config(f)
+    except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        cfg = None  # the consistency check below says so, once the arrays are known to be there
+    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(cfg.scene.family if cfg else "cans"))  # labels: per use
     missing = [k for k in required if k not in f]
     if missing or not f.attrs.get("complete", False):
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
                             "regenerate it with `depthnav generate --overwrite`")
-    problem = _inconsistency(f)
+    problem = _inconsistency(f, cfg)
     if problem:
         f.close()
         raise DepthnavError(f"{path} is damaged ({problem}); regenerate it with `depthnav generate --overwrite`")
     return f
 
 
-def _inconsistency(f: h5py.File) -> str | None:
-    """What disagrees inside an opened file (its config, sample count and array shapes), or None."""
-    try:
-        cfg = stored_config(f)
-    except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+def _inconsistency(f: h5py.File, cfg: GenerateConfig | None) -> str | None:
+    """What disagrees inside an opened file (its stored config ``cfg``, None when unreadable, its
+    sample count and array shapes), or None."""
+    if cfg is None:
         return "its stored config cannot be read"
     n = int(f.attrs.get("n_samples", -1))
     a, p = cfg.trajectory.n_angles, int(round(cfg.trajectory.horizon / cfg.trajectory.pose_dt)) + 1
@@ -258,15 +255,6 @@ def _inconsistency(f: h5py.File) -> str | None:
         if key in f and tuple(f[key].shape) != shape:
             return f"{key} has shape {tuple(f[key].shape)}, its config and n_samples say {shape}"
     return None
-
-
-def _family(f: h5py.File) -> str:
-    """The scene family an open file's stored config names; "cans" when the config cannot be read
-    (the consistency check then says so)."""
-    try:
-        return stored_config(f).scene.family
-    except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
-        return "cans"
 
 
 def stored_config(f: h5py.File) -> GenerateConfig:

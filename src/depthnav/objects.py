@@ -312,6 +312,12 @@ def _box_corners(solid: np.ndarray) -> np.ndarray:
     return solid[[X, Y]] + local @ np.array([[c, s], [-s, c]])
 
 
+def unpad_solids(solids: np.ndarray) -> np.ndarray:
+    """Solids without NaN padding rows (a stored mixed scene's unused slots): (k, 8) -> (m, 8)."""
+    solids = np.asarray(solids, dtype=np.float64)
+    return solids[~np.isnan(solids[:, KIND])]
+
+
 def footprint_radius(solids: np.ndarray) -> float:
     """Radius of the smallest circle about the object's centre (the first solid's (x, y) for one
     solid, the mean of the solids' centres for several) that holds every solid's footprint,

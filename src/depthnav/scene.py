@@ -18,6 +18,7 @@ model built from the MJCF.
 from __future__ import annotations
 
 import math
+from typing import Any, Callable
 
 import mujoco
 import numpy as np
@@ -25,7 +26,7 @@ import numpy as np
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
 from depthnav.objects import (BOX, CYLINDER, KIND, SOLID_COLUMNS, bounding_circle, box, circles_within, cylinder,
-                              footprint_distance, footprints_overlap, mjcf_geoms, sample_object)
+                              footprint_distance, footprints_overlap, mjcf_geoms, sample_object, unpad_solids)
 
 OBSTACLE_COLUMNS = ("x", "y", "radius", "height")
 """Column names of an obstacle array, all in metres."""
@@ -63,27 +64,41 @@ def sample_obstacles(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Genera
         DepthnavError: when ``max_attempts`` draws cannot place all cans.
     """
     footprint = robot.radius + robot.safety_expansion
-    placed: list[np.ndarray] = []
-    attempts = 0
-    while len(placed) < cfg.n_cans:
-        attempts += 1
-        if attempts > cfg.max_attempts:
-            raise DepthnavError(
-                f"cannot place scene.n_cans={cfg.n_cans} cans with scene.min_spacing="
-                f"{cfg.min_spacing} m in x {list(cfg.x_range)} m, y {list(cfg.y_range)} m after "
-                f"{cfg.max_attempts} draws; lower n_cans or min_spacing, or widen the region")
+
+    def draw(placed: list[np.ndarray]) -> np.ndarray | None:
         x = rng.uniform(*cfg.x_range)
         y = rng.uniform(*cfg.y_range)
         radius = rng.uniform(*cfg.can_radius)
         height = rng.uniform(*cfg.can_height)
         if math.hypot(x, y) < footprint + radius + cfg.robot_clearance:
-            continue
+            return None
         if any(math.hypot(x - c[0], y - c[1]) < c[2] + radius + cfg.min_spacing for c in placed):
-            continue
-        placed.append(np.array([x, y, radius, height]))
+            return None
+        return np.array([x, y, radius, height])
+
+    placed = _rejection_sample(cfg.n_cans, cfg.max_attempts, draw, (
+        f"cannot place scene.n_cans={cfg.n_cans} cans with scene.min_spacing="
+        f"{cfg.min_spacing} m in x {list(cfg.x_range)} m, y {list(cfg.y_range)} m after "
+        f"{cfg.max_attempts} draws; lower n_cans or min_spacing, or widen the region"))
     if not placed:
         return np.zeros((0, 4))
     return np.stack(placed)
+
+
+def _rejection_sample(count: int, max_attempts: int, draw: Callable[[list[Any]], Any],
+                      error: str) -> list[Any]:
+    """``count`` items, each from the first of ``draw(placed)``'s answers that is not None (a
+    rejected draw); DepthnavError(``error``) after ``max_attempts`` draws in all."""
+    placed: list[Any] = []
+    attempts = 0
+    while len(placed) < count:
+        attempts += 1
+        if attempts > max_attempts:
+            raise DepthnavError(error)
+        item = draw(placed)
+        if item is not None:
+            placed.append(item)
+    return placed
 
 
 def sample_solids(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator
@@ -106,28 +121,26 @@ def sample_solids(cfg: SceneConfig, robot: RobotConfig, rng: np.random.Generator
     """
     footprint = robot.radius + robot.safety_expansion
     count = int(rng.integers(cfg.min_objects, cfg.max_objects + 1))
-    placed: list[np.ndarray] = []
-    bounds: list[tuple[float, float, float]] = []  # each placed object's bounding circle
-    attempts = 0
-    while len(placed) < count:
-        attempts += 1
-        if attempts > cfg.max_attempts:
-            raise DepthnavError(
-                f"cannot place {count} objects of scene.kinds [{', '.join(cfg.kinds)}] with scene.min_spacing="
-                f"{cfg.min_spacing} m in x {list(cfg.x_range)} m, y {list(cfg.y_range)} m after "
-                f"{cfg.max_attempts} draws; lower scene.max_objects or min_spacing, or widen the region")
+    circles: list[tuple[float, float, float]] = []  # each placed object's bounding circle
+
+    def draw(placed: list[np.ndarray]) -> np.ndarray | None:
         x = rng.uniform(*cfg.x_range)
         y = rng.uniform(*cfg.y_range)
         kind = cfg.kinds[int(rng.integers(len(cfg.kinds)))]
         solids = sample_object(kind, x, y, rng)
         if footprint_distance(solids, np.zeros(2)).min() < footprint + cfg.robot_clearance:
-            continue
+            return None
         circle = bounding_circle(solids)
         if any(circles_within(circle, near, cfg.min_spacing)
-               and footprints_overlap(solids, other, cfg.min_spacing) for near, other in zip(bounds, placed)):
-            continue
-        placed.append(solids)
-        bounds.append(circle)
+               and footprints_overlap(solids, other, cfg.min_spacing) for near, other in zip(circles, placed)):
+            return None
+        circles.append(circle)
+        return solids
+
+    placed = _rejection_sample(count, cfg.max_attempts, draw, (
+        f"cannot place {count} objects of scene.kinds [{', '.join(cfg.kinds)}] with scene.min_spacing="
+        f"{cfg.min_spacing} m in x {list(cfg.x_range)} m, y {list(cfg.y_range)} m after "
+        f"{cfg.max_attempts} draws; lower scene.max_objects or min_spacing, or widen the region"))
     if not placed:
         return np.zeros((0, len(SOLID_COLUMNS))), np.zeros(0, dtype=np.int16)
     owner = np.concatenate([np.full(len(p), i, dtype=np.int16) for i, p in enumerate(placed)])
@@ -251,8 +264,7 @@ def place_solids(model: mujoco.MjModel, solids: np.ndarray) -> None:
     Args:
         solids: (m, 8) solids, metres and radians; no more boxes or cylinders than slots.
     """
-    solids = np.asarray(solids, dtype=np.float64).reshape(-1, len(SOLID_COLUMNS))
-    solids = solids[~np.isnan(solids[:, KIND])]
+    solids = unpad_solids(np.asarray(solids, dtype=np.float64).reshape(-1, len(SOLID_COLUMNS)))
     side = 2 * PARK_HALF
     parked = {BOX: box(PARK_X, 0.0, side, side, side), CYLINDER: cylinder(PARK_X, 0.0, PARK_HALF, side)}
     for kind, prefix in ((BOX, BOX_SLOT_PREFIX), (CYLINDER, CYLINDER_SLOT_PREFIX)):

@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 
 from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, SOLIDS, STATS, label_key,
-                              open_dataset, stored_config, unpad_solids)
+                              open_dataset, stored_config)
 from depthnav.camera import project_floor_points
 from depthnav.errors import DepthnavError
+from depthnav.objects import unpad_solids
 from depthnav.figures import pyplot, save_figure
 from depthnav.paths import require_new_file
 from depthnav.labels import collision_free

@@ -92,13 +92,14 @@ def build_layout(name: str, cfg: SectorConfig, robot: RobotConfig, resolution: f
         inner, door_list = _interior_walls(cfg, rng)
         walls = np.concatenate([boundary_walls(bounds, cfg.wall_thickness, cfg.wall_height), *inner])
         doors = np.asarray(door_list, dtype=float).reshape(-1, 2)
+        wall_circles = [objects.bounding_circle(w[None]) for w in walls]
         placed: list[np.ndarray] = []
         placed_kinds: list[str] = []
         for index, centre in enumerate(centres):
             # The largest kinds are placed first, while there is room for them.
             mine = sorted((kinds[(index * count + m) % len(kinds)] for m in range(count)), key=SIZE_ORDER.index)
             for kind in mine:
-                obj = _place(kind, centre, cfg, walls, doors, placed, rng)
+                obj = _place(kind, centre, cfg, walls, wall_circles, doors, placed, rng)
                 if obj is not None:
                     placed.append(obj)
                     placed_kinds.append(kind)
@@ -111,8 +112,9 @@ def build_layout(name: str, cfg: SectorConfig, robot: RobotConfig, resolution: f
                         f"sector.{'dense' if dense else 'sparse'}_objects or widen sector.door_width")
 
 
-def _place(kind: str, centre: np.ndarray, cfg: SectorConfig, walls: np.ndarray, doors: np.ndarray,
-           placed: list[np.ndarray], rng: np.random.Generator) -> np.ndarray | None:
+def _place(kind: str, centre: np.ndarray, cfg: SectorConfig, walls: np.ndarray,
+           wall_circles: list[tuple[float, float, float]], doors: np.ndarray, placed: list[np.ndarray],
+           rng: np.random.Generator) -> np.ndarray | None:
     """One object of ``kind`` in the sector around ``centre``, or None when it does not fit."""
     half = cfg.sector_size / 2 - cfg.wall_thickness / 2
     for _ in range(PLACEMENT_ATTEMPTS):
@@ -123,7 +125,7 @@ def _place(kind: str, centre: np.ndarray, cfg: SectorConfig, walls: np.ndarray, 
         if len(doors) and objects.footprint_distance(obj, doors).min() < cfg.door_clearance:
             continue
         circle = objects.bounding_circle(obj)
-        near = [w for w in walls if objects.circles_within(circle, objects.bounding_circle(w[None]), cfg.object_spacing)]
+        near = [w for w, c in zip(walls, wall_circles) if objects.circles_within(circle, c, cfg.object_spacing)]
         if near and objects.footprints_overlap(obj, np.stack(near), cfg.object_spacing):
             continue
         if any(objects.circles_within(circle, objects.bounding_circle(other), cfg.object_spacing)
