@@ -58,6 +58,8 @@ def test_each_report_prints_its_targets_lines():
     from depthnav.generate.bench import format_report as generate_report
     from depthnav.learn.bench_train import TrainBench
     from depthnav.learn.bench_train import format_report as train_report
+    from depthnav.navigate.bench_navigate import NavBench, Row
+    from depthnav.navigate.bench_navigate import format_report as navigate_report
 
     gen = BenchResult(100, "gl", {1: 100.0, 2: 150.0}, {1: 90.0, 2: 120.0}, {"render": 1.0})
     assert [t.name for t in gen.targets()] == ["end to end / render-only at 2 workers",
@@ -75,10 +77,53 @@ def test_each_report_prints_its_targets_lines():
                                         "torch.export file": (1.2, 10.0)})
     assert [(t.name, round(t.value, 2), t.met) for t in export.targets()] == [
         ("slowest file latency / eager", 1.2, False)]
+    navigate = NavBench("compact", 5, 1)
+    for name, kind, p50, p99, loaded in (("exhaustive", "perception", 60.0, 80.0, 90.0),
+                                         ("learned_to_goal", "perception", 2.0, 4.0, 9.0),
+                                         ("learned_gaussian", "perception", 2.5, 5.0, 6.0),
+                                         ("exhaustive", "costmap", 8.0, 12.0, 14.0),
+                                         ("learned_to_goal", "costmap", 9.0, 11.0, 12.0)):
+        navigate.rows[(name, kind)] = Row(5.0, {"inference": 1.0, "generation": 0.5, "checking": 0.5},
+                                          {"quiet": p50, "loaded": p50}, {"quiet": p99, "loaded": loaded})
+    assert [(t.name, t.met) for t in navigate.targets()] == [
+        ("learned to-goal PiPS planning p50", True), ("learned to-goal PiPS planning p99", True),
+        ("exhaustive-200 / learned to-goal PiPS p50", True),  # 30x
+        ("learned to-goal PiPS p99 loaded / quiet", False),  # 2.25x
+        ("exhaustive / learned_to_goal perception p50", True), ("exhaustive / learned_gaussian perception p50", True),
+        ("exhaustive / learned_to_goal costmap p50", False)]  # 8 / 9 ms; no Gaussian costmap row
     for result, report in ((gen, generate_report), (alexnet, train_report), (compact, train_report),
-                           (export, export_report)):
+                           (export, export_report), (navigate, navigate_report)):
         printed = [line.strip() for line in report(result).splitlines() if "(target " in line]
         assert printed == [t.line() for t in result.targets()]
+
+
+def test_the_competing_process_runs_only_as_long_as_it_is_wanted():
+    """The navigation benchmark's busy process burns CPU while its block runs, is gone after it,
+    and ends by itself when the benchmark's process dies without cleaning up."""
+    import os
+    import time
+
+    from depthnav.navigate.bench_navigate import competing_process
+
+    with competing_process() as busy:
+        time.sleep(0.5)
+        with open(f"/proc/{busy.pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        assert int(fields[11]) + int(fields[12]) > 0.2 * os.sysconf("SC_CLK_TCK"), fields  # user+sys ticks
+        assert busy.poll() is None
+    assert busy.returncode is not None
+    orphan = ("import os, sys, time\nfrom depthnav.navigate.bench_navigate import competing_process\n"
+              "with competing_process() as busy:\n    print(busy.pid, flush=True)\n    os._exit(0)\n")
+    child = subprocess.run([sys.executable, "-c", orphan], capture_output=True, text=True, timeout=120)
+    pid = int(child.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while os.path.exists(f"/proc/{pid}") and time.monotonic() < deadline:
+        with open(f"/proc/{pid}/stat") as fh:
+            if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                break  # exited, waiting to be reaped by init
+        time.sleep(0.1)
+    else:
+        assert not os.path.exists(f"/proc/{pid}"), "the busy process outlived the benchmark"
 
 
 def test_bench_targets_import_neither_torch_nor_mujoco():

@@ -153,3 +153,31 @@ def test_the_floor_alone_never_collides(kind):
     depth = make_renderer(kind, ROBOT, CAMERA, 0).render(np.zeros((0, 4)))
     assert np.isfinite(depth).sum() > 5000  # the floor is in view...
     assert not PerceptionChecker(POSES, ROBOT, CAMERA, LABELS).check(depth).any()  # ...and free
+
+
+def test_first_collisions_stop_each_trajectory_at_the_full_checks_first_hit():
+    """The planners' one-pass check (each trajectory stopped at its first hit) must give the
+    labels the full check gives, over candidates from moving starts in cluttered scenes."""
+    from depthnav.labels import first_collision
+    from depthnav.trajectory import initial_state, integrate
+
+    rng = np.random.default_rng(11)
+    cfg = TrajectoryConfig(integration_dt=0.05)
+    state0 = initial_state(cfg, 30)
+    state0[:, 3], state0[:, 4] = rng.uniform(0, ROBOT.max_speed, 30), rng.uniform(-1, 1, 30)
+    poses = integrate(cfg, ROBOT, rng.uniform(-0.4, 0.4, 30), state0)[..., :3]
+    checker = PerceptionChecker(poses, ROBOT, CAMERA, LABELS)
+    renderer = RaycastDepthRenderer(ROBOT, CAMERA, 5)
+    stopped = free = 0
+    for _ in range(10):
+        obstacles = np.column_stack([rng.uniform(0.8, 4, 5), rng.uniform(-1.5, 1.5, 5), np.full(5, CAN),
+                                     np.full(5, 0.737)])
+        depth = renderer.render(obstacles)
+        full = checker.check(depth)
+        first = checker.first_collisions(depth)
+        assert np.array_equal(first, first_collision(full))
+        marked = checker.check(depth, first_only=True)
+        assert np.array_equal(marked.sum(axis=1), full.any(axis=1).astype(int))  # one mark, at most
+        stopped += int((first < poses.shape[1]).sum())
+        free += int((first == poses.shape[1]).sum())
+    assert stopped > 50 and free > 20, (stopped, free)

@@ -27,6 +27,39 @@ def test_rk4_matches_a_high_accuracy_reference_within_a_millimetre():
     assert np.abs(ours[..., :2] - ref_states[..., :2]).max() < 1e-3
 
 
+def _reference_rk4(cfg: TrajectoryConfig, robot: RobotConfig, angles: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """The vectorised model integrated by plain NumPy RK4: what the compiled integrator replaced."""
+    h, substeps = cfg.integration_dt, int(round(cfg.pose_dt / cfg.integration_dt))
+    out = [state]
+    for _ in range(len(pose_times(cfg)) - 1):
+        for _ in range(substeps):
+            k1 = dynamics(state, angles, cfg, robot)
+            k2 = dynamics(state + 0.5 * h * k1, angles, cfg, robot)
+            k3 = dynamics(state + 0.5 * h * k2, angles, cfg, robot)
+            k4 = dynamics(state + h * k3, angles, cfg, robot)
+            state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        out.append(state)
+    return np.stack(out, axis=1)
+
+
+@pytest.mark.parametrize("integration_dt", [0.01, 0.05])
+def test_compiled_integrator_equals_the_numpy_reference_from_moving_starts(integration_dt):
+    """The planners' candidates start at the robot's speed and turn rate, some at the limits,
+    where the saturation switches: the compiled integrator must reproduce NumPy RK4 of the
+    model (the same arithmetic; from rest both are within 1 mm of DOP853, tested above)."""
+    cfg, robot = TrajectoryConfig(integration_dt=integration_dt), RobotConfig()
+    rng = np.random.default_rng(3)
+    n = 40
+    angles = rng.uniform(-cfg.max_angle, cfg.max_angle, n)
+    state0 = initial_state(cfg, n)
+    state0[:, 3] = rng.uniform(0.0, robot.max_speed, n)
+    state0[:, 4] = rng.uniform(-robot.max_turn_rate, robot.max_turn_rate, n)
+    state0[:4, 3], state0[4:8, 4] = robot.max_speed, robot.max_turn_rate
+    ours = integrate(cfg, robot, angles, state0)
+    reference = _reference_rk4(cfg, robot, angles, state0.copy())
+    assert np.abs(ours - reference).max() < 1e-12
+
+
 def test_reach_headings_and_limits():
     cfg, robot = TrajectoryConfig(), RobotConfig()
     states = integrate(cfg, robot)

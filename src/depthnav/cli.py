@@ -339,11 +339,10 @@ def bench_export(
 def bench_navigate(
     arch: str = typer.Option("compact", help="Architecture of the learned planners' models."),
     barrels: int = typer.Option(5, help="Barrels per scene."),
-    scenes: int = typer.Option(3, help="Episodes per planner and knowledge."),
-    check: bool = typer.Option(False, "--check", help="Accepted like the other benchmarks' "
-                               "--check; this one prints no targets, so it fails only on an error."),
+    scenes: int = typer.Option(3, help="Episodes per planner and knowledge (each run quiet and loaded)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
-    """Planning ms per replanning of every planner: inference, trajectory generation, checking."""
+    """Checks and planning ms per replanning of every planner, p50/p99, quiet and beside a busy process."""
     from depthnav.navigate.bench_navigate import format_report, run_benchmark
 
     _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)

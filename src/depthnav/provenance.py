@@ -41,6 +41,7 @@ def provenance(**extra: Any) -> dict[str, Any]:
         "git_commit": git_commit(),
         "python": sys.version.split()[0],
         "numpy": _version("numpy"),
+        "numba": _version("numba"),
         "mujoco": _version("mujoco"),
         "h5py": _version("h5py"),
         "platform": platform.platform(),

@@ -126,7 +126,7 @@ def test_navigate_cli_end_to_end(tmp_path, models):
     assert proc.returncode == 0, proc.stderr
     for text in ("exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive", "95% CI"):
         assert text in proc.stdout
-    for name in ("episodes.csv", "summary.json", "success.png", "episode_0.png", "config.yaml"):
+    for name in ("episodes.csv", "summary.json", "success.png", "pareto.png", "episode_0.png", "config.yaml"):
         assert (out / name).is_file()
     sweep = run_cli("navigate", "--model", str(models["collision_free"]), "--planners", "learned_gaussian",
                     "--barrels", "5", "--scenes", "1", "--k", "2,3", "--out", str(tmp_path / "sweep"))
@@ -156,18 +156,42 @@ def test_bad_navigate_input(tmp_path, models):
     assert note.returncode == 0 and "note: skipping planner naive" in note.stderr
 
 
-def test_navigation_benchmark_splits_planning_time():
+def test_navigation_benchmark_reports_checks_and_planning_percentiles_quiet_and_loaded():
     from depthnav.navigate.bench_navigate import format_report, run_benchmark
 
     bench = run_benchmark("compact", barrels=3, scenes=1)
     assert set(name for name, _ in bench.rows) == {"exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian",
                                                    "naive"}
     for (name, kind), row in bench.rows.items():
-        assert row["total"] >= row["generation"] > 0
-        assert (row["inference"] > 0) == name.startswith(("learned", "naive"))
-        expected = {"naive": 0, "exhaustive": 200, "dwa": 200, "mppi": 1001}.get(name, row["checked"])
-        assert row["checked"] == pytest.approx(expected, abs=1.0 if name == "mppi" else 0.0)
-    assert "ms per replanning" in format_report(bench)
+        assert row.parts["generation"] > 0
+        assert (row.parts["inference"] > 0) == name.startswith(("learned", "naive"))
+        expected = {"naive": 0, "exhaustive": 200, "dwa": 200, "mppi": 1001}.get(name, row.checked)
+        assert row.checked == pytest.approx(expected, abs=1.0 if name == "mppi" else 0.0)
+        for load in ("quiet", "loaded"):
+            assert 0 < row.p50[load] <= row.p99[load]
+        # The median replanning costs about what the mean of its parts says (rendering apart).
+        assert row.p50["quiet"] < 3 * sum(row.parts.values()) + 1.0
+    report = format_report(bench)
+    assert "p99 loaded" in report and "learned to-goal PiPS planning p50" in report
+
+
+def test_pareto_points_pool_every_replanning_of_each_planner():
+    from depthnav.navigate.report import pareto_points
+
+    def row(planner, outcome, replans, checked, ms):
+        return {"planner": planner, "knowledge": "perception", "k": 5, "outcome": outcome, "replannings": replans,
+                "trajectories_checked": checked, "inference_ms_per_replanning": ms[0],
+                "generation_ms_per_replanning": ms[1], "checking_ms_per_replanning": ms[2]}
+
+    rows = [row("exhaustive", "SUCCEEDED", 10, 2000, (0.0, 6.0, 4.0)),
+            row("exhaustive", "STUCK", 30, 6000, (0.0, 2.0, 2.0)),
+            row("learned_to_goal", "SUCCEEDED", 20, 100, (1.0, 0.5, 0.5)), row("naive", "COLLISION", 5, 0, (1, 0, 0))]
+    points = {p["planner"]: p for p in pareto_points(rows)}
+    ex = points["exhaustive"]
+    assert ex["success"] == 0.5 and ex["checked_per_replanning"] == 200.0
+    assert ex["planning_ms"] == pytest.approx((10 * 10.0 + 30 * 4.0) / 40)  # pooled by replanning
+    assert 0 < ex["ci_low"] < 0.5 < ex["ci_high"] < 1
+    assert points["learned_to_goal"]["planning_ms"] == pytest.approx(2.0) and points["naive"]["success"] == 0.0
 
 
 def test_every_planner_reaches_the_goal_in_an_empty_sector_world(tmp_path, models):

@@ -80,7 +80,7 @@ class SampleGenerator:
         self.renderer = scene_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene)
         self.angles = departure_angles(cfg.trajectory)
         self.poses = trajectory_poses(cfg.trajectory, cfg.robot) if poses is None else poses
-        self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels)
+        self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels, precompute=True)
         self.world: WorldChecker | SolidChecker = (
             SolidChecker(checked_radius(cfg.robot), cfg.robot.floor_tolerance, cfg.robot.height)
             if cfg.scene.family == "mixed" else WorldChecker(cfg.robot))
@@ -100,7 +100,7 @@ class SampleGenerator:
             t1 = time.perf_counter()
             depth = self.renderer.render(obstacles)
             t2 = time.perf_counter()
-            collides = {"perception": self.perception.check(depth)}
+            collides = {"perception": self.perception.check(depth, first_only=True)}
             t3 = time.perf_counter()
             collides["world"] = self.world.check(self.poses, obstacles)
             t4 = time.perf_counter()

@@ -1,14 +1,24 @@
-"""The navigation benchmark: planning time per replanning of every planner, split into model
-inference, trajectory generation and collision checking, all measured in the same run.
+"""The navigation benchmark: trajectories checked and planning time per replanning of every planner
+and knowledge mode, on a quiet machine and beside a competing CPU-bound process, in one run.
 
-Timing does not depend on the weights, so the models are freshly initialised networks of the
-chosen architecture behind the same wrapper the exported files hold.
+Planning time is inference + trajectory generation + collision checking of one replanning
+(rendering and the cost map's update apart), reported at p50 and p99. Each planner's episodes run
+twice: alone, then with a busy process this benchmark starts (and stops) itself, so both columns
+come from the same run on the same machine. Timing does not depend on the weights, so the models
+are freshly initialised networks of the chosen architecture behind the same wrapper the exported
+files hold, run with navigate's default of one intra-op thread.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Iterator
 
+import numpy as np
 import torch
 
 from depthnav.bench_targets import Target, require_arch, require_count
@@ -22,17 +32,53 @@ from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, make_planner
 from depthnav.navigate.route import Route
 from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec, spec_world
 
+LOADS = ("quiet", "loaded")
+PARTS = ("inference", "generation", "checking")
+# A CPU-bound loop that ends by itself once the benchmark's process is gone.
+BUSY_LOOP = "import os\nparent = os.getppid()\nwhile os.getppid() == parent:\n    sum(range(100000))\n"
+
+
+@dataclass
+class Row:
+    """One planner and knowledge mode: per-replanning figures, milliseconds unless named."""
+
+    checked: float
+    """Mean trajectories checked per replanning (fallback stages and failed replannings included)."""
+    parts: dict[str, float]
+    """Mean ms per replanning of each of PARTS, quiet."""
+    p50: dict[str, float] = field(default_factory=dict)
+    """Median planning ms per replanning, by load."""
+    p99: dict[str, float] = field(default_factory=dict)
+    """99th-percentile planning ms per replanning, by load."""
+
 
 @dataclass
 class NavBench:
     arch: str
     barrels: int
     scenes: int
-    rows: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
+    rows: dict[tuple[str, str], Row] = field(default_factory=dict)
 
     def targets(self) -> list[Target]:
-        """None: the planning times are reported, not held to a limit."""
-        return []
+        """Issue 11's aims: learned to-goal with PiPS knowledge plans in at most 5 ms at p50 and
+        10 ms at p99, at least 20x faster than exhaustive-200 PiPS, with p99 under load at most 2x
+        its quiet p99; each learned planner is faster than exhaustive search in both modes."""
+        learned, exhaustive = self.rows.get(("learned_to_goal", "perception")), self.rows.get(("exhaustive", "perception"))
+        if learned is None or exhaustive is None:
+            return []
+        out = [Target("learned to-goal PiPS planning p50", learned.p50["quiet"], "<=", 5.0, " ms"),
+               Target("learned to-goal PiPS planning p99", learned.p99["quiet"], "<=", 10.0, " ms"),
+               Target("exhaustive-200 / learned to-goal PiPS p50", exhaustive.p50["quiet"] / learned.p50["quiet"],
+                      ">=", 20.0, "x", digits=1),
+               Target("learned to-goal PiPS p99 loaded / quiet", learned.p99["loaded"] / learned.p99["quiet"],
+                      "<=", 2.0, "x")]
+        for kind in KNOWLEDGE:
+            for name in ("learned_to_goal", "learned_gaussian"):
+                mine, theirs = self.rows.get((name, kind)), self.rows.get(("exhaustive", kind))
+                if mine is not None and theirs is not None:
+                    out.append(Target(f"exhaustive / {name} {kind} p50", theirs.p50["quiet"] / mine.p50["quiet"],
+                                      ">=", 1.0, "x", digits=1))
+        return out
 
 
 def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
@@ -43,43 +89,73 @@ def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
     return model
 
 
+@contextmanager
+def competing_process() -> Iterator[subprocess.Popen]:
+    """A CPU-bound Python process for as long as the block runs; stopped (and reaped) after."""
+    busy = subprocess.Popen([sys.executable, "-c", BUSY_LOOP], stdin=subprocess.DEVNULL)
+    try:
+        time.sleep(0.2)  # let it reach its loop
+        yield busy
+    finally:
+        busy.kill()
+        busy.wait()
+
+
 def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:
-    """Planning time per replanning of every planner over ``scenes`` scenes of ``barrels`` barrels."""
+    """Every planner and knowledge mode over ``scenes`` scenes of ``barrels`` barrels, quiet and loaded."""
     require_arch(arch)
     require_count("barrels", barrels, minimum=0)
     require_count("scenes", scenes)
     cfg, world = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
+    torch.set_num_threads(cfg.threads)
     models = {head: _fresh_model(world, head, arch) for head in ("collision_free", "best_angle")}
     runner = EpisodeRunner(cfg, world, {})
     bench = NavBench(arch, barrels, scenes)
     for name in PLANNERS:
         for kind in (("perception",) if name == "naive" else KNOWLEDGE):
-            totals = {"inference": 0.0, "generation": 0.0, "checking": 0.0, "total": 0.0, "checked": 0.0}
-            replans = 0
-            for scene in range(scenes):
-                spec = EpisodeSpec(0, name, kind, "sparse", barrels, scene, cfg.planner.k)
-                knowledge = make_knowledge(kind, world, cfg.forest.bounds, cfg.planner)
-                planner = make_planner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")), scene)
-                where = spec_world(cfg, world, spec)
-                route = Route(where, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
-                      cfg.planner.path_clearance)
-                result = run_episode(cfg, world, planner, runner.renderer(where), where, route)
-                for key in ("inference", "generation", "checking"):
-                    totals[key] += result.timings[key]
-                totals["total"] += result.planning_seconds
-                totals["checked"] += result.trajectories_checked
-                replans += result.replannings
-            bench.rows[(name, "none" if name == "naive" else kind)] = {
-                k: (1000.0 * v / max(replans, 1) if k != "checked" else v / max(replans, 1)) for k, v in totals.items()}
+            _episodes(cfg, world, runner, name, kind, models, 1)  # compiles and warms every kernel first
+            times: dict[str, list[float]] = {}
+            for load in LOADS:
+                if load == "quiet":
+                    results = _episodes(cfg, world, runner, name, kind, models, scenes)
+                else:
+                    with competing_process():
+                        results = _episodes(cfg, world, runner, name, kind, models, scenes)
+                times[load] = [1000.0 * s for r in results for s in r.plan_seconds]
+                if load == "quiet":
+                    replans = max(sum(r.replannings for r in results), 1)
+                    row = Row(sum(r.trajectories_checked for r in results) / replans,
+                              {k: 1000.0 * sum(r.timings[k] for r in results) / replans for k in PARTS})
+            for load in LOADS:
+                row.p50[load], row.p99[load] = (float(np.percentile(times[load], q)) for q in (50, 99))
+            bench.rows[(name, "none" if name == "naive" else kind)] = row
     return bench
 
 
+def _episodes(cfg: NavigateConfig, world: GenerateConfig, runner: EpisodeRunner, name: str, kind: str,
+              models: dict[str, LoadedModel], scenes: int) -> list:
+    """The results of planner ``name`` with ``kind`` knowledge over the first ``scenes`` scenes."""
+    results = []
+    for scene in range(scenes):
+        spec = EpisodeSpec(0, name, kind, "sparse", cfg.barrels[0], scene, cfg.planner.k)
+        knowledge = make_knowledge(kind, world, cfg.forest.bounds, cfg.planner)
+        planner = make_planner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")), scene)
+        where = spec_world(cfg, world, spec)
+        route = Route(where, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
+                      cfg.planner.path_clearance)
+        results.append(run_episode(cfg, world, planner, runner.renderer(where), where, route))
+    return results
+
+
 def format_report(b: NavBench) -> str:
-    lines = [f"navigation benchmark: {b.arch} models, {b.barrels} barrels, {b.scenes} scenes; ms per replanning",
-             f"  {'planner':<18}{'knowledge':<11}{'checked':>8}{'inference':>11}{'generation':>12}"
-             f"{'checking':>10}{'total*':>9}"]
+    lines = [f"navigation benchmark: {b.arch} models, {b.barrels} barrels, {b.scenes} scenes; planning ms per "
+             "replanning (inference + generation + checking), quiet and beside a busy process",
+             f"  {'planner':<18}{'knowledge':<11}{'checked':>8}{'infer':>7}{'gen':>7}{'check':>7}"
+             f"{'p50 quiet':>11}{'p99 quiet':>11}{'p50 loaded':>12}{'p99 loaded':>12}"]
     for (name, kind), r in b.rows.items():
-        lines.append(f"  {name:<18}{kind:<11}{r['checked']:>8.1f}{r['inference']:>11.2f}{r['generation']:>12.2f}"
-                     f"{r['checking']:>10.2f}{r['total']:>9.2f}")
-    lines.append("  * total also holds rendering the depth image and updating the cost map")
+        lines.append(f"  {name:<18}{kind:<11}{r.checked:>8.1f}{r.parts['inference']:>7.2f}"
+                     f"{r.parts['generation']:>7.2f}{r.parts['checking']:>7.2f}{r.p50['quiet']:>11.2f}"
+                     f"{r.p99['quiet']:>11.2f}{r.p50['loaded']:>12.2f}{r.p99['loaded']:>12.2f}")
+    lines.append("  infer, gen, check: mean ms per replanning, quiet")
+    lines.extend(t.line() for t in b.targets())
     return "\n".join(lines)

@@ -48,6 +48,8 @@ class EpisodeResult:
     """Turns in place towards a carrot far off the heading (the rotation shim)."""
     threads: int = 0
     """Intra-op threads of the model inference in the process that ran it (0: no model)."""
+    plan_seconds: list[float] = field(default_factory=list)
+    """Each replanning's planning time (inference + generation + checking, rendering apart), s."""
 
 
 def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanner, renderer: Any,
@@ -96,12 +98,12 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
         plan = planner.plan(depth, tuple(pose), v, w)
         result.planning_seconds += time.perf_counter() - started
         result.replannings += 1
-        if plan is not None:
-            result.trajectories_checked += plan.checked
-            for key, value in plan.timings.items():
-                result.timings[key] += value
-            if record:
-                result.candidates.append(plan.candidates)
+        result.trajectories_checked += planner.last_checked  # the checks of a failed replanning count too
+        for key, value in planner.last_timings.items():
+            result.timings[key] += value
+        result.plan_seconds.append(sum(planner.last_timings.values()))
+        if plan is not None and record:
+            result.candidates.append(plan.candidates)
         index, since_plan, since_check = 0, 0.0, 0.0
 
     replan()
@@ -145,7 +147,7 @@ def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanne
             since_check = 0.0
             depth = renderer.render(None, tuple(pose))
             knowledge.observe(depth, tuple(pose))
-            if knowledge.collides(plan.poses[index:][None])[0].any():
+            if knowledge.first_collision(plan.poses[index:][None])[0] < len(plan.poses) - index:
                 replan()
     return _finish(result, "TIMED_OUT", t, path, record, route)
 

@@ -8,6 +8,7 @@ import numpy as np
 from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, PlannerConfig, RobotConfig
+from depthnav.labels import first_collision
 
 
 def to_world(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
@@ -46,11 +47,18 @@ class PerceptionKnowledge:
     def observe(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
         self.depth, self.pose = depth, pose
 
+    def _checker(self, world_poses: np.ndarray) -> PerceptionChecker:
+        assert self.depth is not None
+        return PerceptionChecker(to_local(world_poses, self.pose), self.robot, self.camera, self.labels)
+
     def collides(self, world_poses: np.ndarray) -> np.ndarray:
         """(..., P) bool for world poses (..., P, 3)."""
-        assert self.depth is not None
-        local = to_local(world_poses, self.pose)
-        return PerceptionChecker(local, self.robot, self.camera, self.labels).check(self.depth)
+        return self._checker(world_poses).check(self.depth)
+
+    def first_collision(self, world_poses: np.ndarray) -> np.ndarray:
+        """(n,) index of each trajectory's first colliding pose (P when free) for world poses
+        (n, P, 3): every candidate in one pass, each stopped at its first hit."""
+        return self._checker(world_poses).first_collisions(self.depth)
 
 
 class CostMapKnowledge:
@@ -107,6 +115,11 @@ class CostMapKnowledge:
         out = np.zeros(world_poses.shape[:-1], bool)
         out[inside] = self.inflated[ix[inside], iy[inside]]
         return out
+
+    def first_collision(self, world_poses: np.ndarray) -> np.ndarray:
+        """(n,) index of each trajectory's first pose in an inflated cell (P when free) for
+        world poses (n, P, 3), every candidate in one vectorised lookup."""
+        return first_collision(self.collides(world_poses))
 
 
 def make_knowledge(kind: str, world: GenerateConfig, bounds: tuple[float, float, float, float],

@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 
 from depthnav.config import GenerateConfig, NavigateConfig, RobotConfig
-from depthnav.labels import first_collision
 from depthnav.navigate.planners import LocalPlanner, Plan, wrap
 
 COLLISION_COST = 1000.0
@@ -142,7 +141,8 @@ class MPPIPlanner:
         collision; the lowest-cost sample when the mean does not survive (see _survives); None
         when no sample survives. ``depth`` is unused: the caller gave it to the knowledge."""
         p = self.cfg.planner
-        timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
+        self.last_timings = timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
+        self.last_checked = p.mppi_samples + 1
         t0 = time.perf_counter()
         base = self.warm_start(pose, v, w)
         noise = self.noise()
@@ -151,7 +151,7 @@ class MPPIPlanner:
         timings["generation"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        first = first_collision(self.knowledge.collides(poses))
+        first = self.knowledge.first_collision(poses)
         timings["checking"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -166,7 +166,7 @@ class MPPIPlanner:
         timings["generation"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        mean_first = first_collision(self.knowledge.collides(mean_poses))
+        mean_first = self.knowledge.first_collision(mean_poses)
         timings["checking"] += time.perf_counter() - t0
 
         if self._survives(mean_poses, mean_first)[0]:
@@ -181,4 +181,4 @@ class MPPIPlanner:
         self.solution, self.solution_poses = chosen, chosen_poses
         velocities = np.concatenate([[[float(v), float(w)]], chosen])  # (v, w) on arrival at each pose
         pictures = np.unique(np.linspace(0, len(poses) - 1, min(PICTURE_CANDIDATES, len(poses))).astype(int))
-        return Plan(chosen_poses[:keep].copy(), velocities[:keep], poses[pictures], p.mppi_samples + 1, timings)
+        return Plan(chosen_poses[:keep].copy(), velocities[:keep], poses[pictures], p.mppi_samples + 1)

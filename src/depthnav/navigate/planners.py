@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.goal import gaussian_goal_bias, most_confident, to_goal_angles
-from depthnav.labels import first_collision
 from depthnav.navigate.knowledge import to_world
 from depthnav.trajectory import angle_grid, initial_state, integrate
 
@@ -37,8 +36,6 @@ class Plan:
     """(C, P0, 3) every candidate's world poses (for pictures)."""
     checked: int
     """How many trajectories were collision-checked."""
-    timings: dict[str, float] = field(default_factory=dict)
-    """Seconds spent on inference, trajectory generation and collision checking."""
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:
@@ -118,6 +115,11 @@ class LocalPlanner:
         return angles[np.asarray(chosen, dtype=int)], spent
 
     # -- planning ---------------------------------------------------------------------------
+    last_checked = 0
+    """Trajectories checked by the last :meth:`plan` call, found or not (fallback stages included)."""
+    last_timings: dict[str, float] = {}
+    """Seconds of the last :meth:`plan` call by part: inference, generation, checking."""
+
     def plan(self, depth: np.ndarray, pose: tuple[float, float, float], v: float, w: float) -> Plan | None:
         """The best surviving candidate from this state, or None when none survives.
 
@@ -125,28 +127,26 @@ class LocalPlanner:
         says (the paper's failure analysis): ``widen`` checks the next k most confident angles,
         then the next, until every model angle was tried, then the exhaustive family;
         ``exhaustive`` goes to the exhaustive family at once. Every extra check is counted."""
-        timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
+        self.last_timings = timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
         if self.name in NEEDS_HEAD:
             angles, timings["inference"] = self._model_angles(depth, pose)
         elif self.name == "exhaustive":
             angles = angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles)
-        plan = self._best(angles if self.name != "dwa" else None, pose, v, w, timings)
-        checked = plan.checked if isinstance(plan, Plan) else plan
+        stages = [angles if self.name != "dwa" else None]
         fallback = self.cfg.planner.fallback
-        if isinstance(plan, Plan) or self.name not in ("learned_to_goal", "learned_gaussian") or fallback == "none":
-            return plan if isinstance(plan, Plan) else None
-        stages = []
-        if fallback == "widen":
-            tried = {round(float(a), 12) for a in angles}
-            rest = [a for a in self.model.angles[self._ranking] if round(float(a), 12) not in tried]
-            k = self.cfg.planner.k
-            stages = [np.asarray(rest[i:i + k]) for i in range(0, len(rest), k)]
-        stages.append(angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles))
-        for stage in stages:
+        if self.name in ("learned_to_goal", "learned_gaussian") and fallback != "none":
+            if fallback == "widen":
+                tried = {round(float(a), 12) for a in angles}
+                rest = [a for a in self.model.angles[self._ranking] if round(float(a), 12) not in tried]
+                k = self.cfg.planner.k
+                stages += [np.asarray(rest[i:i + k]) for i in range(0, len(rest), k)]
+            stages.append(angle_grid(self.max_angle, self.cfg.planner.exhaustive_angles))
+        self.last_checked = 0
+        for stage in stages:  # the fallback's stages are tried only while nothing survives
             found = self._best(stage, pose, v, w, timings)
-            checked += found.checked if isinstance(found, Plan) else found
+            self.last_checked += found.checked if isinstance(found, Plan) else found
             if isinstance(found, Plan):
-                found.checked = checked
+                found.checked = self.last_checked
                 return found
         return None
 
@@ -166,9 +166,8 @@ class LocalPlanner:
             checked = 0
         else:
             t0 = time.perf_counter()
-            collides = self.knowledge.collides(poses)
+            first = self.knowledge.first_collision(poses)
             timings["checking"] += time.perf_counter() - t0
-            first = first_collision(collides)
             checked = n
         step = np.linalg.norm(np.diff(poses[..., :2], axis=1), axis=-1)
         run = np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)
@@ -189,7 +188,7 @@ class LocalPlanner:
         if self.stop_at_target:  # follow the carrot: stop where it comes closest, then plan again
             least = int(np.searchsorted(run[best], self.cfg.planner.min_free_distance))
             end = min(end, max(int(closest[best]), least))
-        return Plan(poses[best, : end + 1], vel[best, : end + 1], poses, checked, timings)
+        return Plan(poses[best, : end + 1], vel[best, : end + 1], poses, checked)
 
     def _score(self, ends: np.ndarray, free_share: np.ndarray) -> np.ndarray:
         """The paper's five terms (lower is better) at each candidate's evaluation pose (C, 3)."""

@@ -1,6 +1,7 @@
 """The report of a navigation run: the summary table (success rate with a 95% Wilson interval,
 checks and planning time per replanning), ``summary.json``, the success-rate bar chart (the
-paper's barrel-forest figure) and the top-down picture of one episode."""
+paper's barrel-forest figure), the Pareto figure (success against checks and planning time per
+replanning) and the top-down picture of one episode."""
 
 from __future__ import annotations
 
@@ -105,6 +106,61 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
     save_figure(fig, out)
 
 
+PLAN_PARTS = ("inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
+
+
+def pareto_points(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One point per (planner, knowledge, k) over every episode of the run: success rate with its
+    95% Wilson interval, trajectories checked per replanning and planning ms per replanning
+    (inference + generation + checking, rendering apart), both pooled over all replannings."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["planner"], row["knowledge"], row["k"]), []).append(row)
+    out = []
+    for (planner, knowledge, k), members in sorted(groups.items()):
+        replans = max(sum(m["replannings"] for m in members), 1)
+        wins = sum(m["outcome"] == "SUCCEEDED" for m in members)
+        lo, hi = wilson(wins, len(members))
+        out.append({"planner": planner, "knowledge": knowledge, "k": k, "episodes": len(members),
+                    "success": wins / len(members), "ci_low": lo, "ci_high": hi,
+                    "checked_per_replanning": sum(m["trajectories_checked"] for m in members) / replans,
+                    "planning_ms": sum(m[c] * m["replannings"] for m in members for c in PLAN_PARTS) / replans})
+    return out
+
+
+def pareto_chart(points: list[dict[str, Any]], out: Path) -> None:
+    """Success (95% CI bars) against trajectories checked per replanning (log axis) and against
+    planning ms per replanning: one marker per planner, knowledge mode and k."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True)
+    colours = {name: f"C{i}" for i, name in enumerate(sorted({p["planner"] for p in points}))}
+    unchecked = []
+    for p in points:
+        y = 100 * p["success"]
+        err = [[max(y - 100 * p["ci_low"], 0.0)], [max(100 * p["ci_high"] - y, 0.0)]]
+        label = f"{p['planner']} ({p['knowledge']}" + (f", k={p['k']})" if p["planner"].startswith("learned") else ")")
+        style = {"fmt": "o" if p["knowledge"] == "perception" else "s", "color": colours[p["planner"]],
+                 "capsize": 3, "markersize": 7}
+        if p["checked_per_replanning"] > 0:
+            axes[0].errorbar([p["checked_per_replanning"]], [y], yerr=err, label=label, **style)
+        else:
+            unchecked.append(label)
+        axes[1].errorbar([p["planning_ms"]], [y], yerr=err, label=label, **style)
+    axes[0].set_xscale("log")
+    axes[0].set_xlabel("trajectories checked per replanning (log)")
+    if unchecked:
+        axes[0].set_title("no checks, not shown: " + ", ".join(unchecked), fontsize=8)
+    axes[1].set_xlabel("planning ms per replanning (inference + generation + checking)")
+    axes[0].set_ylabel("success rate (%), 95% CI")
+    axes[0].set_ylim(0, 105)
+    for ax in axes:
+        ax.grid(True, alpha=0.3, which="both")
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("success against cost: circles perception (PiPS), squares cost map")
+    fig.tight_layout()
+    save_figure(fig, out)
+
+
 def draw_world(ax: Any, scene: Any) -> None:
     """The scene's solids top-down: walls dark grey, objects brown (table tops light)."""
     from matplotlib.patches import Circle, Polygon
@@ -153,9 +209,11 @@ def episode_plot(scene: Any, goal_tolerance: float, result: EpisodeResult, title
 
 
 def write_report(rows: list[dict[str, Any]], out: Path) -> str:
-    """Write ``summary.json`` and ``success.png`` into ``out``; returns the table and where things went."""
+    """Write ``summary.json``, ``success.png`` and ``pareto.png`` into ``out``; returns the table
+    and where things went."""
     summary = summarize(rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     success_chart(summary, out / "success.png")
+    pareto_chart(pareto_points(rows), out / "pareto.png")
     return (format_summary(summary) + f"\nepisodes: {out / 'episodes.csv'}; summary: {out / 'summary.json'}; "
-            f"chart: {out / 'success.png'}")
+            f"charts: {out / 'success.png'}, {out / 'pareto.png'}")
