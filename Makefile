@@ -23,7 +23,7 @@ system-packages:
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,test]'
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,ros,test]'
 	touch $@
 
 demo: install

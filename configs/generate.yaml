@@ -6,6 +6,7 @@ split: train            # --split test gives a held-out set with disjoint scenes
 renderer: gl            # gl (MuJoCo offscreen OpenGL) | raycast (mj_multiRay, no OpenGL)
 block_size: 50          # samples per work unit and per resumable part
 compression_level: 3    # gzip level of the depth images (3: fast; 4 is 25% smaller, 2x slower to compress)
+noise: none             # stored sensor noise: none | kinect | kinect_heavy | noise YAML (labels stay clean)
 
 robot:                  # TurtleBot 2 / Kobuki solid model and limits
   radius: 0.178         # m

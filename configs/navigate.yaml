@@ -4,6 +4,7 @@
 world: forest           # forest | sector_sparse | sector_dense | a YAML world file
 knowledge: [perception, costmap]  # each checked planner runs with each
 threads: 1              # intra-op inference threads per worker process (workers x threads <= cores)
+sensor_noise: none       # the robot's depth sensor: none | kinect | kinect_heavy | noise YAML
 scenes: 50
 barrels: [3, 5, 7]
 seed: 0
@@ -63,6 +64,8 @@ planner:
   perception_fraction: 0.6
   check_period: 0.5         # s
   costmap_resolution: 0.05  # m
+  costmap_obstacle_range: 5.0  # m: farther points are not marked (Nav2's obstacle_max_range)
+  costmap_min_height: 0.0   # m: marked from max(robot.floor_tolerance, this); 0.05-0.1 for a noisy sensor
   mppi_samples: 1000        # MPPI control sequences per replanning (Nav2's batch)
   mppi_horizon: 2.8         # s
   mppi_noise_v: 0.2         # m/s

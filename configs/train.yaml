@@ -18,6 +18,7 @@ num_workers: 0           # DataLoader workers, only when images are read from th
 memory_budget_mb: 4096   # MiB: train + val images fit -> decompressed once into memory
 device: auto             # auto | cpu | cuda (bf16 autocast on CUDA)
 log_images: 4
+augment: none            # sensor noise on the training images: none | kinect | kinect_heavy | noise YAML
 preprocess:
   fill: 5.0              # m given to NaN pixels
   min_std: 0.01          # m floor on the per-pixel std

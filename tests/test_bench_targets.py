@@ -66,13 +66,15 @@ def test_each_report_prints_its_targets_lines():
                                                "end to end, 2 workers / 1 worker"]
     assert [t.met for t in gen.targets()] == [True, False]  # 0.80 >= 0.60; 1.33 < 1.70
     alexnet = TrainBench("cpu", "alexnet", 64, 2, 96.0, 100.0, 2000.0, 500.0, 600, load_seconds=1.0)
-    compact = TrainBench("cpu", "compact", 64, 2, 90.0, 100.0, 2000.0, 500.0, 600, load_seconds=1.0)
+    compact = TrainBench("cpu", "compact", 64, 2, 90.0, 100.0, 2000.0, 500.0, 600, load_seconds=1.0,
+                         augment_seconds_per_batch=0.1)
     run = "35-epoch run, real / in-memory tensors (projected)"
     assert [t.name for t in alexnet.targets()] == ["data path cost", run, "--freeze-backbone epoch speed-up"]
     # 4.0 %; (1 s + 35 x 6.25 s) / (35 x 6 s) = 1.05x; 20.8x
     assert [t.met for t in alexnet.targets()] == [True, True, True]
     assert alexnet.run_ratio() == pytest.approx((1.0 + 35 * 600 / 96.0) / (35 * 600 / 100.0))
-    assert [(t.name, t.met) for t in compact.targets()] == [("data path cost", False), (run, False)]  # 10 %, 1.11x
+    assert [(t.name, t.met) for t in compact.targets()] == [  # 10 %, 1.11x, 0.1 s / 0.64 s = 15.6 %
+        ("data path cost", False), (run, False), ("kinect augmentation / training step", False)]
     export = ExportBench("compact", 2, {"eager": (1.0, 10.0), "torchscript file": (0.9, 10.0),
                                         "torch.export file": (1.2, 10.0)})
     assert [(t.name, round(t.value, 2), t.met) for t in export.targets()] == [

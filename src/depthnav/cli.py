@@ -124,6 +124,8 @@ def generate(
     renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL) or raycast "
                                            "(mj_multiRay, no OpenGL needed)."),
     workers: int = typer.Option(1, help="Worker processes; the data do not depend on it."),
+    noise: Optional[str] = typer.Option(None, help="Store noisy depth: none | kinect | kinect_heavy | a noise "
+                                        "YAML file (labels from the clean scene)."),
     resume: bool = typer.Option(False, help="Finish an interrupted run of the same command."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out (and any interrupted run)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
@@ -131,7 +133,7 @@ def generate(
     """Build scenes, render depth, label the 51 departure angles and write one HDF5 file."""
     from depthnav.generate.stage import run
 
-    overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer)
+    overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
     typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite))
 
 
@@ -142,11 +144,13 @@ def inspect(
     png: Optional[Path] = typer.Option(None, help="Draw sample --index to this PNG."),
     index: Optional[int] = typer.Option(None, help="Sample to draw with --png (default 0)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+    noise: str = typer.Option("none", help="With --png, draw a noisy copy of the image beside it: kinect | "
+                              "kinect_heavy | a noise YAML file."),
 ) -> None:
     """Summarise a dataset: counts, config, label statistics per checker, checker disagreement."""
     from depthnav.generate.inspect import run
 
-    typer.echo(run(file, png, index, json_out))
+    typer.echo(run(file, png, index, json_out, noise))
 
 
 @app.command()
@@ -168,6 +172,8 @@ def train(
     device: Optional[str] = typer.Option(None, help="auto | cpu | cuda."),
     freeze_backbone: bool = typer.Option(False, "--freeze-backbone",
                                          help="Train only the new layers on cached backbone features."),
+    augment: Optional[str] = typer.Option(None, help="Sensor noise on the training images: none | kinect | "
+                                          "kinect_heavy | a noise YAML file (labels stay clean)."),
     resume: bool = typer.Option(False, help="Continue the run in --out from its last checkpoint."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out."),
     force: bool = typer.Option(False, help="Accept a --val generated for another robot, camera intrinsics or "
@@ -179,7 +185,7 @@ def train(
 
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
-                                  freeze_backbone=freeze_backbone)
+                                  freeze_backbone=freeze_backbone, augment=augment)
     typer.echo(run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force))
 
 
@@ -191,11 +197,14 @@ def evaluate(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the metrics as JSON."),
     force: bool = typer.Option(False, help="Evaluate on data generated for another robot, camera, "
                                "trajectory or labels than the model's (warns, recorded in the JSON)."),
+    noise: str = typer.Option("none", help="Sensor noise on the test images: none | kinect | kinect_heavy | a "
+                              "noise YAML file; several, comma-separated, give one column each."),
+    noise_seed: int = typer.Option(0, help="Seed of the noisy copies (image i keyed by it and i)."),
 ) -> None:
     """Metrics of checkpoints on a dataset beside the training set's per-angle prior."""
     from depthnav.learn.evaluate import run_evaluate
 
-    typer.echo(run_evaluate(checkpoint, data, json_out, force))
+    typer.echo(run_evaluate(checkpoint, data, json_out, force, noise, noise_seed))
 
 
 @app.command()
@@ -219,8 +228,8 @@ def export(
 @app.command()
 @user_errors
 def predict(
-    input: str = typer.Argument(..., help="A .npy depth image (metres), a 16-bit .png (millimetres) "
-                                "or FILE.h5:INDEX."),
+    input: str = typer.Argument(..., help="A .npy depth image (metres), a 16-bit .png (millimetres), "
+                                "FILE.h5:INDEX, or a recording: a ROS 1 .bag or a ROS 2 bag (.db3, .mcap)."),
     model: Path = typer.Option(..., help="A model file from `depthnav export`."),
     top_k: int = typer.Option(5, help="How many angles to list."),
     goal: Optional[str] = typer.Option(None, help="Goal X,Y in metres in the robot frame: applies the "
@@ -228,11 +237,22 @@ def predict(
     sigma: float = typer.Option(0.3, help="Std of the Gaussian goal bias, radians."),
     png: Optional[Path] = typer.Option(None, help="Draw the rays coloured by confidence to this PNG."),
     threads: int = typer.Option(1, help="Intra-op threads of the inference (1: best for one image)."),
+    noise: str = typer.Option("none", help="Add sensor noise to the input first: kinect | kinect_heavy | a noise "
+                              "YAML file (--png then shows the clean input beside)."),
+    noise_seed: int = typer.Option(0, help="Seed of the noise."),
+    topic: Optional[str] = typer.Option(None, help="A recording's depth image topic, e.g. /camera/depth/image_raw "
+                                        "(default: its only image topic)."),
+    intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the recorded images, pixels (default: the "
+                                             "bag's camera_info)."),
+    csv: Optional[Path] = typer.Option(None, help="A recording's per-frame predictions to this CSV."),
+    video: Optional[Path] = typer.Option(None, help="A recording's frames with their confidence fans to this "
+                                         ".gif (or .mp4 with imageio-ffmpeg)."),
 ) -> None:
-    """Rank the departure angles of one depth image with an exported model."""
-    from depthnav.deploy.predict import run_predict
+    """Rank the departure angles of one depth image (or every frame of a recording) with an exported model."""
+    from depthnav.deploy.predict import RecordingOptions, run_predict
 
-    typer.echo(run_predict(model, input, top_k, goal, sigma, png, threads))
+    typer.echo(run_predict(model, input, top_k, goal, sigma, png, threads, noise, noise_seed,
+                           RecordingOptions(topic, intrinsics, csv, video)))
 
 
 @app.command()
@@ -261,6 +281,8 @@ def navigate(
                                         "YAML world file."),
     knowledge: Optional[str] = typer.Option(None, help="perception,costmap (default: both), or one of them."),
     threads: Optional[int] = typer.Option(None, help="Intra-op inference threads per worker process (default 1)."),
+    sensor_noise: Optional[str] = typer.Option(None, help="Noise of the robot's depth sensor: none | kinect | "
+                                               "kinect_heavy | a noise YAML file (PiPS checks the noisy image)."),
     save_mjcf: Optional[Path] = typer.Option(None, help="Also write the world of --episode (or episode 0) "
                                              "as MJCF, for MuJoCo's viewer."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
@@ -270,7 +292,7 @@ def navigate(
     from depthnav.navigate.runner import navigate as run
 
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
-                                  knowledge=knowledge, threads=threads)
+                                  knowledge=knowledge, threads=threads, sensor_noise=sensor_noise)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
                    k, episode, force, overwrite, resume, save_mjcf))
 

@@ -75,9 +75,12 @@ def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tupl
 
 def config_yaml(cfg: GenerateConfig) -> str:
     """The config as stored in a dataset (and a run's manifest): YAML as ``dump_yaml`` writes it,
-    except that a cans config leaves out SceneConfig.MIXED_KEYS, so a cans file is exactly what
-    it was before the mixed family existed (the keys load back as their defaults)."""
+    except that a cans config leaves out SceneConfig.MIXED_KEYS and a clean one the ``noise``
+    key, so such files are exactly what they were before those existed (the keys load back as
+    their defaults)."""
     data = to_dict(cfg)
+    if cfg.noise == "none":
+        del data["noise"]
     if cfg.scene.family == "cans":
         data["scene"] = {k: v for k, v in data["scene"].items() if k not in SceneConfig.MIXED_KEYS}
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)

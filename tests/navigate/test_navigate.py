@@ -62,6 +62,30 @@ def test_costmap_remembers_what_it_saw():
     assert costmap.collides(near)[0, 0] and not pips.collides(near)[0, 0]
 
 
+def test_costmap_marks_only_points_in_its_height_band_and_range():
+    """A floor return lifted 4 cm by sensor noise is an obstacle under the default band (from the
+    robot's 3 cm floor tolerance) and ignored from costmap_min_height 5 cm; a return beyond
+    costmap_obstacle_range is never marked."""
+    import dataclasses
+
+    from depthnav.camera import pixel_rays
+
+    rays = pixel_rays(WORLD.camera)
+    depth = np.full((WORLD.camera.height, WORLD.camera.width), np.nan)
+    v, u = WORLD.camera.height - 20, WORLD.camera.width // 2  # a pixel looking down at the floor
+    s = (WORLD.camera.mount_z - 0.04) / -rays[v, u, 2]  # its ray reaches 4 cm above the floor here
+    depth[v, u] = s
+    depth[60, 70] = 4.0  # straight ahead, at the robot's height band, 4 m away
+    point = WORLD.camera.mount_x + s * rays[v, u, 0]
+    probes = np.array([[[point, 0.0, 0.0], [WORLD.camera.mount_x + 4.0, 0.0, 0.0]]])
+    for planner, marked in ((CFG.planner, [True, True]),
+                            (dataclasses.replace(CFG.planner, costmap_min_height=0.05), [False, True]),
+                            (dataclasses.replace(CFG.planner, costmap_obstacle_range=3.0), [True, False])):
+        costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, planner)
+        costmap.observe(depth, (0.0, 0.0, 0.0))
+        assert costmap.collides(probes)[0].tolist() == marked
+
+
 def test_stuck_detector():
     d = StuckDetector(5.0, 0.05)
     assert not any(d.add(t * 0.1, np.array([0.001 * t, 0.0, 0.0])) for t in range(50))

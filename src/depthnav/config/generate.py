@@ -276,6 +276,11 @@ class GenerateConfig:
     compression_level: int = 3
     """gzip level (0-9) of the depth images. Measured on these images: level 3 compresses in half
     the time of level 4 for files about 30% larger (roughly 2 kB per image)."""
+    noise: str = "none"
+    """Sensor noise on the stored images: a preset (none, kinect, kinect_heavy) or a noise YAML
+    file. The labels come from the clean image and geometry; the pixel statistics from the
+    stored (noisy) images. Sample i's noise is keyed by (seed, split, i). Checked when a file is
+    generated (a model carrying this config needs no noise file where it is used)."""
     robot: RobotConfig = field(default_factory=RobotConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)

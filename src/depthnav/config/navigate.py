@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from depthnav.config.loader import Point, Range, check_range, non_negative, positive
+from depthnav.config.noise import resolve_noise
 from depthnav.errors import ConfigError
 
 
@@ -168,6 +169,12 @@ class PlannerConfig:
     """How often perception-space planners look for a collision on the current trajectory, s."""
     costmap_resolution: float = 0.05
     """Cell side of the Cartesian cost map, metres."""
+    costmap_obstacle_range: float = 5.0
+    """Points farther than this (z-depth from the camera) are not marked in the cost map, metres
+    (Nav2's obstacle_max_range; 5 m: the whole sensor range, as the paper's setup)."""
+    costmap_min_height: float = 0.0
+    """Points are marked from max(robot.floor_tolerance, this) above the floor, metres: raise it
+    (Nav2 configurations use 0.05-0.1 m) so a noisy sensor's floor is not mapped as obstacles."""
     mppi_samples: int = 1000
     """Control sequences MPPI samples per replanning (its check count; Nav2's default batch)."""
     mppi_horizon: float = 2.8
@@ -201,8 +208,9 @@ class PlannerConfig:
                      "global_resolution"):
             positive(self, name, prefix)
         for name in ("min_free_distance", "goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle",
-                     "path_clearance", "rotate_threshold"):
+                     "path_clearance", "rotate_threshold", "costmap_min_height"):
             non_negative(self, name, prefix)
+        positive(self, "costmap_obstacle_range", prefix)
         if (self.exhaustive_angles > 10_000 or self.dwa_speeds * self.dwa_turn_rates > 10_000
                 or self.mppi_samples > 10_000):
             raise ConfigError(f"{prefix}exhaustive_angles, dwa_speeds x dwa_turn_rates and mppi_samples must be at "
@@ -245,6 +253,10 @@ class NavigateConfig:
     """Intra-op threads of model inference in each worker process (batch-1 planning gains nothing
     from more, and on a busy machine more multiply its latency); workers x threads beyond the
     cores is refused."""
+    sensor_noise: str = "none"
+    """What the robot's depth sensor adds to the rendered images: a noise preset (none, kinect,
+    kinect_heavy) or a noise YAML file. Every planner sees, checks against and maps the noisy
+    image, as a real robot would; image n of an episode is keyed by (seed, the episode's scene, n)."""
     knowledge: list[str] = field(default_factory=lambda: ["perception", "costmap"])
     """What the checked planners know, each run separately: perception (PiPS on the current
     image) and/or costmap (every obstacle point seen)."""
@@ -257,6 +269,7 @@ class NavigateConfig:
     def validate(self) -> None:
         positive(self, "scenes", "")
         positive(self, "threads", "")
+        resolve_noise(self.sensor_noise, "sensor_noise")
         if self.threads > 256:
             raise ConfigError(f"threads must be at most 256; got {self.threads}")
         non_negative(self, "seed", "")

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from depthnav.config.loader import non_negative, positive
+from depthnav.config.noise import resolve_noise
 from depthnav.errors import ConfigError
 
 
@@ -71,6 +72,10 @@ class TrainConfig:
     """auto: CUDA with mixed precision when present, else CPU."""
     log_images: int = 4
     """Validation images drawn to TensorBoard each epoch."""
+    augment: str = "none"
+    """Depth-sensor noise applied on the fly to the training images: a preset (none, kinect,
+    kinect_heavy) or a noise YAML file (see :mod:`depthnav.config.noise`); drawn afresh for each
+    sample and epoch from the run seed; the labels stay the clean scene's. Validation stays clean."""
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def validate(self) -> None:
@@ -90,3 +95,6 @@ class TrainConfig:
             raise ConfigError("freeze_backbone needs arch alexnet (the compact network has no "
                               "pretrained backbone); drop --freeze-backbone or use --arch alexnet")
         self.preprocess.validate("preprocess.")
+        if resolve_noise(self.augment, "augment").active and self.freeze_backbone:
+            raise ConfigError("augment needs full training (the frozen backbone's features are cached once, "
+                              "clean); drop --freeze-backbone or --augment")

@@ -4,49 +4,135 @@ departure angle, coloured by confidence, raw beside goal-biased (the paper's fig
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
 import numpy as np
 
 from depthnav.camera import angle_columns, project_floor_points
 from depthnav.config import CameraConfig
 from depthnav.deploy.predict import Prediction
+from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
 
 RAY_LENGTHS = np.linspace(0.5, 5.0, 40)
 """Floor points along each ray, metres from the robot."""
 
 
-def draw_prediction(p: Prediction, depth: np.ndarray, cam: CameraConfig, out: Path) -> None:
-    """Draw ``p`` over the (H, W) depth image (metres) seen by camera ``cam`` to the PNG ``out``."""
+def draw_prediction(p: Prediction, depth: np.ndarray, cam: CameraConfig, out: Path,
+                    clean: np.ndarray | None = None, noise: str = "") -> None:
+    """Draw ``p`` over the (H, W) depth image (metres) seen by camera ``cam`` to the PNG ``out``;
+    with ``clean`` (the input before ``noise`` was added), that image first, beside."""
     import matplotlib
 
     plt = pyplot()
 
-    panels = [("raw confidence", p.confidence)]
+    panels = [("raw confidence", _fan_values(p))]
     if p.biased is not None:
         panels.append((f"Gaussian goal bias (sigma {p.sigma:g} rad)", p.biased / max(p.biased.max(), 1e-12)))
+    if p.confidence is None:
+        panels = [("regressed angle", _fan_values(p))]
+    extra = clean is not None
+    fig, axes = plt.subplots(1, len(panels) + extra, figsize=(6 * (len(panels) + extra), 4.6), squeeze=False)
+    cmap = matplotlib.colormaps["RdYlGn"]
+    if clean is not None:
+        axes[0][0].imshow(np.ma.masked_invalid(clean), cmap=_grey(), vmin=cam.min_range, vmax=cam.max_range)
+        axes[0][0].set_title(f"clean input (the prediction saw it with {noise} noise)", fontsize=9)
+    for ax, (title, values) in zip(axes[0][extra:], panels):
+        ranks = p.biased_top if "bias" in title and p.biased_top else p.top
+        draw_fan(ax, p, depth, cam, values, ranks)
+        ax.set_title(f"{title}\n(green = confident, numbers = ranks, cyan = goal)", fontsize=9)
+    fig.colorbar(matplotlib.cm.ScalarMappable(cmap=cmap), ax=axes[0][extra:].tolist(), fraction=0.03,
+                 label="confidence")
+    save_figure(fig, out, dpi=120)
+
+
+def _grey() -> Any:
+    import matplotlib
+
+    grey = matplotlib.colormaps["gray_r"].copy()
+    grey.set_bad("#1f3050")  # no return: dark blue
+    return grey
+
+
+def draw_fan(ax: Any, p: Prediction, depth: np.ndarray, cam: CameraConfig, values: np.ndarray,
+             ranks: list[int]) -> None:
+    """The depth image with a floor ray per departure angle coloured by ``values`` (A,) in [0, 1],
+    the ``ranks`` numbered and the goal's direction dashed."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["RdYlGn"]
+    ax.imshow(np.ma.masked_invalid(depth), cmap=_grey(), vmin=cam.min_range, vmax=cam.max_range)
+    for j, a in enumerate(p.angles):
+        pts = np.stack([RAY_LENGTHS * np.cos(a), RAY_LENGTHS * np.sin(a)], axis=1)
+        uv = project_floor_points(pts, cam)
+        ax.plot(uv[:, 0], uv[:, 1], color=cmap(float(values[j])), linewidth=1.4)
+    for rank, j in enumerate(ranks):
+        pts = np.array([[5.0 * np.cos(p.angles[j]), 5.0 * np.sin(p.angles[j])]])
+        u, v = project_floor_points(pts, cam)[0]
+        ax.annotate(str(rank + 1), (u, v), color="white", fontsize=7, ha="center", va="bottom")
+    if p.goal is not None:
+        g = np.arctan2(p.goal[1], p.goal[0])
+        ax.axvline(float(angle_columns(np.array([g]), cam)[0]), color="cyan", linestyle="--", linewidth=1)
+    ax.set_xlim(-0.5, cam.width - 0.5)
+    ax.set_ylim(cam.height - 0.5, -0.5)
+
+
+def _fan_values(p: Prediction) -> np.ndarray:
     if p.confidence is None:  # regression: one ray
         one = np.zeros(len(p.angles))
         one[p.top[0]] = 1.0
-        panels = [("regressed angle", one)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4.6), squeeze=False)
-    cmap = matplotlib.colormaps["RdYlGn"]
-    grey = matplotlib.colormaps["gray_r"].copy()
-    grey.set_bad("#1f3050")  # no return: dark blue
-    for ax, (title, values) in zip(axes[0], panels):
-        ax.imshow(np.ma.masked_invalid(depth), cmap=grey, vmin=cam.min_range, vmax=cam.max_range)
-        for j, a in enumerate(p.angles):
-            pts = np.stack([RAY_LENGTHS * np.cos(a), RAY_LENGTHS * np.sin(a)], axis=1)
-            uv = project_floor_points(pts, cam)
-            ax.plot(uv[:, 0], uv[:, 1], color=cmap(float(values[j])), linewidth=1.4)
-        for rank, j in enumerate(p.biased_top if "bias" in title and p.biased_top else p.top):
-            pts = np.array([[5.0 * np.cos(p.angles[j]), 5.0 * np.sin(p.angles[j])]])
-            u, v = project_floor_points(pts, cam)[0]
-            ax.annotate(str(rank + 1), (u, v), color="white", fontsize=7, ha="center", va="bottom")
-        if p.goal is not None:
-            g = np.arctan2(p.goal[1], p.goal[0])
-            ax.axvline(float(angle_columns(np.array([g]), cam)[0]), color="cyan", linestyle="--", linewidth=1)
-        ax.set_xlim(-0.5, cam.width - 0.5)
-        ax.set_ylim(cam.height - 0.5, -0.5)
-        ax.set_title(f"{title}\n(green = confident, numbers = ranks, cyan = goal)", fontsize=9)
-    fig.colorbar(matplotlib.cm.ScalarMappable(cmap=cmap), ax=axes[0].tolist(), fraction=0.03, label="confidence")
-    save_figure(fig, out, dpi=120)
+        return one
+    return p.confidence
+
+
+def contact_sheet(predictions: list[Prediction], images: list[np.ndarray], stamps: list[float], cam: CameraConfig,
+                  out: Path, most: int = 16) -> None:
+    """Up to ``most`` frames, evenly spaced over the recording, each with its confidence fan."""
+    plt = pyplot()
+    picked = np.unique(np.linspace(0, len(predictions) - 1, min(most, len(predictions))).round().astype(int))
+    cols = min(4, len(picked))
+    rows = int(np.ceil(len(picked) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, i in zip(axes.ravel(), picked):
+        draw_fan(ax, predictions[i], images[i], cam, _fan_values(predictions[i]), predictions[i].top)
+        ax.set_title(f"frame {i}, t = {stamps[i]:.2f} s", fontsize=8)
+    fig.suptitle("recorded frames: green = confident, numbers = ranks", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, out, dpi=100)
+
+
+def write_video(predictions: list[Prediction], images: list[np.ndarray], stamps: list[float], cam: CameraConfig,
+                out: Path, fps: float = 10.0) -> None:
+    """Every frame with its confidence fan, as an animated .gif (or .mp4 with imageio-ffmpeg)."""
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise DepthnavError("writing a video needs imageio: pip install 'depthnav[ros]'") from None
+    if out.suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise DepthnavError(f"writing {out.name} needs imageio-ffmpeg (pip install imageio-ffmpeg); "
+                                "or give a .gif --video") from None
+    plt = pyplot()
+    frames = []
+    for p, depth, stamp in zip(predictions, images, stamps):
+        fig, ax = plt.subplots(figsize=(4.2, 3.8))
+        draw_fan(ax, p, depth, cam, _fan_values(p), p.top)
+        ax.set_title(f"t = {stamp:.2f} s", fontsize=9)
+        fig.tight_layout()
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        plt.close(fig)
+    tmp = out.with_name(out.name + ".partial" + out.suffix)
+    try:
+        if out.suffix == ".gif":
+            imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
+        else:
+            imageio.mimsave(tmp, frames, fps=fps)
+        tmp.replace(out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DepthnavError(f"cannot write {out} ({exc.strerror}); choose a writable --video path") from None

@@ -14,9 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from depthnav.config import GenerateConfig
+from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, parse_goal, to_goal_angles
+from depthnav.noise import SensorNoise
 from depthnav.paths import require_new_file
 
 def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | None = None) -> np.ndarray:
@@ -114,11 +116,9 @@ class Prediction:
     sigma: float = 0.0
 
 
-def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, float] | None = None,
-            sigma: float = 0.3, threads: int = 1) -> tuple[Prediction, np.ndarray, LoadedModel]:
-    """Rank the angles of one image; returns the prediction, the depth image and the model.
-    ``threads``: intra-op threads of the inference (1: a batch of one gains nothing from more,
-    and a busy machine multiplies its latency)."""
+def prediction_model(model_path: Path, top_k: int, goal: tuple[float, float] | None, sigma: float,
+                     threads: int) -> LoadedModel:
+    """The model for `predict`, after one-line checks of the options that go with it."""
     if top_k < 1:
         raise DepthnavError(f"--top-k must be at least 1; got {top_k}")
     if not 0 < sigma <= 2 * np.pi:
@@ -130,11 +130,34 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
         raise DepthnavError(f"--top-k must be in 1..{len(model.angles)} (the model's angles); got {top_k}")
     if goal is not None and goal[0] == 0 and goal[1] == 0:
         raise DepthnavError("--goal 0,0 is the robot's own position; give a goal X,Y away from it")
+    return model
+
+
+def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, float] | None = None,
+            sigma: float = 0.3, threads: int = 1, noise: str = "none",
+            noise_seed: int = 0) -> tuple[Prediction, np.ndarray, LoadedModel]:
+    """Rank the angles of one image; returns the prediction, the depth image it was made on
+    and the model. ``threads``: intra-op threads of the inference (1: a batch of one gains
+    nothing from more, and a busy machine multiplies its latency). ``noise``: a noise setting
+    applied to the input first (keyed by ``noise_seed``), to see what a real sensor would do."""
+    setting = resolve_noise(noise, "--noise")
+    model = prediction_model(model_path, top_k, goal, sigma, threads)
     camera = model.world.camera
     depth = read_depth(spec, (camera.height, camera.width), model.world)
+    if setting.active:
+        depth = SensorNoise(setting, camera, noise_seed).image(depth)
+    return predict_depth(model, depth, spec, top_k, goal, sigma), depth, model
+
+
+def predict_depth(model: LoadedModel, depth: np.ndarray, spec: str, top_k: int = 5,
+                  goal: tuple[float, float] | None = None, sigma: float = 0.3, warn: bool = True) -> Prediction:
+    """Rank the angles of the (H, W) depth image ``depth`` (metres, NaN = no return, the model's
+    size) named ``spec`` in messages; ``warn``: say so on stderr when the image is almost empty
+    or the goal lies far outside the model's angles."""
+    camera = model.world.camera
     with np.errstate(invalid="ignore"):
         valid = float(np.mean((depth >= camera.min_range) & (depth <= camera.max_range)))
-    if valid < 0.01:
+    if valid < 0.01 and warn:
         print(f"warning: {spec} has {100 * valid:.1f}% of its pixels in the sensor's range ({camera.min_range}-"
               f"{camera.max_range} m): the model sees an almost empty image; check the units (metres) and the input",
               file=sys.stderr)
@@ -143,14 +166,13 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     if head == "regression":
         angle = float(out)
         nearest = int(np.argmin(np.abs(angles - angle)))
-        return Prediction(str(model_path), spec, head, angles, None, angle, [nearest], goal), depth, model
+        return Prediction(str(model.path), spec, head, angles, None, angle, [nearest], goal)
     conf = np.asarray(out, dtype=np.float64)
     k = min(top_k, len(angles))
-    pred = Prediction(str(model_path), spec, head, angles, conf, None,
-                      most_confident(conf, k), goal, sigma=sigma)
+    pred = Prediction(str(model.path), spec, head, angles, conf, None, most_confident(conf, k), goal, sigma=sigma)
     if goal is not None:
         g = goal_direction(goal)
-        if np.all(np.abs(angles - g) > 3 * sigma):
+        if np.all(np.abs(angles - g) > 3 * sigma) and warn:
             print(f"warning: the goal's direction ({g:+.2f} rad) is more than 3 sigma ({3 * sigma:.2f} rad) from "
                   f"every angle of the model (|a| <= {np.abs(angles).max():.2f} rad): the Gaussian bias is near "
                   "zero for all of them and its ranking means little; turn towards the goal or raise --sigma",
@@ -158,7 +180,7 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
         pred.to_goal = to_goal_angles(conf, angles, goal, k)
         pred.biased = gaussian_goal_bias(conf, angles, goal, sigma)
         pred.biased_top = most_confident(pred.biased, k)
-    return pred, depth, model
+    return pred
 
 
 def format_prediction(p: Prediction) -> str:
@@ -187,17 +209,117 @@ def format_prediction(p: Prediction) -> str:
 
 
 def run_predict(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
-                png: Path | None, threads: int = 1) -> str:
-    """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given."""
+                png: Path | None, threads: int = 1, noise: str = "none", noise_seed: int = 0,
+                recording: RecordingOptions | None = None) -> str:
+    """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given
+    (with noise, the clean input beside the noisy image the prediction was made on); a ROS bag
+    goes to :func:`run_recording`."""
+    from depthnav.deploy.recording import is_recording
+
+    if is_recording(spec):
+        if noise != "none":
+            raise DepthnavError("--noise adds simulated noise to clean images; a recording already has a real sensor's")
+        return run_recording(model_path, spec, top_k, goal, sigma, threads, png, recording or RecordingOptions())
+    if recording is not None and recording.given():
+        raise DepthnavError("--topic, --intrinsics, --csv and --video are for a recording (a ROS .bag, .db3 or "
+                            f".mcap); {spec} is one image")
     if png is not None:
         inputs = (model_path, *([Path(spec)] if Path(spec).is_file() else []))
         require_new_file(png, "--png", (".png",), inputs)
     prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma,
-                                       threads)
+                                       threads, noise, noise_seed)
     report = format_prediction(prediction)
+    if noise != "none":
+        report += f"\npredicted on a noisy copy of the input ({noise_label(noise)}, noise seed {noise_seed})"
     if png is not None:
         from depthnav.deploy.draw import draw_prediction
 
-        draw_prediction(prediction, depth, model.world.camera, png)
+        camera = model.world.camera
+        clean = read_depth(spec, (camera.height, camera.width), model.world) if noise != "none" else None
+        draw_prediction(prediction, depth, camera, png, clean, noise_label(noise))
         report += f"\ndrawn to {png}"
     return report
+
+
+@dataclass
+class RecordingOptions:
+    """What `predict` does with a ROS bag: the topic, the recording's intrinsics when the bag has
+    no camera_info, and the outputs (per-frame CSV, contact sheet, video)."""
+
+    topic: str | None = None
+    intrinsics: str | None = None
+    """``fx,fy,cx,cy`` of the recorded images, pixels."""
+    csv: Path | None = None
+    video: Path | None = None
+
+    def given(self) -> bool:
+        return any(v is not None for v in vars(self).values())
+
+
+def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float, threads: int,
+                  png: Path | None, opts: RecordingOptions) -> str:
+    """`depthnav predict RECORDING`: every frame of the bag's depth topic ranked by the model;
+    one CSV row per frame (time, the top-k angles and confidences, the to-goal choice when a goal
+    is given), a contact sheet (``png``) and a video (``video``) with the confidence fans."""
+    from depthnav.deploy.recording import parse_intrinsics, read_frames
+
+    if opts.csv is None and png is None and opts.video is None:
+        raise DepthnavError(f"{spec} is a recording: say where its per-frame predictions go with --csv FILE.csv "
+                            "(and --png for a contact sheet, --video FILE.gif for a video)")
+    inputs = (model_path, Path(spec))
+    for path, option, suffixes in ((opts.csv, "--csv", (".csv",)), (png, "--png", (".png",)),
+                                   (opts.video, "--video", (".gif", ".mp4"))):
+        if path is not None:
+            require_new_file(path, option, suffixes, inputs)
+    target = parse_goal(goal) if goal is not None else None
+    model = prediction_model(model_path, top_k, target, sigma, threads)
+    camera = model.world.camera
+    given = parse_intrinsics(opts.intrinsics) if opts.intrinsics is not None else None
+    frames, topic, where = read_frames(spec, opts.topic, camera, given)
+    predictions = [predict_depth(model, f.depth, f"{spec}@{f.stamp_ns}", top_k, target, sigma, warn=False)
+                   for f in frames]
+    start = frames[0].stamp_ns
+    stamps = [(f.stamp_ns - start) / 1e9 for f in frames]
+    lines = [f"{spec}: {len(frames)} frames of {topic}, resampled to the model's {camera.width}x{camera.height} "
+             f"with intrinsics from {where}"]
+    if opts.csv is not None:
+        _write_frames_csv(opts.csv, frames, stamps, predictions)
+        lines.append(f"per-frame predictions written to {opts.csv}")
+    images = [f.depth for f in frames]
+    if png is not None or opts.video is not None:
+        from depthnav.deploy.draw import contact_sheet, write_video
+
+        if png is not None:
+            contact_sheet(predictions, images, stamps, camera, png)
+            lines.append(f"contact sheet drawn to {png}")
+        if opts.video is not None:
+            write_video(predictions, images, stamps, camera, opts.video)
+            lines.append(f"video written to {opts.video}")
+    return "\n".join(lines)
+
+
+def _write_frames_csv(path: Path, frames: list, stamps: list[float], predictions: list[Prediction]) -> None:
+    """One row per frame: index, stamp (ns and s from the first), the top-k angles (rad) and
+    confidences, and the to-goal candidates when a goal was given; written whole, then renamed."""
+    import csv
+
+    k = len(predictions[0].top)
+    header = ["frame", "stamp_ns", "time_s"] + [f"{c}{r + 1}" for r in range(k) for c in ("angle", "confidence")]
+    if predictions[0].to_goal is not None:
+        header += ["to_goal_angles"]
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(header)
+            for i, (frame, t, p) in enumerate(zip(frames, stamps, predictions)):
+                row: list = [i, frame.stamp_ns, f"{t:.6f}"]
+                for j in p.top:
+                    row += [f"{p.angles[j]:.6f}", f"{p.confidence[j]:.6f}" if p.confidence is not None else ""]
+                if p.to_goal is not None:
+                    row.append(" ".join(f"{p.angles[j]:.6f}" for j in p.to_goal))
+                writer.writerow(row)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --csv path") from None

@@ -12,9 +12,11 @@ import numpy as np
 from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, SOLIDS, STATS, label_key,
                               open_dataset, stored_config)
 from depthnav.camera import project_floor_points
+from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.errors import DepthnavError
 from depthnav.objects import unpad_solids
 from depthnav.figures import pyplot, save_figure
+from depthnav.noise import SensorNoise
 from depthnav.paths import require_new_file
 from depthnav.labels import collision_free
 
@@ -107,11 +109,12 @@ def format_summary(s: Summary) -> str:
     return "\n".join(lines)
 
 
-def draw_sample(path: Path, index: int, out: Path) -> None:
+def draw_sample(path: Path, index: int, out: Path, noise: str = "none") -> None:
     """The paper's training-sample figure for sample ``index``: the depth image with each
     trajectory's collision-free poses (perception labels) projected into it in green, beside a
     top-down view of the scene (cans as circles; a mixed scene's solids as circles and turned
-    rectangles) with both checkers' free stretches."""
+    rectangles) with both checkers' free stretches; with ``noise``, a noisy copy of the image
+    (keyed by (0, index)) between them."""
     import matplotlib
 
     plt = pyplot()
@@ -130,10 +133,17 @@ def draw_sample(path: Path, index: int, out: Path) -> None:
         threshold = float(f["labels"].attrs["collision_free_threshold"])
         distance = {c: f[label_key(c, "distance")][index] for c in CHECKERS}
     cam = cfg.camera
-    fig, (ax_img, ax_top) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+    setting = resolve_noise(noise, "--noise")
+    noisy = SensorNoise(setting, cam).image(depth, 0, index) if noise != "none" else None
+    ratios = [1.2, 1.2, 1] if noisy is not None else [1.2, 1]
+    fig, axes = plt.subplots(1, len(ratios), figsize=(6 * len(ratios), 5), gridspec_kw={"width_ratios": ratios})
+    ax_img, ax_top = axes[0], axes[-1]
     shown = np.ma.masked_invalid(depth)
     cmap = matplotlib.colormaps["viridis"].copy()
     cmap.set_bad("black")
+    if noisy is not None:
+        axes[1].imshow(np.ma.masked_invalid(noisy), cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
+        axes[1].set_title(f"the same image with {noise_label(noise)} sensor noise")
     im = ax_img.imshow(shown, cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
     fig.colorbar(im, ax=ax_img, label="depth (m), black = no return", fraction=0.04)
     for a in range(poses.shape[0]):
@@ -202,11 +212,14 @@ def solid_patches(solids: np.ndarray) -> list[Any]:
     return patches
 
 
-def run(file: Path, png: Path | None, index: int | None, json_out: Path | None) -> str:
+def run(file: Path, png: Path | None, index: int | None, json_out: Path | None, noise: str = "none") -> str:
     """`depthnav inspect`: the summary to print; also the JSON and the picture (of sample
-    ``index``, 0 by default) when asked."""
+    ``index``, 0 by default; with ``noise``, a noisy copy beside) when asked."""
     if index is not None and png is None:
         raise DepthnavError(f"--index {index} chooses the sample drawn to --png; add --png FILE.png")
+    if noise != "none" and png is None:
+        raise DepthnavError(f"--noise {noise} draws a noisy copy beside the image in --png; add --png FILE.png")
+    resolve_noise(noise, "--noise")
     index = 0 if index is None else index
     if json_out is not None:
         require_new_file(json_out, "--json", (".json",), (file,))
@@ -221,6 +234,6 @@ def run(file: Path, png: Path | None, index: int | None, json_out: Path | None) 
             raise DepthnavError(f"cannot write {json_out} ({exc.strerror}); choose a writable --json path") from None
         lines.append(f"summary written to {json_out}")
     if png is not None:
-        draw_sample(file, index, png)
+        draw_sample(file, index, png, noise)
         lines.append(f"sample {index} drawn to {png}")
     return "\n".join(lines)

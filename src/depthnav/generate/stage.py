@@ -23,7 +23,8 @@ import yaml
 from tqdm import tqdm
 
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
-from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
+from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config, to_dict
+from depthnav.config.noise import resolve_noise
 from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, DatasetWriter,
                               config_yaml, label_key, open_dataset, pad_solids, per_sample_keys,
                               deflate_chunk)
@@ -35,16 +36,26 @@ from depthnav.paths import OutputLock, prepare_output
 from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles, sample_solids
 from depthnav.sensor import scene_renderer
+from depthnav.noise import SensorNoise
 from depthnav.stats import PixelStats
 from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
 
 SPLIT_KEYS = {"train": 0, "test": 1}
 """Mixed into every sample's seed, so train and test files never share a scene."""
+NOISE_KEY = 7
+"""Leads the key of a stored image's noise, a stream apart from the scenes' (seed, split, i)."""
+
+
+def noise_provenance(cfg: GenerateConfig) -> dict[str, object]:
+    """The noise a file's images carry, for its provenance: nothing for clean files."""
+    if cfg.noise == "none":
+        return {}
+    return {"noise": {"setting": cfg.noise, "parameters": to_dict(resolve_noise(cfg.noise, "noise"))}}
 
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
 """More worker processes than this only oversubscribe the cores."""
 
-STAGES = ("scene", "render", "perception_check", "world_check", "labels", "encode", "stats")
+STAGES = ("scene", "render", "perception_check", "world_check", "labels", "noise", "encode", "stats")
 
 
 def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
@@ -84,6 +95,8 @@ class SampleGenerator:
         self.world: WorldChecker | SolidChecker = (
             SolidChecker(checked_radius(cfg.robot), cfg.robot.floor_tolerance, cfg.robot.height)
             if cfg.scene.family == "mixed" else WorldChecker(cfg.robot))
+        noise = resolve_noise(cfg.noise, "noise")
+        self.noise = SensorNoise(noise, cfg.camera, cfg.seed) if noise.active else None
         self.timings = dict.fromkeys(STAGES, 0.0)
 
     def block(self, block: int) -> dict[str, np.ndarray]:
@@ -111,10 +124,13 @@ class SampleGenerator:
             for key, value in stored.items():
                 columns[key].append(value)
             t5 = time.perf_counter()
+            if self.noise is not None:  # stored noisy; the labels above came from the clean image
+                depth = self.noise.image(depth, NOISE_KEY, SPLIT_KEYS[cfg.split], index)
+            t6 = time.perf_counter()
             chunks.append(deflate_chunk(depth, cfg.compression_level))
             images.append(depth)
-            t6 = time.perf_counter()
-            for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)):
+            t7 = time.perf_counter()
+            for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)):
                 t[stage] += dt
         t0 = time.perf_counter()
         stats = PixelStats.of(np.stack(images))
@@ -228,6 +244,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     if not 1 <= workers <= MAX_WORKERS:
         raise DepthnavError(f"--workers must be in 1..{MAX_WORKERS}; got {workers}")
     cfg.validate()
+    resolve_noise(cfg.noise, "noise")
     out = Path(out)
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise DepthnavError(f"--out {out} should end in .h5 (an HDF5 dataset file)")
@@ -328,7 +345,7 @@ class _Assembler:
         self.tmp = partial.root / "assembled.h5"
         self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, departure_angles(cfg.trajectory),
                                     poses, pose_times(cfg.trajectory),
-                                    provenance(seed=cfg.seed, split=cfg.split))
+                                    provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg)))
         self.stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
         self.available: set[int] = set()
         self.next_block = 0

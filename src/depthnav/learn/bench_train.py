@@ -4,7 +4,8 @@
   decompressed into memory first when they fit `train`'s memory_budget_mb, as `train` does)
   beside the same model fed synthetic tensors already in memory (the data path's cost is the gap);
 - the epoch time of `--freeze-backbone` after its features are cached beside full fine-tuning,
-  both per epoch of the same number of samples.
+  both per epoch of the same number of samples;
+- the CPU time of `--augment kinect` drawing one batch's noise beside one training step.
 """
 
 from __future__ import annotations
@@ -23,11 +24,13 @@ from torch.utils.data import DataLoader, TensorDataset
 from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.errors import DepthnavError
 from depthnav.config import GenerateConfig, TrainConfig, load_config
+from depthnav.config.noise import PRESETS
 from depthnav.generate.stage import generate
 from depthnav.learn.checkpoint import build_model
 from depthnav.learn.data import MIB, DepthDataset, images_nbytes, make_loader, read_meta, targets_for
 from depthnav.learn.model import DepthNavNet, loss_fn
 from depthnav.learn.train import cached_features, peak_rss_mib, pick_device
+from depthnav.noise import SensorNoise
 
 BENCH_DATASET_SAMPLES = 600
 """Size of the dataset made for the benchmark when none is given."""
@@ -54,6 +57,18 @@ class TrainBench:
     they fit its memory_budget_mb (else it read each batch from the HDF5 file)."""
     dataset_mib: float = 0.0
     peak_rss_mib: float = 0.0
+    augment_seconds_per_batch: float = 0.0
+    """CPU seconds of `train --augment kinect` drawing one batch's noise (median of the rounds)."""
+
+    @property
+    def step_seconds(self) -> float:
+        """One training step on a batch held in memory, seconds."""
+        return self.batch_size / self.synthetic_samples_per_s
+
+    @property
+    def augment_cost(self) -> float:
+        """The kinect augmentation's CPU time over one training step."""
+        return self.augment_seconds_per_batch / self.step_seconds
 
     @property
     def data_path_cost(self) -> float:
@@ -79,6 +94,9 @@ class TrainBench:
         found = [Target("data path cost", 100 * self.data_path_cost, "<=", 5.0, " %", digits=1),
                  Target("35-epoch run, real / in-memory tensors (projected)", self.run_ratio(), "<=", 1.1,
                         "x", digits=2)]
+        if self.arch == "compact":
+            found.append(Target("kinect augmentation / training step", 100 * self.augment_cost, "<=", 10.0, " %",
+                                digits=1))
         if self.arch == "alexnet":
             found.append(Target("--freeze-backbone epoch speed-up", self.full_epoch_s / self.frozen_epoch_s,
                                 ">=", 10.0, "x", digits=1))
@@ -150,10 +168,16 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     xs, ys = real.__getitems__(list(range(min(batch_size, len(real)))))
     synthetic = itertools.repeat((xs, ys))
     _rate(model, synthetic, optimizer, model, device, 2, warm_up=1)  # kernels chosen, memory allocated
-    real_rates, synthetic_rates = [], []
-    for _ in range(rounds):
+    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, cfg.seed)
+    images = xs.numpy()
+    noise.batch(images[:1], [(0, 0)])  # compiled once before timing
+    real_rates, synthetic_rates, augment = [], [], []
+    for r in range(rounds):
         real_rates.append(_rate(model, batches, optimizer, model, device, steps))
         synthetic_rates.append(_rate(model, synthetic, optimizer, model, device, steps))
+        t0 = time.process_time()  # CPU time: what the augmentation takes from training
+        noise.batch(images, [(r, i) for i in range(len(images))])
+        augment.append(time.process_time() - t0)
     # Frozen backbone: cache features once, then train the neck and head on them.
     need = batch_size * (steps + 1)
     subset = torch.utils.data.Subset(real, range(min(len(real), need)))
@@ -166,7 +190,7 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     frozen_rate = _rate(model, frozen_batches, frozen_opt, model.from_features, device, max(steps, 20))
     return TrainBench(device.type, arch, batch_size, torch.get_num_threads(), statistics.median(real_rates),
                       statistics.median(synthetic_rates), frozen_rate, cache_rate, meta.n_samples, load_seconds,
-                      in_memory, images_nbytes(meta) / MIB, peak_rss_mib())
+                      in_memory, images_nbytes(meta) / MIB, peak_rss_mib(), statistics.median(augment))
 
 
 def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 20,
@@ -192,6 +216,8 @@ def format_report(b: TrainBench) -> str:
         f"  training samples/s, real data path (train's loader):  {b.real_samples_per_s:8.1f}",
         f"  training samples/s, one batch held in memory:        {b.synthetic_samples_per_s:8.1f}",
         f"  peak resident memory {b.peak_rss_mib:.0f} MiB beside {b.dataset_mib:.0f} MiB of images",
+        f"  --augment kinect: {1000 * b.augment_seconds_per_batch:.1f} ms CPU per batch beside a "
+        f"{1000 * b.step_seconds:.1f} ms training step",
     ]
     if b.arch == "alexnet":  # the compact network has no pretrained backbone to freeze
         lines += [f"  backbone feature caching (once): {b.feature_cache_samples_per_s:.1f} samples/s",

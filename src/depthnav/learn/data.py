@@ -22,6 +22,7 @@ from depthnav.config import GenerateConfig, world_differences
 from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset, stored_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
+from depthnav.noise import SensorNoise
 
 
 @dataclass
@@ -130,11 +131,15 @@ class DepthDataset(Dataset):
     sampler the batches, are identical in both modes.
     """
 
-    def __init__(self, path: Path, targets: np.ndarray, in_memory: bool = False) -> None:
+    def __init__(self, path: Path, targets: np.ndarray, in_memory: bool = False,
+                 noise: SensorNoise | None = None) -> None:
         self.path = Path(path)
         self.targets = torch.from_numpy(np.ascontiguousarray(targets))
         self._file: h5py.File | None = None
         self.images: torch.Tensor | None = _read_all(self.path) if in_memory else None
+        self.noise = noise
+        self.epoch = 0
+        """Keys the noise of each sample with ``noise``; set it before each epoch's loader."""
 
     def __len__(self) -> int:
         return len(self.targets)
@@ -145,12 +150,18 @@ class DepthDataset(Dataset):
         return self._file[DEPTH]
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.images is not None:
-            return self.images[index], self.targets[index]
-        return torch.from_numpy(self._depth()[index]), self.targets[index]
+        depth, target = self.__getitems__([index])
+        return depth[0], target[0]
 
     def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
-        """The batch of ``indices`` (any order, no repeats): ((B, H, W) depth, (B, ...) targets)."""
+        """The batch of ``indices`` (any order, no repeats): ((B, H, W) depth, (B, ...) targets),
+        with each image's noise (when set) drawn for its index and the current epoch."""
+        images, targets = self._clean(indices)
+        if self.noise is not None:
+            images = torch.from_numpy(self.noise.batch(images.numpy(), [(self.epoch, int(i)) for i in indices]))
+        return images, targets
+
+    def _clean(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
         idx = torch.as_tensor(indices, dtype=torch.int64)
         if self.images is not None:
             return self.images[idx], self.targets[idx]

@@ -15,12 +15,14 @@ import torch
 
 from depthnav.errors import DepthnavError
 from depthnav.paths import require_new_file
-from depthnav.config import world_differences
+from depthnav.config import to_dict, world_differences
+from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
 from depthnav.learn.data import DepthDataset, make_loader, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
 from depthnav.learn.timing import median_seconds
+from depthnav.noise import SensorNoise
 from depthnav.trajectory import departure_angles
 
 TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
@@ -37,15 +39,25 @@ class EvalReport:
     info: dict[str, dict[str, Any]] = field(default_factory=dict)
     forced: list[str] = field(default_factory=list)
     """World mismatches accepted with --force."""
+    noise: dict[str, Any] = field(default_factory=dict)
+    """Noise setting -> its resolved parameters, for the settings evaluated (``none``: clean)."""
 
 
-def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: bool = False) -> EvalReport:
+def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: bool = False,
+             noises: list[str] | None = None, noise_seed: int = 0) -> EvalReport:
     """Evaluate each checkpoint on ``data`` (CPU); the baseline comes from the first one's prior.
 
     The robot, camera, trajectory family and labels come from each checkpoint; data generated for
-    another world is refused unless ``force`` (then a warning is printed and recorded)."""
+    another world is refused unless ``force`` (then a warning is printed and recorded). Each
+    setting of ``noises`` (default: clean only) evaluates on noisy copies of the images, image i
+    keyed by (``noise_seed``, i), so every checkpoint sees the same noisy images; the labels stay
+    the clean scene's."""
     if not checkpoints:
         raise DepthnavError("give at least one --checkpoint")
+    noises = noises or ["none"]
+    settings = {spec: resolve_noise(spec, "--noise") for spec in noises}
+    if len(settings) != len(noises):
+        raise DepthnavError("a --noise setting is given twice; give each once")
     seen = [str(Path(c).resolve()) for c in checkpoints]
     if len(set(seen)) != len(seen):
         raise DepthnavError("a --checkpoint is given twice; give each checkpoint once")
@@ -79,18 +91,26 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
             report.columns["baseline (train prior)"] = head_metrics(cfg.head, base, meta.distance,
                                                                     angles, threshold, tie)
         model = model_from_checkpoint(ckpt)
-        loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples)), batch_size, shuffle=False)
-        outputs = []
-        with torch.no_grad():
-            for depth, _ in loader:
-                outputs.append(scores(model(depth), cfg.head).numpy())
-        metrics = head_metrics(cfg.head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
-        first = next(iter(loader))[0][:1]
-        metrics["latency_ms_batch1"] = 1000.0 * median_seconds(model, first, 20)
-        name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
-        report.columns[name] = metrics
-        report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
-                             "arch": cfg.arch, "threshold": threshold, "samples": meta.n_samples}
+        for spec, noise in settings.items():
+            sensor = SensorNoise(noise, meta.world.camera, noise_seed) if noise.active else None
+            loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples), noise=sensor), batch_size,
+                                 shuffle=False)
+            outputs = []
+            with torch.no_grad():
+                for depth, _ in loader:
+                    outputs.append(scores(model(depth), cfg.head).numpy())
+            metrics = head_metrics(cfg.head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
+            first = next(iter(loader))[0][:1]
+            metrics["latency_ms_batch1"] = 1000.0 * median_seconds(model, first, 20)
+            name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
+            if noises != ["none"]:
+                name += f" [{noise_label(spec)}]"
+            report.columns[name] = metrics
+            report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
+                                 "arch": cfg.arch, "threshold": threshold, "samples": meta.n_samples,
+                                 "noise": spec, "noise_seed": noise_seed,
+                                 "trained_with": ckpt.get("augment", {}).get("setting", "none")}
+            report.noise[spec] = to_dict(noise)
     return report
 
 
@@ -112,17 +132,20 @@ def format_table(report: EvalReport) -> str:
 def write_json(report: EvalReport, path: Path) -> None:
     try:
         path.write_text(json.dumps({"data": report.data, "columns": report.columns, "info": report.info,
-                                    "forced_world_mismatches": report.forced},
+                                    "noise": report.noise, "forced_world_mismatches": report.forced},
                                    indent=2, default=float))
     except OSError as exc:
         raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --json path") from None
 
 
-def run_evaluate(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool) -> str:
-    """`depthnav evaluate`: the table to print (and the JSON written when asked)."""
+def run_evaluate(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool,
+                 noise: str = "none", noise_seed: int = 0) -> str:
+    """`depthnav evaluate`: the table to print (and the JSON written when asked); ``noise`` is a
+    comma-separated list of noise settings."""
     if json_out is not None:
         require_new_file(json_out, "--json", (".json",), (data, *checkpoints))
-    report = evaluate(checkpoints, data, force=force)
+    specs = [s.strip() for s in noise.split(",") if s.strip()]
+    report = evaluate(checkpoints, data, force=force, noises=specs, noise_seed=noise_seed)
     text = format_table(report)
     if json_out is not None:
         write_json(report, json_out)

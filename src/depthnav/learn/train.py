@@ -25,12 +25,14 @@ from tqdm import tqdm
 from depthnav.config import TrainConfig, dump_yaml, load_config, to_dict
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.config import world_differences
+from depthnav.config.noise import resolve_noise
 from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
 from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
                                 read_meta, targets_for)
 from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
+from depthnav.noise import SensorNoise
 from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
 from depthnav.provenance import provenance
 
@@ -227,7 +229,9 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     val_targets = targets_for(val_meta, cfg.head, cfg.tie_tolerance)
     dataset_bytes = images_nbytes(train_meta) + images_nbytes(val_meta)
     in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
-    train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets, in_memory)
+    noise = resolve_noise(cfg.augment, "augment")
+    augment = SensorNoise(noise, train_meta.world.camera, cfg.seed) if noise.active else None
+    train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets, in_memory, augment)
     val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
     feature_seconds = 0.0
     if frozen:
@@ -252,6 +256,8 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     try:
         for epoch in range(start_epoch, cfg.epochs):
             generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+            if isinstance(train_set, DepthDataset):
+                train_set.epoch = epoch  # each epoch draws each image's noise afresh
             loader = make_loader(train_set, cfg.batch_size, shuffle=True, generator=generator,
                                  num_workers=0 if frozen else cfg.num_workers)
             t0 = time.perf_counter()
@@ -388,6 +394,7 @@ def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainCon
         "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
                     "split": meta.split, "n_samples": meta.n_samples},
         "prior": prior, "metrics": _plain(record),
+        "augment": {"setting": cfg.augment, "noise": to_dict(resolve_noise(cfg.augment, "augment"))},
         "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),
     }
 

@@ -62,8 +62,9 @@ class PerceptionKnowledge:
 
 
 class CostMapKnowledge:
-    """An occupancy grid over the world: obstacle points (inside the robot's height band) seen in
-    any depth image so far, inflated by the checked radius."""
+    """An occupancy grid over the world: obstacle points (inside the robot's height band, from
+    planner.costmap_min_height up, within planner.costmap_obstacle_range) seen in any depth image
+    so far, inflated by the checked radius. Nothing is ever cleared."""
 
     kind = "costmap"
 
@@ -73,6 +74,8 @@ class CostMapKnowledge:
         1 m beyond it on every side."""
         self.robot, self.camera = robot, camera
         self.res = planner.costmap_resolution
+        self.obstacle_range = planner.costmap_obstacle_range
+        self.min_height = max(robot.floor_tolerance, planner.costmap_min_height)
         x_min, x_max, y_min, y_max = bounds
         self.x0, self.y0 = x_min - 1.0, y_min - 1.0
         self.nx = int(np.ceil((x_max - x_min + 2.0) / self.res))
@@ -86,11 +89,12 @@ class CostMapKnowledge:
         self.offsets = np.stack([ox[keep], oy[keep]], axis=1)
 
     def observe(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
-        valid = np.isfinite(depth)
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(depth) & (depth <= self.obstacle_range)
         s = depth[valid].astype(np.float64)
         rays = self.rays[valid]
         z = self.camera.mount_z + s * rays[:, 2]
-        band = (z >= self.robot.floor_tolerance) & (z <= self.robot.height)
+        band = (z >= self.min_height) & (z <= self.robot.height)
         local = np.zeros((int(band.sum()), 3))
         local[:, 0] = self.camera.mount_x + s[band] * rays[band, 0]
         local[:, 1] = s[band] * rays[band, 1]

@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
+from depthnav.config.noise import noise_label
 from depthnav.errors import DepthnavError
 from depthnav.provenance import provenance
 
@@ -25,7 +26,7 @@ CSV_FIELDS = ("episode", "world", "planner", "knowledge", "density", "barrels", 
               "time_s", "path_length_m", "shortest_path_m", "spl", "collisions", "replannings", "global_replans",
               "trajectories_checked",
               "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
-              "generation_ms_per_replanning", "checking_ms_per_replanning", "inference_threads")
+              "generation_ms_per_replanning", "checking_ms_per_replanning", "inference_threads", "sensor_noise")
 INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked",
               "inference_threads")
 FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", "planning_ms_per_replanning",
@@ -117,7 +118,7 @@ def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
             "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
             "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
             "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3),
-            "inference_threads": r.threads}
+            "inference_threads": r.threads, "sensor_noise": noise_label(cfg.sensor_noise)}
 
 
 def world_label(cfg: NavigateConfig) -> str:

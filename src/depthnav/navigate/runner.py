@@ -24,6 +24,7 @@ import yaml
 from tqdm import tqdm
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict, load_config
+from depthnav.config.noise import resolve_noise
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.knowledge import make_knowledge
@@ -34,6 +35,7 @@ from depthnav.navigate.planners import NEEDS_HEAD, make_planner
 from depthnav.navigate.route import Route, shortest_length
 from depthnav.navigate.world import World, check_world_name, episode_world, world_episodes
 from depthnav.navigate import results
+from depthnav.noise import NoisyRenderer, SensorNoise
 from depthnav.paths import OutputLock, aside, prepare_output, replace_directory, require_new_file
 from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
@@ -99,6 +101,8 @@ class EpisodeRunner:
             model.warm_up()
         self._mjcf: str | None = None
         self._renderer: Any = None
+        noise = resolve_noise(cfg.sensor_noise, "sensor_noise")
+        self.noise = SensorNoise(noise, world.camera, cfg.seed) if noise.active else None
 
     def renderer(self, scene: World) -> Any:
         """A renderer of ``scene``'s model (reused while the world stays the same)."""
@@ -123,7 +127,10 @@ class EpisodeRunner:
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed)
         route = Route(scene, self.world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
                       cfg.planner.path_clearance)
-        result = run_episode(cfg, self.world, planner, self.renderer(scene), scene, route, record)
+        renderer = self.renderer(scene)
+        if self.noise is not None:  # the same scene gives every planner the same noise stream
+            renderer = NoisyRenderer(renderer, self.noise, spec.barrels * 100_003 + spec.scene)
+        result = run_episode(cfg, self.world, planner, renderer, scene, route, record)
         result.threads = _inference_threads() if self.models else 0
         result.shortest = shortest_length(scene, self.world.robot, cfg.planner.global_resolution)
         return spec, result

@@ -1,0 +1,174 @@
+"""`depthnav predict RECORDING`: ROS 1 and ROS 2 bags written with rosbags' own writers, read back
+and ranked frame by frame, against the same images given as .npy files."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import assert_one_line_error, run_cli, train_config
+from depthnav.deploy.predict import RecordingOptions, predict, run_predict
+from depthnav.errors import DepthnavError
+
+rosbags = pytest.importorskip("rosbags")
+from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+TOPIC, INFO = "/camera/depth/image_raw", "/camera/depth/camera_info"
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory, tiny_dataset, tiny_val):
+    from depthnav.deploy.export import export
+    from depthnav.learn.train import train
+
+    root = tmp_path_factory.mktemp("recording")
+    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, root / "run", progress=False)
+    export(root / "run" / "best.pt", root / "model.pt", "torchscript", tiny_val)
+    return root / "model.pt"
+
+
+@pytest.fixture(scope="module")
+def images(tiny_val):
+    with h5py.File(tiny_val) as f:
+        return f["depth"][:3].astype(np.float32)
+
+
+def write_bag(path: Path, frames: np.ndarray, encoding: str = "32FC1", info: bool = True, ros: int = 1,
+              fx: float = 138.565, cx: float = 69.5, cy: float = 59.5, storage: str = "mcap",
+              bigendian: bool = False) -> Path:
+    """A bag of ``frames`` (N, H, W) metres on TOPIC, with a CameraInfo on INFO when ``info``."""
+    store = Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE
+    ts = get_typestore(store)
+    Image, Info = ts.types["sensor_msgs/msg/Image"], ts.types["sensor_msgs/msg/CameraInfo"]
+    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    RegionOfInterest = ts.types["sensor_msgs/msg/RegionOfInterest"]
+    order = ">" if bigendian else "<"
+    n, h, w = frames.shape
+    if encoding == "16UC1":
+        raw = np.nan_to_num(np.round(frames * 1000), nan=0).astype(f"{order}u2")
+    else:
+        raw = frames.astype(f"{order}f4")
+    serialize = ts.serialize_ros1 if ros == 1 else ts.serialize_cdr
+    extra = {"seq": 0} if ros == 1 else {}
+    k = np.array([fx, 0, cx, 0, fx, cy, 0, 0, 1], dtype=np.float64)
+    mats = {("K" if ros == 1 else "k"): k, ("D" if ros == 1 else "d"): np.zeros(5),
+            ("R" if ros == 1 else "r"): np.eye(3).ravel(), ("P" if ros == 1 else "p"): np.zeros(12)}
+    writer = Writer1(path) if ros == 1 else Writer2(path, version=9, storage_plugin=(
+        StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3))
+    with writer:
+        image_conn = writer.add_connection(TOPIC, Image.__msgtype__, typestore=ts)
+        info_conn = writer.add_connection(INFO, Info.__msgtype__, typestore=ts) if info else None
+        for i in range(n):
+            stamp = 1_000_000_000 * (100 + i) + 50_000_000 * i
+            head = Header(stamp=Time(sec=100 + i, nanosec=50_000_000 * i), frame_id="camera", **extra)
+            if info_conn is not None:
+                msg = Info(header=head, height=h, width=w, distortion_model="plumb_bob", binning_x=0, binning_y=0,
+                           roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False), **mats)
+                writer.write(info_conn, stamp, serialize(msg, Info.__msgtype__))
+            msg = Image(header=head, height=h, width=w, encoding=encoding, is_bigendian=int(bigendian),
+                        step=w * raw.itemsize, data=raw[i].reshape(-1).view(np.uint8))
+            writer.write(image_conn, stamp, serialize(msg, Image.__msgtype__))
+    return path
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _expected(model: Path, tmp: Path, image: np.ndarray, goal: str | None = None):
+    npy = tmp / "frame.npy"
+    np.save(npy, image)
+    from depthnav.goal import parse_goal
+
+    return predict(model, str(npy), goal=parse_goal(goal) if goal else None)[0]
+
+
+@pytest.mark.parametrize(("ros", "storage", "encoding", "info", "bigendian"), [
+    (1, "", "32FC1", True, False), (1, "", "16UC1", False, False), (2, "mcap", "16UC1", True, True),
+    (2, "sqlite3", "32FC1", False, False)])
+def test_bag_frames_rank_as_the_same_images_given_as_npy(tmp_path, model, images, ros, storage, encoding, info,
+                                                          bigendian):
+    path = tmp_path / ("rec.bag" if ros == 1 else "rec")
+    write_bag(path, images, encoding, info, ros, storage=storage or "mcap", bigendian=bigendian)
+    spec = str(path) if ros == 1 else str(next(path.glob("*.mcap" if storage == "mcap" else "*.db3")))
+    out = tmp_path / "frames.csv"
+    opts = RecordingOptions(topic=TOPIC, intrinsics=None if info else "138.565,138.565,69.5,59.5", csv=out)
+    report = run_predict(model, spec, 5, "6,1", 0.3, None, recording=opts)
+    assert f"3 frames of {TOPIC}" in report and ("camera_info" if info else "--intrinsics") in report
+    rows = _rows(out)
+    assert [int(r["frame"]) for r in rows] == [0, 1, 2]
+    assert float(rows[2]["time_s"]) == pytest.approx(2.1)  # stamps 100 s, 101.05 s, 102.1 s
+    for row, image in zip(rows, images):
+        seen = np.round(image * 1000) / 1000 if encoding == "16UC1" else image  # millimetres
+        want = _expected(model, tmp_path, seen.astype(np.float32), "6,1")
+        assert [float(row[f"angle{r + 1}"]) for r in range(5)] == pytest.approx(want.angles[want.top], abs=1e-6)
+        assert [float(row[f"confidence{r + 1}"]) for r in range(5)] == pytest.approx(want.confidence[want.top],
+                                                                                    abs=2e-6)
+        assert [float(a) for a in row["to_goal_angles"].split()] == pytest.approx(want.angles[want.to_goal], abs=1e-6)
+
+
+def test_a_larger_recording_is_resampled_to_the_models_intrinsics(tmp_path, model, images):
+    big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)  # 280x240, twice the focal length
+    path = write_bag(tmp_path / "big.bag", big, fx=2 * 138.565, cx=139.5, cy=119.5)
+    out, sheet, gif = tmp_path / "f.csv", tmp_path / "sheet.png", tmp_path / "frames.gif"
+    proc = run_cli("predict", str(path), "--model", str(model), "--csv", str(out), "--png", str(sheet),
+                   "--video", str(gif))
+    assert proc.returncode == 0, proc.stderr
+    want = _expected(model, tmp_path, images[1])
+    row = _rows(out)[1]
+    assert [float(row[f"confidence{r + 1}"]) for r in range(5)] == pytest.approx(want.confidence[want.top], abs=2e-6)
+    import imageio.v2 as imageio
+
+    assert sheet.is_file() and len(imageio.mimread(gif)) == 3
+
+
+def test_bad_recordings_are_one_line_errors(tmp_path, model, images):
+    bag = write_bag(tmp_path / "ok.bag", images[:1], info=False)
+    csv_out = tmp_path / "x.csv"
+
+    def refuse(spec, pattern, **opts):
+        with pytest.raises(DepthnavError, match=pattern):
+            run_predict(model, str(spec), 5, None, 0.3, None, recording=RecordingOptions(csv=csv_out, **opts))
+        assert not csv_out.exists()
+
+    refuse(bag, rf"has no image topic /depth; its image topics: {TOPIC}", topic="/depth")
+    refuse(bag, "has no camera_info for .* give the recording's intrinsics with --intrinsics")
+    refuse(bag, "does not cover the model's", intrinsics="300,300,69.5,59.5")
+    refuse(bag, "must be four numbers", intrinsics="138,138,69")
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Image, Header, Time = (ts.types[t] for t in ("sensor_msgs/msg/Image", "std_msgs/msg/Header",
+                                                 "builtin_interfaces/msg/Time"))
+    with Writer1(tmp_path / "rgb.bag") as writer:
+        conn = writer.add_connection(TOPIC, Image.__msgtype__, typestore=ts)
+        msg = Image(header=Header(seq=0, stamp=Time(sec=1, nanosec=0), frame_id="c"), height=2, width=2,
+                    encoding="rgb8", is_bigendian=0, step=6, data=np.zeros(12, np.uint8))
+        writer.write(conn, 1, ts.serialize_ros1(msg, Image.__msgtype__))
+    refuse(tmp_path / "rgb.bag", "image encoding 'rgb8' is not a depth encoding depthnav reads", intrinsics="1,1,0,0")
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(bag.read_bytes()[:200])
+    proc = run_cli("predict", str(broken), "--model", str(model), "--csv", str(csv_out))
+    assert_one_line_error(proc, "is not a readable ROS bag")
+    with pytest.raises(DepthnavError, match="say where its per-frame predictions go with --csv"):
+        run_predict(model, str(bag), 5, None, 0.3, None)
+    np.save(tmp_path / "one.npy", images[0])
+    with pytest.raises(DepthnavError, match="are for a recording"):
+        run_predict(model, str(tmp_path / "one.npy"), 5, None, 0.3, None, recording=RecordingOptions(topic=TOPIC))
+
+
+def test_a_missing_rosbags_names_the_extra(tmp_path, model, images):
+    bag = write_bag(tmp_path / "r.bag", images[:1])
+    code = ("import sys; sys.modules['rosbags'] = None; sys.modules['rosbags.highlevel'] = None\n"
+            "from depthnav.cli import main\n"
+            f"sys.argv = ['depthnav', 'predict', {str(bag)!r}, '--model', {str(model)!r}, '--csv', "
+            f"{str(tmp_path / 'o.csv')!r}]\nmain()\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert_one_line_error(proc, "reading ROS bags needs the rosbags package: pip install 'depthnav[ros]'")
