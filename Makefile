@@ -51,6 +51,7 @@ bench: install
 	$(DEPTHNAV) bench train --arch compact --batch-size 256 --data $(BENCH_TRAIN_DATA)
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
+	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench navigate --arch compact
 	$(DEPTHNAV) bench navigate --arch alexnet --scenes 2
 

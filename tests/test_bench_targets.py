@@ -152,6 +152,7 @@ def test_bench_check_exit_status_follows_the_printed_target():
     (("train", "--steps", "0", "--check"), "--steps must be >= 1"),
     (("train", "--arch", "resnet"), "--arch must be alexnet or compact"),
     (("navigate", "--scenes", "0"), "--scenes must be >= 1"),
+    (("ddp", "--batch-size", "1"), "--batch-size must be >= 2"),
     (("generate", "--samples", "0", "--check"), "--samples must be >= 1"),
 ])
 def test_bad_bench_arguments_are_one_line_errors(args, pattern):

@@ -186,7 +186,9 @@ def train(
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
                                   freeze_backbone=freeze_backbone, augment=augment)
-    typer.echo(run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force))
+    text = run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force)
+    if text:  # under torchrun only rank 0 has anything to say
+        typer.echo(text)
 
 
 @app.command()
@@ -354,6 +356,21 @@ def bench_export(
     from depthnav.deploy.bench_export import format_report, run_benchmark
 
     _finish_bench("export", run_benchmark(arch, repeats), format_report, check)
+
+
+@bench_app.command("ddp")
+@user_errors
+def bench_ddp(
+    data: Optional[Path] = typer.Option(None, help="Training file (default: 1,200 samples made for the run)."),
+    arch: str = typer.Option("compact", help="alexnet | compact."),
+    batch_size: int = typer.Option(256, help="Global batch."),
+    epochs: int = typer.Option(2, help="Epochs per run (the last one is reported)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
+) -> None:
+    """`depthnav train` on 1 process beside torchrun with 2 (gloo): samples/s and ms per step."""
+    from depthnav.learn.bench_ddp import format_report, run_benchmark
+
+    _finish_bench("ddp", run_benchmark(data, arch, batch_size, epochs), format_report, check)
 
 
 @bench_app.command("navigate")

@@ -214,16 +214,18 @@ def _whole_batch(batch: Any) -> Any:
 
 
 def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, generator: torch.Generator | None = None,
-                num_workers: int = 0) -> DataLoader:
+                num_workers: int = 0, batch_sampler: Any = None) -> DataLoader:
     """The DataLoader every training, evaluation and caching pass uses: the sampler is torch's own
-    (so the order for a given generator is what it always was), batches come whole from
-    ``__getitems__`` when the dataset has it, and worker processes only read from the file."""
+    (so the order for a given generator is what it always was) unless a ``batch_sampler`` gives
+    the batches (a torchrun rank's share), batches come whole from ``__getitems__`` when the
+    dataset has it, and worker processes only read from the file."""
     batched = hasattr(dataset, "__getitems__")
     in_memory = getattr(dataset, "images", None) is not None
     workers = 0 if in_memory else num_workers
-    return _QuietLoader(dataset, batch_size=batch_size, shuffle=shuffle, generator=generator,
-                        num_workers=workers, collate_fn=_whole_batch if batched else None,
-                        worker_init_fn=_ignore_ctrl_c if workers else None)
+    sizes: dict[str, Any] = ({"batch_sampler": batch_sampler} if batch_sampler is not None else
+                             {"batch_size": batch_size, "shuffle": shuffle, "generator": generator})
+    return _QuietLoader(dataset, num_workers=workers, collate_fn=_whole_batch if batched else None,
+                        worker_init_fn=_ignore_ctrl_c if workers else None, **sizes)
 
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}

@@ -30,13 +30,14 @@ def head_width(head: str, n_angles: int) -> int:
 
 
 class AlexNetBackbone(nn.Module):
-    """torchvision AlexNet up to fc7 + ReLU: (B, 3, 227, 227) -> (B, 4096)."""
+    """torchvision AlexNet up to fc7 + ReLU: (B, 3, 227, 227) -> (B, 4096); its two classifier
+    dropouts take ``dropout`` (torchvision's and the config's default: 0.5)."""
 
     out_features = 4096
 
-    def __init__(self, state: dict[str, torch.Tensor] | None) -> None:
+    def __init__(self, state: dict[str, torch.Tensor] | None, dropout: float = 0.5) -> None:
         super().__init__()
-        net = alexnet(weights=None)
+        net = alexnet(weights=None, dropout=dropout)
         if state is not None:
             net.load_state_dict(state)
         self.features, self.avgpool = net.features, net.avgpool
@@ -73,7 +74,7 @@ class DepthNavNet(nn.Module):
         super().__init__()
         self.arch, self.head_name, self.n_angles = arch, head, n_angles
         self.preprocess = preprocess
-        self.backbone: nn.Module = AlexNetBackbone(state) if arch == "alexnet" else CompactBackbone()
+        self.backbone: nn.Module = AlexNetBackbone(state, dropout) if arch == "alexnet" else CompactBackbone()
         width = self.backbone.out_features
         self.neck = nn.Sequential(nn.Dropout(dropout), nn.Linear(width, neck_width), nn.ReLU(inplace=True))
         self.head = nn.Sequential(nn.Dropout(dropout), nn.Linear(neck_width, head_width(head, n_angles)))

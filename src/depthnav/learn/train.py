@@ -19,6 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 import torch
+from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 from tqdm import tqdm
 
@@ -29,6 +30,8 @@ from depthnav.config.noise import resolve_noise
 from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
 from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
                                 read_meta, targets_for)
+from depthnav.learn.distributed import (RankBatches, Ranks, gather_rows, global_mean, launched, loss_weight, start,
+                                        stop, wrap)
 from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
@@ -154,15 +157,28 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
 
     ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
     ``OUT.new`` and replaces ``out`` only when the run is complete. ``force`` accepts a ``val``
-    generated for another world (warned, and recorded in the checkpoints' provenance)."""
+    generated for another world (warned, and recorded in the checkpoints' provenance). Under
+    torchrun every rank trains and rank 0 alone locks, writes and prints
+    (:mod:`depthnav.learn.distributed`)."""
     out = Path(out)
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
+    ranks = launched()
+    try:
+        if not ranks.main:
+            return _train(cfg, data, val, out, resume, overwrite, False, force, ranks)
+        return _train_locked(cfg, data, val, out, resume, overwrite, progress, force, ranks)
+    finally:
+        stop()
+
+
+def _train_locked(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
+                  progress: bool, force: bool, ranks: Ranks) -> TrainResult:
     with OutputLock(out):
         replacing = overwrite and not resume and out.is_dir()
         existed = out.exists()
         try:
-            return _train(cfg, data, val, out, resume, overwrite, progress, force)
+            return _train(cfg, data, val, out, resume, overwrite, progress, force, ranks)
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 raise Interrupted(_kept(aside(out) if replacing else out, out), signal_name(exc)) from None
@@ -187,25 +203,29 @@ def _loader_killed_by(exc: RuntimeError) -> str | None:
 
 
 def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
-           progress: bool, force: bool = False) -> TrainResult:
+           progress: bool, force: bool = False, ranks: Ranks = Ranks()) -> TrainResult:
     cfg.validate()
+    if cfg.batch_size < ranks.world:
+        raise DepthnavError(f"batch_size {cfg.batch_size} is the global batch and must be at least the "
+                            f"{ranks.world} training processes; raise --batch-size")
     train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
     forced = check_compatible(train_meta, val_meta, force)
-    for line in forced:
+    for line in forced if ranks.main else []:
         print(f"warning: {line}; trained anyway (--force, recorded in the checkpoints)", file=sys.stderr)
     ckpt = _resume_checkpoint(out, resume)
     if ckpt is not None:
         cfg = _check_resume(cfg, ckpt)
         _check_resume_data(ckpt, train_meta)
     device = pick_device(cfg.device)
+    start(ranks, device)
     amp = device.type == "cuda"
     state = None
     if cfg.arch == "alexnet" and ckpt is None:
         state = load_alexnet_weights(cfg.weights)
     run_dir = out
-    if ckpt is None:  # inputs checked first
+    if ckpt is None and ranks.main:  # inputs checked first
         run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True, inputs=(data, val))
-    if cfg.batch_size > train_meta.n_samples:
+    if cfg.batch_size > train_meta.n_samples and ranks.main:
         print(f"warning: batch_size {cfg.batch_size} exceeds the {train_meta.n_samples} samples of {data}: each "
               "epoch is a single batch", file=sys.stderr)
     torch.manual_seed(cfg.seed)
@@ -234,12 +254,12 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets, in_memory, augment)
     val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
     feature_seconds = 0.0
-    if frozen:
+    if frozen:  # each rank caches its share of the images; every rank gets all the features
         t0 = time.perf_counter()
-        train_set = TensorDataset(cached_features(model, train_set, cfg.eval_batch_size, device, progress,
-                                                  "caching train features"), train_set.targets)
-        val_set = TensorDataset(cached_features(model, val_set, cfg.eval_batch_size, device, progress,
-                                                "caching val features"), val_set.targets)
+        train_set = TensorDataset(_shared_features(model, train_set, cfg, device, progress, ranks, "train"),
+                                  train_set.targets)
+        val_set = TensorDataset(_shared_features(model, val_set, cfg, device, progress, ranks, "val"),
+                                val_set.targets)
         feature_seconds = time.perf_counter() - t0
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # after feature caching, which draws no random numbers
@@ -249,8 +269,10 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
 
     from depthnav.learn.tensorboard_log import RunLogger
 
-    steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
-    logger = RunLogger(run_dir / "tb", cfg, steps_per_epoch, start_epoch)
+    steps_per_epoch = len(RankBatches(len(train_set), cfg.batch_size, 0, ranks)) if ranks.distributed \
+        else math.ceil(len(train_set) / cfg.batch_size)
+    logger: Any = RunLogger(run_dir / "tb", cfg, steps_per_epoch, start_epoch) if ranks.main else _Silent()
+    trainer = wrap(_FromFeatures(model) if frozen else model, ranks, device)
     result = TrainResult(out, 0, best_loss)
     best_epoch = int(ckpt.get("best_epoch", -1)) if ckpt is not None else -1
     try:
@@ -258,12 +280,19 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
             generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
             if isinstance(train_set, DepthDataset):
                 train_set.epoch = epoch  # each epoch draws each image's noise afresh
-            loader = make_loader(train_set, cfg.batch_size, shuffle=True, generator=generator,
-                                 num_workers=0 if frozen else cfg.num_workers)
+            workers = 0 if frozen else cfg.num_workers
+            if ranks.distributed:  # this rank's share of the one-process run's batches
+                loader = make_loader(train_set, cfg.batch_size, False, num_workers=workers,
+                                     batch_sampler=RankBatches(len(train_set), cfg.batch_size,
+                                                               cfg.seed * 1_000_003 + epoch, ranks))
+            else:
+                loader = make_loader(train_set, cfg.batch_size, shuffle=True, generator=generator, num_workers=workers)
             t0 = time.perf_counter()
             train_loss = _train_one_epoch(model, loader, optimizer, frozen, device, amp, epoch,
-                                          steps_per_epoch, logger, progress, run_dir)
+                                          steps_per_epoch, logger, progress, run_dir, trainer, ranks)
             epoch_seconds = time.perf_counter() - t0
+            if not ranks.main:
+                continue  # rank 0 validates and writes; the others go on to the next epoch
             outputs, val_loss = predict(model, val_loader, frozen, device, amp)
             metrics = head_metrics(cfg.head, outputs, val_meta.distance, val_meta.angles,
                                    val_meta.threshold, cfg.tie_tolerance)
@@ -285,10 +314,40 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
             result.best_val_loss = best_loss
     finally:
         logger.close(result)
-        for stale in run_dir.glob("*.tmp"):
-            stale.unlink(missing_ok=True)
-    replace_directory(run_dir, out)
+        if ranks.main:
+            for stale in run_dir.glob("*.tmp"):
+                stale.unlink(missing_ok=True)
+    if ranks.main:
+        replace_directory(run_dir, out)
     return result
+
+
+class _Silent:
+    """The TensorBoard logger of a rank other than 0: nothing is written."""
+
+    def step(self, *args: Any) -> None:
+        pass
+
+    epoch = close = step
+
+
+class _FromFeatures(nn.Module):
+    """The neck and head on cached backbone features, as a module (for DistributedDataParallel)."""
+
+    def __init__(self, model: DepthNavNet) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.model.from_features(features)
+
+
+def _shared_features(model: DepthNavNet, dataset: DepthDataset, cfg: TrainConfig, device: torch.device,
+                     progress: bool, ranks: Ranks, name: str) -> torch.Tensor:
+    """Every image's backbone features, each rank computing every world-th image's."""
+    mine = torch.utils.data.Subset(dataset, range(ranks.rank, len(dataset), ranks.world))
+    features = cached_features(model, mine, cfg.eval_batch_size, device, progress, f"caching {name} features")
+    return gather_rows(features, ranks, len(dataset))
 
 
 def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
@@ -346,11 +405,13 @@ def _kept(run_dir: Path, out: Path) -> str:
 
 def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.optim.Optimizer,
                      frozen: bool, device: torch.device, amp: bool, epoch: int, steps_per_epoch: int,
-                     logger: Any, progress: bool, out: Path) -> float:
+                     logger: Any, progress: bool, out: Path, forward: Callable[[torch.Tensor], torch.Tensor],
+                     ranks: Ranks = Ranks()) -> float:
+    """One epoch through ``forward`` (the model, or its DistributedDataParallel wrapper); the mean
+    training loss over every rank's samples."""
     model.train()
     if frozen:
         model.backbone.eval()
-    forward = _forward(model, frozen)
     total, count = 0.0, 0
     bar = tqdm(loader, desc=f"epoch {epoch}", unit="batch", disable=not progress, leave=False)
     started = time.perf_counter()
@@ -368,14 +429,14 @@ def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.op
                 raise DepthnavError(f"the loss became {value} at epoch {epoch} step {step}; training "
                                     f"stopped and {kept}")
             optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            (loss * loss_weight(len(y), ranks)).backward()  # 1 on one rank
             optimizer.step()
             total += value * len(y)
             count += len(y)
             rate = count / max(time.perf_counter() - started, 1e-9)
             bar.set_postfix(loss=f"{total / count:.4f}", samples_s=f"{rate:.0f}")
             logger.step(epoch * steps_per_epoch + step, value)
-    return total / max(count, 1)
+    return global_mean(total, count, ranks)
 
 
 def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
@@ -415,6 +476,8 @@ def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: P
     """`depthnav train`: load the config, train, and return the lines to print."""
     cfg = load_config(TrainConfig, config, overrides)
     result = train(cfg, data, val, out, resume=resume, overwrite=overwrite, force=force)
+    if not launched().main:
+        return ""  # rank 0 prints
     lines = []
     if result.history:
         last = result.history[-1]
