@@ -126,6 +126,8 @@ def generate(
     workers: int = typer.Option(1, help="Worker processes; the data do not depend on it."),
     noise: Optional[str] = typer.Option(None, help="Store noisy depth: none | kinect | kinect_heavy | a noise "
                                         "YAML file (labels from the clean scene)."),
+    shard_size: int = typer.Option(0, help="Samples per shard file in OUT.shards/ (a multiple of block_size); "
+                                   "OUT then holds virtual datasets over them. 0: one file."),
     resume: bool = typer.Option(False, help="Finish an interrupted run of the same command."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out (and any interrupted run)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
@@ -134,7 +136,8 @@ def generate(
     from depthnav.generate.stage import run
 
     overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
-    typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite))
+    typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite,
+                   shard_size))
 
 
 @app.command()

@@ -9,6 +9,7 @@ everything else, and every cans file, is as in version 1.
 from __future__ import annotations
 
 import json
+import posixpath
 import zlib
 from pathlib import Path
 from typing import Any
@@ -168,17 +169,62 @@ class DatasetWriter:
 
     def finish(self, stats: PixelStats) -> None:
         """Store the per-pixel statistics and close the file."""
-        group = self.file.create_group(STATS)
-        group.attrs["n_images"] = stats.n_images
-        group.create_dataset("mean", data=stats.mean).attrs["units"] = "m"
-        group.create_dataset("std", data=stats.std).attrs["units"] = "m"
-        group.create_dataset("valid_fraction", data=stats.valid_fraction)
-        group.create_dataset("count", data=stats.count)
+        _write_stats(self.file, stats)
         self.file.attrs["complete"] = True
         self.file.close()
 
     def close(self) -> None:
         self.file.close()
+
+
+def _write_stats(f: h5py.File, stats: PixelStats) -> None:
+    group = f.create_group(STATS)
+    group.attrs["n_images"] = stats.n_images
+    group.create_dataset("mean", data=stats.mean).attrs["units"] = "m"
+    group.create_dataset("std", data=stats.std).attrs["units"] = "m"
+    group.create_dataset("valid_fraction", data=stats.valid_fraction)
+    group.create_dataset("count", data=stats.count)
+
+
+def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: PixelStats,
+                  provenance: dict[str, Any]) -> None:
+    """The top-level file of a sharded dataset: every per-sample array (the depth images
+    included) an HDF5 virtual dataset over the ``shards`` (complete dataset files of consecutive
+    samples, in order, named relative to ``path``'s directory), the shared arrays and groups
+    copied from the first, the statistics ``stats`` merged over all of them."""
+    with h5py.File(path, "w") as top, h5py.File(path.parent / shards[0], "r") as first:
+        for key, value in first.attrs.items():
+            top.attrs[key] = value
+        top.attrs["n_samples"] = cfg.samples
+        top.attrs["config"] = config_yaml(cfg)
+        top.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
+        top.attrs["shards"] = json.dumps([str(s) for s in shards])
+        sample_keys = [DEPTH, *per_sample_keys(cfg.scene.family)]
+        counts = []
+        for shard in shards:
+            with h5py.File(path.parent / shard, "r") as f:
+                counts.append(int(f.attrs["n_samples"]))
+        for key in sample_keys:
+            source = first[key]
+            layout = h5py.VirtualLayout(shape=(cfg.samples, *source.shape[1:]), dtype=source.dtype)
+            start = 0
+            for shard, count in zip(shards, counts):
+                layout[start:start + count] = h5py.VirtualSource(str(shard), key, shape=(count, *source.shape[1:]))
+                start += count
+            parent = top.require_group(posixpath.dirname(key)) if "/" in key else top
+            made = parent.create_virtual_dataset(posixpath.basename(key), layout, fillvalue=source.fillvalue)
+            for name, value in source.attrs.items():
+                made.attrs[name] = value
+        for name in first:
+            if name in (STATS,) or name in sample_keys:
+                continue
+            if isinstance(first[name], h5py.Group) and any(k.startswith(name + "/") for k in sample_keys):
+                for attr, value in first[name].attrs.items():  # labels/: its own attributes only
+                    top[name].attrs[attr] = value
+                continue
+            first.copy(first[name], top, name)
+        _write_stats(top, stats)
+        top.attrs["complete"] = True
 
 
 def _create_solids(f: h5py.File, n: int, slots: int, rows: int, packed: dict[str, Any]) -> None:

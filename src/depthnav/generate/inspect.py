@@ -86,6 +86,9 @@ def format_summary(s: Summary) -> str:
         f"  mean valid-pixel fraction {s.mean_valid_fraction:.3f}",
         "  config:",
     ]
+    if "shards" in a:  # a sharded dataset: virtual datasets over its shard files
+        shards = json.loads(a["shards"])
+        lines.insert(3, f"  sharded: virtual datasets over {len(shards)} files in {Path(shards[0]).parent}/")
     lines += ["    " + line for line in s.config_yaml.strip().splitlines()]
     step = max(1, len(s.angles) // 10)
     shown = list(range(0, len(s.angles), step))

@@ -8,9 +8,11 @@ gives the same file as an uninterrupted one.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 import os
+import shutil
 import signal
 import sys
 import time
@@ -27,7 +29,7 @@ from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config, t
 from depthnav.config.noise import resolve_noise
 from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, DatasetWriter,
                               config_yaml, label_key, open_dataset, pad_solids, per_sample_keys,
-                              deflate_chunk)
+                              deflate_chunk, write_virtual)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
 from depthnav.generate.partial import PartialRun, partial_dir
@@ -238,9 +240,16 @@ def _check_scenes_feasible(cfg: GenerateConfig) -> None:
         sample_scene(cfg, index)
 
 
+def shard_dir(out: Path) -> Path:
+    """Where the shard files of the sharded dataset ``out`` live: ``OUT.shards`` beside it."""
+    return out.with_name(out.stem + ".shards")
+
+
 def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
-             overwrite: bool = False, progress: bool = True) -> GenerateResult:
-    """Generate the dataset ``cfg`` describes into ``out`` (see the module docstring)."""
+             overwrite: bool = False, progress: bool = True, shard_size: int = 0) -> GenerateResult:
+    """Generate the dataset ``cfg`` describes into ``out`` (see the module docstring). With
+    ``shard_size`` (a multiple of block_size) the samples go to files of that many in
+    ``OUT.shards/`` and ``out`` holds virtual datasets over them, read like any dataset file."""
     if not 1 <= workers <= MAX_WORKERS:
         raise DepthnavError(f"--workers must be in 1..{MAX_WORKERS}; got {workers}")
     cfg.validate()
@@ -248,6 +257,11 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     out = Path(out)
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise DepthnavError(f"--out {out} should end in .h5 (an HDF5 dataset file)")
+    if shard_size and (shard_size < 0 or shard_size % cfg.block_size):
+        raise DepthnavError(f"--shard-size {shard_size} must be a positive multiple of block_size "
+                            f"({cfg.block_size}), e.g. {cfg.block_size * 20}")
+    if shard_size and shard_dir(out).exists() and not overwrite and not resume:
+        raise DepthnavError(f"{shard_dir(out)} already exists; pass --overwrite to replace it and {out}")
     _check_scenes_feasible(cfg)
     local = SampleGenerator(cfg) if workers == 1 else None  # also probes the renderer early
     if local is None and cfg.renderer == "gl":
@@ -257,7 +271,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     with OutputLock(out):
         partial = _prepare(cfg, out, resume, overwrite)
         try:
-            return _fill(cfg, out, partial, local, poses, workers, progress)
+            return _fill(cfg, out, partial, local, poses, workers, progress, shard_size)
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is None:
@@ -280,7 +294,7 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, exc: Keybo
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,
-          poses: np.ndarray, workers: int, progress: bool) -> GenerateResult:
+          poses: np.ndarray, workers: int, progress: bool, shard_size: int = 0) -> GenerateResult:
     """Generate the blocks not yet on disk and assemble the file."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
@@ -290,7 +304,7 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
     reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
     bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
-    assembler = _Assembler(cfg, partial, poses)
+    assembler = _Assembler(cfg, partial, poses, shard_dir(out), shard_size)
     try:
         assembler.ready(done)
         if local is not None:
@@ -320,10 +334,11 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
 
 
 def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool,
-        overwrite: bool) -> str:
+        overwrite: bool, shard_size: int = 0) -> str:
     """`depthnav generate`: load the config, generate, and return the lines to print."""
     cfg = load_config(GenerateConfig, config, overrides)
-    result = generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite, progress=True)
+    result = generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite, progress=True,
+                      shard_size=shard_size)
     rate = result.samples / max(result.seconds, 1e-9)
     return (f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
             f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)\n"
@@ -337,15 +352,26 @@ class _Assembler:
     The part files stay the source of truth: a resumed run assembles again from scratch.
     """
 
-    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray) -> None:
+    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray, shards: Path | None = None,
+                 shard_size: int = 0) -> None:
         """Args:
             poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
+            shards: with ``shard_size``, the shard directory's final name (``OUT.shards``): the
+                samples go to shard files of ``shard_size`` samples there, and the file at
+                ``out`` holds virtual datasets over them.
         """
         self.cfg, self.partial = cfg, partial
         self.tmp = partial.root / "assembled.h5"
-        self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, departure_angles(cfg.trajectory),
-                                    poses, pose_times(cfg.trajectory),
-                                    provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg)))
+        self.provenance = provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg))
+        self.family = (departure_angles(cfg.trajectory), poses, pose_times(cfg.trajectory))
+        self.shard_size, self.shards = shard_size, shards
+        self.shard, self.shard_stats = -1, PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        self.writer: DatasetWriter | None = None
+        if shard_size:
+            shutil.rmtree(partial.root / shards.name, ignore_errors=True)  # assembled again from the parts
+            (partial.root / shards.name).mkdir()
+        else:
+            self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, *self.family, self.provenance)
         self.stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
         self.available: set[int] = set()
         self.next_block = 0
@@ -366,16 +392,55 @@ class _Assembler:
         part = self.partial.read_block(block)
         offsets, data = part["depth_offsets"], part["depth_chunks"]
         chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
-        self.writer.write_block(block * self.cfg.block_size, chunks, part)
-        self.stats = self.stats.merge(PixelStats(int(part["stats_n_images"]), part["stats_count"],
-                                                 part["stats_mean"], part["stats_m2"]))
+        start = block * self.cfg.block_size
+        block_stats = PixelStats(int(part["stats_n_images"]), part["stats_count"], part["stats_mean"],
+                                 part["stats_m2"])
+        if self.shard_size:
+            self._open_shard(start // self.shard_size)
+            start -= self.shard * self.shard_size
+            self.shard_stats = self.shard_stats.merge(block_stats)
+        assert self.writer is not None
+        self.writer.write_block(start, chunks, part)
+        self.stats = self.stats.merge(block_stats)
+
+    def _open_shard(self, shard: int) -> None:
+        """Finish the open shard file and start shard ``shard`` (consecutive samples)."""
+        if shard == self.shard:
+            return
+        self._finish_shard()
+        cfg, size = self.cfg, self.shard_size
+        first = shard * size
+        part_cfg = dataclasses.replace(cfg, samples=min(size, cfg.samples - first))
+        path = self.partial.root / self.shards.name / f"shard-{shard:05d}.h5"
+        self.writer = DatasetWriter(path, part_cfg, cfg.scene.n_cans, *self.family,
+                                    {**self.provenance, "shard": shard, "first_sample": first})
+        self.writer.file.attrs["shard_first_sample"] = first
+        self.shard, self.shard_stats = shard, PixelStats.empty((cfg.camera.height, cfg.camera.width))
+
+    def _finish_shard(self) -> None:
+        if self.writer is not None and self.shard >= 0:
+            self.writer.finish(self.shard_stats)
+            self.writer = None
 
     def finish(self, out: Path) -> None:
         """Store the statistics, close the file and move it to ``out``; drop the partial run."""
         assert self.next_block == n_blocks(self.cfg), "every block must be written first"
         t0 = time.perf_counter()
-        self.writer.finish(self.stats)
-        self.closed = True
+        if self.shard_size:
+            self._finish_shard()
+            self.closed = True
+            names = sorted(p.name for p in (self.partial.root / self.shards.name).iterdir())
+            write_virtual(self.tmp, self.cfg, [Path(self.shards.name) / n for n in names], self.stats,
+                          {**self.provenance, "shard_size": self.shard_size})
+            if self.shards.exists():
+                shutil.rmtree(self.shards)  # the replaced run's shards (--overwrite)
+            os.replace(self.partial.root / self.shards.name, self.shards)
+        else:
+            assert self.writer is not None
+            self.writer.finish(self.stats)
+            self.closed = True
+            if self.shards is not None and self.shards.exists():
+                shutil.rmtree(self.shards)  # a sharded run this one replaces
         os.replace(self.tmp, out)
         self.partial.remove()
         self.seconds += time.perf_counter() - t0
@@ -385,6 +450,7 @@ class _Assembler:
         if not self.closed:
             self.closed = True
             try:
-                self.writer.close()
+                if self.writer is not None:
+                    self.writer.close()
             except OSError:
                 pass
