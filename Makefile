@@ -23,7 +23,7 @@ system-packages:
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,ros,test]'
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,ros,cluster,test]'
 	touch $@
 
 demo: install
@@ -51,6 +51,7 @@ bench: install
 	$(DEPTHNAV) bench train --arch compact --batch-size 256 --data $(BENCH_TRAIN_DATA)
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
+	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench navigate --arch compact
 	$(DEPTHNAV) bench navigate --arch alexnet --scenes 2

@@ -128,6 +128,8 @@ def generate(
                                         "YAML file (labels from the clean scene)."),
     shard_size: int = typer.Option(0, help="Samples per shard file in OUT.shards/ (a multiple of block_size); "
                                    "OUT then holds virtual datasets over them. 0: one file."),
+    dask: Optional[str] = typer.Option(None, help="Run the blocks on dask.distributed: local, local:N or "
+                                       "tcp://HOST:PORT (OUT on storage every worker sees)."),
     resume: bool = typer.Option(False, help="Finish an interrupted run of the same command."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out (and any interrupted run)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
@@ -137,7 +139,7 @@ def generate(
 
     overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
     typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite,
-                   shard_size))
+                   shard_size, dask))
 
 
 @app.command()
@@ -290,6 +292,8 @@ def navigate(
                                                "kinect_heavy | a noise YAML file (PiPS checks the noisy image)."),
     save_mjcf: Optional[Path] = typer.Option(None, help="Also write the world of --episode (or episode 0) "
                                              "as MJCF, for MuJoCo's viewer."),
+    dask: Optional[str] = typer.Option(None, help="Run the episodes on dask.distributed: local, local:N or "
+                                       "tcp://HOST:PORT (model files on storage every worker sees)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
 ) -> None:
     """Closed-loop navigation benchmark (barrel forest, Sector Worlds, world files): learned
@@ -299,7 +303,7 @@ def navigate(
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
                                   knowledge=knowledge, threads=threads, sensor_noise=sensor_noise)
     typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
-                   k, episode, force, overwrite, resume, save_mjcf))
+                   k, episode, force, overwrite, resume, save_mjcf, dask))
 
 
 CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (make bench-check)."
@@ -359,6 +363,19 @@ def bench_export(
     from depthnav.deploy.bench_export import format_report, run_benchmark
 
     _finish_bench("export", run_benchmark(arch, repeats), format_report, check)
+
+
+@bench_app.command("dask")
+@user_errors
+def bench_dask(
+    samples: int = typer.Option(2000, help="Samples per run."),
+    rounds: int = typer.Option(2, help="Alternating rounds per engine (medians reported)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
+) -> None:
+    """`generate` on a 2-worker local dask cluster beside the built-in 2-worker pool."""
+    from depthnav.generate.bench_dask import format_report, run_benchmark
+
+    _finish_bench("dask", run_benchmark(samples, rounds), format_report, check)
 
 
 @bench_app.command("ddp")

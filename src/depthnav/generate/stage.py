@@ -16,9 +16,10 @@ import shutil
 import signal
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, NoReturn
+from typing import Any, Iterable, NoReturn
 
 import numpy as np
 import yaml
@@ -246,10 +247,13 @@ def shard_dir(out: Path) -> Path:
 
 
 def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
-             overwrite: bool = False, progress: bool = True, shard_size: int = 0) -> GenerateResult:
+             overwrite: bool = False, progress: bool = True, shard_size: int = 0,
+             dask: str | None = None) -> GenerateResult:
     """Generate the dataset ``cfg`` describes into ``out`` (see the module docstring). With
     ``shard_size`` (a multiple of block_size) the samples go to files of that many in
-    ``OUT.shards/`` and ``out`` holds virtual datasets over them, read like any dataset file."""
+    ``OUT.shards/`` and ``out`` holds virtual datasets over them, read like any dataset file.
+    With ``dask`` (local, local:N or tcp://HOST:PORT) the blocks are tasks on that cluster
+    (:mod:`depthnav.generate.engine_dask`) instead of ``workers`` local processes."""
     if not 1 <= workers <= MAX_WORKERS:
         raise DepthnavError(f"--workers must be in 1..{MAX_WORKERS}; got {workers}")
     cfg.validate()
@@ -263,15 +267,22 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     if shard_size and shard_dir(out).exists() and not overwrite and not resume:
         raise DepthnavError(f"{shard_dir(out)} already exists; pass --overwrite to replace it and {out}")
     _check_scenes_feasible(cfg)
-    local = SampleGenerator(cfg) if workers == 1 else None  # also probes the renderer early
-    if local is None and cfg.renderer == "gl":
+    local = SampleGenerator(cfg) if workers == 1 and dask is None else None  # also probes the renderer early
+    if local is None and cfg.renderer == "gl" and dask is None:
         scene_renderer("gl", cfg.robot, cfg.camera, cfg.scene).close()
     poses = local.poses if local is not None else trajectory_poses(cfg.trajectory, cfg.robot)
     _check_labels(cfg, poses)
-    with OutputLock(out):
+    with ExitStack() as engine, OutputLock(out):
+        client = None
+        if dask is not None:  # reached (or refused) before anything is written
+            from depthnav.generate.engine_dask import check_workers, dask_client
+
+            client = engine.enter_context(dask_client(dask))
         partial = _prepare(cfg, out, resume, overwrite)
+        if client is not None:
+            check_workers(client, dump_yaml(cfg), partial.root)
         try:
-            return _fill(cfg, out, partial, local, poses, workers, progress, shard_size)
+            return _fill(cfg, out, partial, local, poses, workers, progress, shard_size, client)
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is None:
@@ -294,7 +305,8 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, exc: Keybo
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,
-          poses: np.ndarray, workers: int, progress: bool, shard_size: int = 0) -> GenerateResult:
+          poses: np.ndarray, workers: int, progress: bool, shard_size: int = 0,
+          client: Any = None) -> GenerateResult:
     """Generate the blocks not yet on disk and assemble the file."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
@@ -316,6 +328,14 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
                     timings[k] += local.timings[k] - before[k]
                 bar.update(len(arrays["depth_offsets"]) - 1)
                 assembler.ready([block])
+        elif pending and client is not None:  # blocks as tasks on a dask cluster
+            from depthnav.generate.engine_dask import run_blocks
+
+            for block, count, spent in run_blocks(client, dump_yaml(cfg), partial.root, poses, pending):
+                for k in STAGES:
+                    timings[k] += spent[k]
+                bar.update(count)
+                assembler.ready([block])
         elif pending:
             ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
             with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
@@ -334,11 +354,11 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
 
 
 def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool,
-        overwrite: bool, shard_size: int = 0) -> str:
+        overwrite: bool, shard_size: int = 0, dask: str | None = None) -> str:
     """`depthnav generate`: load the config, generate, and return the lines to print."""
     cfg = load_config(GenerateConfig, config, overrides)
     result = generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite, progress=True,
-                      shard_size=shard_size)
+                      shard_size=shard_size, dask=dask)
     rate = result.samples / max(result.seconds, 1e-9)
     return (f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
             f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)\n"

@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import warnings
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -173,9 +174,11 @@ def check_scenes(cfg: NavigateConfig, world: GenerateConfig, specs: list[Episode
 
 def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], out: Path,
                    workers: int = 1, ks: list[int] | None = None, overwrite: bool = False,
-                   progress: bool = True, resume: bool = False) -> tuple[list[dict[str, Any]], Path]:
+                   progress: bool = True, resume: bool = False,
+                   dask: str | None = None) -> tuple[list[dict[str, Any]], Path]:
     """Run every episode not yet done into a run directory; returns the rows and that directory
-    (``out``, or ``OUT.new`` when overwriting: the caller moves it over ``out`` once complete)."""
+    (``out``, or ``OUT.new`` when overwriting: the caller moves it over ``out`` once complete).
+    With ``dask`` (local, local:N or tcp://HOST:PORT) the episodes are tasks on that cluster."""
     cfg.validate()
     if workers < 1:
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
@@ -187,7 +190,22 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
     check_planner_steps(cfg, world)
     specs = episode_specs(cfg, planners, ks, n_world_episodes(cfg, world))
     check_scenes(cfg, world, specs)
-    make_renderer(cfg.renderer, world.robot, world.camera, 0).close()  # a missing OpenGL fails here, once
+    if dask is None:
+        make_renderer(cfg.renderer, world.robot, world.camera, 0).close()  # a missing OpenGL fails here, once
+    with ExitStack() as engine:
+        client = None
+        if dask is not None:  # reached and checked before anything is written
+            from depthnav.generate.engine_dask import check_workers, dask_client
+
+            client = engine.enter_context(dask_client(dask))
+            check_workers(client, dump_yaml(cfg), None, tuple(Path(p).resolve() for p in setup.models.values()))
+        return _run_all(cfg, setup, planners, ks, specs, out, workers, overwrite, progress, resume, client)
+
+
+def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: list[int] | None,
+             specs: list[EpisodeSpec], out: Path, workers: int, overwrite: bool, progress: bool, resume: bool,
+             client: Any) -> tuple[list[dict[str, Any]], Path]:
+    world = setup.world
     files = results.settings(cfg, world, planners, ks, setup.models)
     if resume:
         work, rows = out, results.resumable_rows(out, files)
@@ -199,7 +217,12 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
     init_args = (dump_yaml(cfg), dump_yaml(world), {h: str(p) for h, p in setup.models.items()})
     finished: Iterable[tuple[EpisodeSpec, EpisodeResult]]
     bar = tqdm(total=len(specs), initial=len(rows), unit="episode", desc="navigate", disable=not progress)
-    if workers == 1 or not pending:
+    if client is not None and pending:
+        from depthnav.generate.engine_dask import run_episodes
+
+        models = {h: str(Path(p).resolve()) for h, p in setup.models.items()}
+        finished, pool = run_episodes(client, init_args[0], init_args[1], models, pending), None
+    elif workers == 1 or not pending:
         _init(*init_args)
         finished, pool = map(_run, pending), None
     else:
@@ -228,7 +251,7 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
 
 def navigate(config: Path | None, overrides: list[str], model_paths: list[Path], planners: str, out: Path,
              workers: int, ks: str | None, episode: int | None, force: bool, overwrite: bool,
-             resume: bool = False, save_mjcf: Path | None = None) -> str:
+             resume: bool = False, save_mjcf: Path | None = None, dask: str | None = None) -> str:
     """`depthnav navigate`: resolve the models and their world, run every episode (or, with
     ``resume``, those an interrupted run left), write the report; returns the text to print
     (notes and warnings go to stderr)."""
@@ -266,7 +289,7 @@ def navigate(config: Path | None, overrides: list[str], model_paths: list[Path],
     with OutputLock(out):
         replacing = overwrite and out.exists()
         try:
-            rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume)
+            rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume, dask=dask)
             text = report.write_report(rows, work)
             if episode is not None:
                 runner = EpisodeRunner(cfg, setup.world, setup.models)

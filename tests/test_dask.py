@@ -1,0 +1,151 @@
+"""`generate --dask`: a local cluster and a real scheduler with worker processes started from the
+command line on loopback, one of them killed by its PID mid-run; the files equal the process pool's."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import assert_one_line_error, run_cli, tiny_config
+from depthnav.errors import DepthnavError
+from depthnav.generate.stage import generate
+
+pytest.importorskip("distributed")
+BIN = Path(sys.executable).parent
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            out[name] = obj[()]
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return out
+
+
+def _same(a: Path, b: Path) -> None:
+    x, y = _arrays(a), _arrays(b)
+    assert sorted(x) == sorted(y)
+    for key in x:
+        assert np.array_equal(x[key], y[key], equal_nan=x[key].dtype.kind == "f"), key
+
+
+@pytest.fixture(scope="module")
+def pool_file(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("pool") / "pool.h5"
+    generate(tiny_config(samples=120), out, workers=2, progress=False)
+    return out
+
+
+def test_a_local_cluster_writes_the_pools_file_and_resumes_the_pools_parts(tmp_path, pool_file):
+    out = tmp_path / "local.h5"
+    generate(tiny_config(samples=120), out, progress=False, dask="local:2")
+    _same(out, pool_file)
+    # A run the pool began (its parts kept), finished on dask.
+    from depthnav.generate.partial import PartialRun, partial_dir
+    from depthnav.generate.stage import SampleGenerator, _manifest
+
+    half = tmp_path / "half.h5"
+    parts = PartialRun(partial_dir(half))
+    parts.create(_manifest(tiny_config(samples=120)))
+    maker = SampleGenerator(tiny_config(samples=120))
+    for block in range(6):  # the first half of the blocks, as an interrupted pool run leaves them
+        parts.write_block(block, maker.block(block))
+    result = generate(tiny_config(samples=120), half, progress=False, resume=True, dask="local:2")
+    assert result.blocks_reused == 6
+    _same(half, pool_file)
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen(args, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def test_a_real_scheduler_survives_a_killed_worker(tmp_path, pool_file, monkeypatch):
+    sched_file = tmp_path / "scheduler.json"
+    procs = [_start([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                     "--scheduler-file", str(sched_file)], tmp_path / "scheduler.log")]
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        for i in range(2):  # no nanny: each worker is one process, killed below by its PID
+            procs.append(_start([str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
+                                 "--no-dashboard", "--name", f"w{i}"], tmp_path / f"worker{i}.log"))
+        out = tmp_path / "remote.h5"
+        run = subprocess.Popen([str(BIN / "depthnav"), "generate", "--config", "configs/generate_tiny.yaml",
+                                "--samples", "120", "--out", str(out), "--dask", address],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=Path(__file__).resolve().parents[1])
+        parts = tmp_path / "remote.h5.partial"
+        while run.poll() is None and time.monotonic() < deadline + 120:
+            if parts.is_dir() and any(parts.glob("block_*")):
+                break
+            time.sleep(0.05)
+        os.kill(procs[1].pid, signal.SIGKILL)  # a worker dies mid-run; its tasks go to the other
+        stdout, stderr = run.communicate(timeout=300)
+        assert run.returncode == 0, stderr[-2000:]
+        assert procs[1].wait(timeout=10) == -signal.SIGKILL
+        _same(out, pool_file)
+        # The workers' version, commit and config are checked; the output must be visible to them.
+        from depthnav.config import dump_yaml
+        from depthnav.generate.engine_dask import check_workers, dask_client
+
+        with dask_client(address) as client:
+            cfg = dump_yaml(tiny_config(samples=120))
+            assert check_workers(client, cfg, tmp_path) == 1
+            with pytest.raises(DepthnavError, match=r"dask worker tcp://.* cannot write /nonexistent/run"):
+                check_workers(client, cfg, Path("/nonexistent/run"))
+            from depthnav.generate import engine_dask
+
+            real = engine_dask.identity
+            monkeypatch.setattr(engine_dask, "identity", lambda text: {**real(text), "version": "9.9"})
+            with pytest.raises(DepthnavError, match=r"dask worker tcp://\S+ has another depthnav version \(0\.1\.0\) "
+                                                    r"than this client \(9\.9\)"):
+                check_workers(client, cfg, tmp_path)  # only this (client) process sees the patch
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_an_unreachable_scheduler_fails_in_seconds_with_one_line(tmp_path):
+    started = time.monotonic()
+    proc = run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
+                   str(tmp_path / "x.h5"), "--dask", "tcp://127.0.0.1:9")
+    assert time.monotonic() - started < 60
+    assert_one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9 within 5 s")
+    assert not (tmp_path / "x.h5").exists()
+    assert_one_line_error(run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
+                                  str(tmp_path / "y.h5"), "--dask", "slurm"), "must be local, local:N or tcp://")
+
+
+def test_navigation_on_a_local_cluster_gives_the_pools_episodes(tmp_path):
+    from depthnav.config import GenerateConfig, NavigateConfig, load_config
+    from depthnav.navigate.models import ModelSetup
+    from depthnav.navigate.runner import run_navigation
+
+    cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]", "renderer=raycast", "knowledge=[costmap]"])
+    setup = ModelSetup(GenerateConfig(), {})
+    pool, _ = run_navigation(cfg, setup, ["exhaustive", "dwa"], tmp_path / "pool", workers=2, progress=False)
+    dask, _ = run_navigation(cfg, setup, ["exhaustive", "dwa"], tmp_path / "dask", progress=False, dask="local:2")
+    timing = {k for k in pool[0] if k.endswith("_ms_per_replanning")}
+    assert [{k: v for k, v in r.items() if k not in timing} for r in pool] == \
+        [{k: v for k, v in r.items() if k not in timing} for r in dask]
+    assert len(dask) == 4 and (tmp_path / "dask" / "episodes.csv").is_file()
