@@ -48,6 +48,30 @@ def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def dataset_arrays(path: Path) -> dict:
+    """Every dataset in the HDF5 file ``path`` (virtual ones read through), by its path."""
+    import h5py
+
+    out: dict = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            out[name] = obj[()]
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return out
+
+
+def assert_same_arrays(a: Path, b: Path) -> None:
+    """The two HDF5 files hold the same datasets with equal values (NaN equal to NaN)."""
+    import numpy as np
+
+    x, y = dataset_arrays(a), dataset_arrays(b)
+    assert sorted(x) == sorted(y)
+    for key in x:
+        assert np.array_equal(x[key], y[key], equal_nan=x[key].dtype.kind == "f"), key
+
+
 def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     """Run `depthnav ARGS` in a fresh process; returns the completed process (text output)."""
     full_env = dict(os.environ)

@@ -11,34 +11,14 @@ import sys
 import time
 from pathlib import Path
 
-import h5py
-import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, run_cli, tiny_config
+from conftest import assert_one_line_error, assert_same_arrays, run_cli, tiny_config
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate
 
 pytest.importorskip("distributed")
 BIN = Path(sys.executable).parent
-
-
-def _arrays(path: Path) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset):
-            out[name] = obj[()]
-    with h5py.File(path, "r") as f:
-        f.visititems(visit)
-    return out
-
-
-def _same(a: Path, b: Path) -> None:
-    x, y = _arrays(a), _arrays(b)
-    assert sorted(x) == sorted(y)
-    for key in x:
-        assert np.array_equal(x[key], y[key], equal_nan=x[key].dtype.kind == "f"), key
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +31,7 @@ def pool_file(tmp_path_factory) -> Path:
 def test_a_local_cluster_writes_the_pools_file_and_resumes_the_pools_parts(tmp_path, pool_file):
     out = tmp_path / "local.h5"
     generate(tiny_config(samples=120), out, progress=False, dask="local:2")
-    _same(out, pool_file)
+    assert_same_arrays(out, pool_file)
     # A run the pool began (its parts kept), finished on dask.
     from depthnav.generate.partial import PartialRun, partial_dir
     from depthnav.generate.stage import SampleGenerator, _manifest
@@ -64,7 +44,7 @@ def test_a_local_cluster_writes_the_pools_file_and_resumes_the_pools_parts(tmp_p
         parts.write_block(block, maker.block(block))
     result = generate(tiny_config(samples=120), half, progress=False, resume=True, dask="local:2")
     assert result.blocks_reused == 6
-    _same(half, pool_file)
+    assert_same_arrays(half, pool_file)
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
@@ -97,7 +77,7 @@ def test_a_real_scheduler_survives_a_killed_worker(tmp_path, pool_file, monkeypa
         stdout, stderr = run.communicate(timeout=300)
         assert run.returncode == 0, stderr[-2000:]
         assert procs[1].wait(timeout=10) == -signal.SIGKILL
-        _same(out, pool_file)
+        assert_same_arrays(out, pool_file)
         # The workers' version, commit and config are checked; the output must be visible to them.
         from depthnav.config import dump_yaml
         from depthnav.generate.engine_dask import check_workers, dask_client

@@ -8,7 +8,6 @@ import json
 
 import h5py
 import numpy as np
-import pytest
 import torch
 
 from conftest import assert_one_line_error, run_cli, tiny_config, train_config

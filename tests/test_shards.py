@@ -10,22 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import assert_one_line_error, run_cli, tiny_config
+from conftest import assert_one_line_error, dataset_arrays, run_cli, tiny_config
 from depthnav.dataset import open_dataset
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate, shard_dir
 from depthnav.learn.data import DepthDataset, read_meta, targets_for
-
-
-def _arrays(path) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset):
-            out[name] = obj[()]
-    with h5py.File(path, "r") as f:
-        f.visititems(visit)
-    return out
 
 
 def test_a_sharded_dataset_reads_exactly_like_one_file(tmp_path):
@@ -35,7 +24,7 @@ def test_a_sharded_dataset_reads_exactly_like_one_file(tmp_path):
     generate(cfg, sharded, workers=2, progress=False, shard_size=20)
     shards = sorted(shard_dir(sharded).iterdir())
     assert [p.name for p in shards] == ["shard-00000.h5", "shard-00001.h5", "shard-00002.h5"]
-    a, b = _arrays(one), _arrays(sharded)
+    a, b = dataset_arrays(one), dataset_arrays(sharded)
     assert sorted(a) == sorted(b)
     for key in a:  # every array, the merged statistics included
         assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
@@ -62,7 +51,7 @@ def test_a_sharded_dataset_reads_exactly_like_one_file(tmp_path):
     moved.mkdir()
     sharded.rename(moved / sharded.name)
     shard_dir(sharded).rename(shard_dir(moved / sharded.name))
-    assert np.array_equal(_arrays(moved / sharded.name)["depth"], a["depth"], equal_nan=True)
+    assert np.array_equal(dataset_arrays(moved / sharded.name)["depth"], a["depth"], equal_nan=True)
 
 
 def test_shards_are_replaced_only_with_overwrite_and_bad_sizes_are_refused(tmp_path):
