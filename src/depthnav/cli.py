@@ -256,7 +256,8 @@ def predict(
                                          ".gif (or .mp4 with imageio-ffmpeg)."),
 ) -> None:
     """Rank the departure angles of one depth image (or every frame of a recording) with an exported model."""
-    from depthnav.deploy.predict import RecordingOptions, run_predict
+    from depthnav.deploy.predict import run_predict
+    from depthnav.deploy.recording import RecordingOptions
 
     typer.echo(run_predict(model, input, top_k, goal, sigma, png, threads, noise, noise_seed,
                            RecordingOptions(topic, intrinsics, csv, video)))

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from conftest import assert_one_line_error, run_cli, train_config
-from depthnav.deploy.predict import RecordingOptions, predict, run_predict
+from depthnav.deploy.predict import predict, run_predict
+from depthnav.deploy.recording import RecordingOptions
 from depthnav.errors import DepthnavError
 
 rosbags = pytest.importorskip("rosbags")

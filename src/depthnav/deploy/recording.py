@@ -1,5 +1,6 @@
 """Depth images recorded by a real robot: ROS 1 ``.bag`` files and ROS 2 bags (``.db3`` or
-``.mcap``, or their directory) read with the pure-Python ``rosbags`` library, no ROS install.
+``.mcap``, or their directory) read with the pure-Python ``rosbags`` library, no ROS install,
+and `depthnav predict RECORDING` (:func:`run_recording`).
 
 Each sensor_msgs/Image on the chosen topic becomes one frame in the model's image format:
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from depthnav.config import CameraConfig
 from depthnav.errors import DepthnavError
+from depthnav.paths import require_new_file
 
 ROS_EXTRA = "pip install 'depthnav[ros]'"
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
@@ -190,3 +192,87 @@ def _frame(msg: Any, received: int, source: Intrinsics, camera: CameraConfig, sp
     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     return Frame(stamp or int(received), out.astype(np.float32))
 
+
+@dataclass
+class RecordingOptions:
+    """What `predict` does with a ROS bag: the topic, the recording's intrinsics when the bag has
+    no camera_info, and the outputs (per-frame CSV, contact sheet, video)."""
+
+    topic: str | None = None
+    intrinsics: str | None = None
+    """``fx,fy,cx,cy`` of the recorded images, pixels."""
+    csv: Path | None = None
+    video: Path | None = None
+
+    def given(self) -> bool:
+        return any(v is not None for v in vars(self).values())
+
+
+def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float, threads: int,
+                  png: Path | None, opts: RecordingOptions) -> str:
+    """`depthnav predict RECORDING`: every frame of the bag's depth topic ranked by the model;
+    one CSV row per frame (time, the top-k angles and confidences, the to-goal choice when a goal
+    is given), a contact sheet (``png``) and a video (``video``) with the confidence fans."""
+    if opts.csv is None and png is None and opts.video is None:
+        raise DepthnavError(f"{spec} is a recording: say where its per-frame predictions go with --csv FILE.csv "
+                            "(and --png for a contact sheet, --video FILE.gif for a video)")
+    inputs = (model_path, Path(spec))
+    for path, option, suffixes in ((opts.csv, "--csv", (".csv",)), (png, "--png", (".png",)),
+                                   (opts.video, "--video", (".gif", ".mp4"))):
+        if path is not None:
+            require_new_file(path, option, suffixes, inputs)
+    from depthnav.deploy.predict import predict_depth, prediction_model
+    from depthnav.goal import parse_goal
+
+    target = parse_goal(goal) if goal is not None else None
+    model = prediction_model(model_path, top_k, target, sigma, threads)
+    camera = model.world.camera
+    given = parse_intrinsics(opts.intrinsics) if opts.intrinsics is not None else None
+    frames, topic, where = read_frames(spec, opts.topic, camera, given)
+    predictions = [predict_depth(model, f.depth, f"{spec}@{f.stamp_ns}", top_k, target, sigma, warn=False)
+                   for f in frames]
+    start = frames[0].stamp_ns
+    stamps = [(f.stamp_ns - start) / 1e9 for f in frames]
+    lines = [f"{spec}: {len(frames)} frames of {topic}, resampled to the model's {camera.width}x{camera.height} "
+             f"with intrinsics from {where}"]
+    if opts.csv is not None:
+        _write_frames_csv(opts.csv, frames, stamps, predictions)
+        lines.append(f"per-frame predictions written to {opts.csv}")
+    images = [f.depth for f in frames]
+    if png is not None or opts.video is not None:
+        from depthnav.deploy.draw import contact_sheet, write_video
+
+        if png is not None:
+            contact_sheet(predictions, images, stamps, camera, png)
+            lines.append(f"contact sheet drawn to {png}")
+        if opts.video is not None:
+            write_video(predictions, images, stamps, camera, opts.video)
+            lines.append(f"video written to {opts.video}")
+    return "\n".join(lines)
+
+
+def _write_frames_csv(path: Path, frames: list[Frame], stamps: list[float], predictions: list[Any]) -> None:
+    """One row per frame: index, stamp (ns and s from the first), the top-k angles (rad) and
+    confidences, and the to-goal candidates when a goal was given; written whole, then renamed."""
+    import csv
+
+    k = len(predictions[0].top)
+    header = ["frame", "stamp_ns", "time_s"] + [f"{c}{r + 1}" for r in range(k) for c in ("angle", "confidence")]
+    if predictions[0].to_goal is not None:
+        header += ["to_goal_angles"]
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(header)
+            for i, (frame, t, p) in enumerate(zip(frames, stamps, predictions)):
+                row: list = [i, frame.stamp_ns, f"{t:.6f}"]
+                for j in p.top:
+                    row += [f"{p.angles[j]:.6f}", f"{p.confidence[j]:.6f}" if p.confidence is not None else ""]
+                if p.to_goal is not None:
+                    row.append(" ".join(f"{p.angles[j]:.6f}" for j in p.to_goal))
+                writer.writerow(row)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --csv path") from None
