@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import os
 import signal
 import sys
@@ -411,14 +412,15 @@ def bench_navigate(
 def main() -> None:
     """The console entry point: typer's usage errors (a wrong option or value type) become one
     line naming the problem and where to look, like every other error."""
-    try:
-        from click.exceptions import UsageError
-    except ImportError:  # typer 0.2x carries its own copy of click
-        from typer._click.exceptions import UsageError  # type: ignore[no-redef]
-
+    usage_errors = []
+    for module in ("typer._click.exceptions", "click.exceptions"):  # typer 0.2x vendors its own click;
+        try:  # an installed click (dask brings one) is another class of the same name
+            usage_errors.append(importlib.import_module(module).UsageError)
+        except ImportError:
+            pass
     try:
         code = app(standalone_mode=False)
-    except UsageError as exc:
+    except tuple(usage_errors) as exc:
         message = exc.format_message()
         if message:
             names, ctx = [], exc.ctx
