@@ -66,3 +66,26 @@ def test_two_gloo_processes_end_with_the_weights_of_one(tmp_path, tiny_dataset, 
     for key in ("train_loss", "val_loss"):
         assert a["metrics"][key] == pytest.approx(b["metrics"][key], rel=1e-5)
     assert sorted(p.name for p in (tmp_path / "two").iterdir()) == ["best.pt", "last.pt", "tb"]
+
+
+@pytest.mark.skipif(shutil.which("torchrun", path=str(BIN)) is None, reason="torchrun comes with torch")
+def test_a_resumed_torchrun_run_ends_as_the_uninterrupted_one(tmp_path, tiny_dataset, tiny_val):
+    """Two epochs at once against one epoch, then --resume to two, both on 2 gloo processes
+    (compact network, dropout off: every rank's random state is then irrelevant)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+    def torchrun(out: Path, epochs: int, *extra: str) -> None:
+        done = subprocess.run([str(BIN / "torchrun"), "--standalone", "--nproc-per-node", "2", "--no-python",
+                               str(BIN / "depthnav"), "train", "--data", str(tiny_dataset), "--val", str(tiny_val),
+                               "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--arch", "compact",
+                               "--epochs", str(epochs), "--batch-size", "8", "--set", "dropout=0", "--out", str(out),
+                               *extra], capture_output=True, text=True, env=env, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+
+    torchrun(tmp_path / "whole", 2)
+    torchrun(tmp_path / "parts", 1)
+    torchrun(tmp_path / "parts", 2, "--resume")
+    a, b = (load_checkpoint(tmp_path / d / "last.pt") for d in ("whole", "parts"))
+    assert int(a["epoch"]) == int(b["epoch"]) == 1
+    for key in a["model"]:
+        assert torch.allclose(a["model"][key].float(), b["model"][key].float(), atol=1e-6), key
