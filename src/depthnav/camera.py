@@ -12,6 +12,14 @@ import numpy as np
 from depthnav.config import CameraConfig
 
 
+def ray_slopes(camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(width,) leftward slopes -(u - cx) / fx of each column's rays and (height,) upward slopes
+    -(v - cy) / fy of each row's: pixel (v, u) looks along (1, a[u], b[v])."""
+    a = -(np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
+    b = -(np.arange(camera.height, dtype=np.float64) - camera.cy) / camera.fy
+    return a, b
+
+
 def pixel_rays(camera: CameraConfig) -> np.ndarray:
     """Each pixel's ray in the robot frame, scaled so its forward (x) component is 1.
 
@@ -19,11 +27,11 @@ def pixel_rays(camera: CameraConfig) -> np.ndarray:
         (height, width, 3) float64: (1, -(u - cx) / fx, -(v - cy) / fy) for row v, column u, so a
         point at z-depth s along the ray is ``camera_origin + s * ray``.
     """
-    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(np.float64)
+    a, b = ray_slopes(camera)
     rays = np.empty((camera.height, camera.width, 3))
     rays[..., 0] = 1.0
-    rays[..., 1] = -(u - camera.cx) / camera.fx
-    rays[..., 2] = -(v - camera.cy) / camera.fy
+    rays[..., 1] = a[None, :]
+    rays[..., 2] = b[:, None]
     return rays
 
 

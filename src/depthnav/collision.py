@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from depthnav.camera import ray_slopes
 from depthnav.config import CameraConfig, LabelConfig, RobotConfig
 from depthnav.labels import first_collision
 from depthnav.objects import SOLID_COLUMNS, SolidChecker, cylinder
@@ -82,7 +83,7 @@ class PerceptionChecker:
         self.sorted_s_max = sorted_s_max.astype(np.float32)[:, None]
         self.reach = self.sorted_s_max[:, 0].astype(np.float64)
         self.geometry = np.array([camera.mount_x, checked_radius(robot), camera.cx, camera.fx, labels.min_check_x])
-        self.column_slopes = -(np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
+        self.column_slopes = ray_slopes(camera)[0]
         self.crossings = (_crossings(self.trajectories, self.reach, self.column_slopes, self.geometry)
                           if precompute else None)
 

@@ -216,7 +216,7 @@ def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: Pi
             for name, value in source.attrs.items():
                 made.attrs[name] = value
         for name in first:
-            if name in (STATS,) or name in sample_keys:
+            if name == STATS or name in sample_keys:
                 continue
             if isinstance(first[name], h5py.Group) and any(k.startswith(name + "/") for k in sample_keys):
                 for attr, value in first[name].attrs.items():  # labels/: its own attributes only

@@ -27,7 +27,7 @@ would report, term by term (each scaled or switched off by :class:`depthnav.conf
 
 Every random draw comes from the generator given per image, in a fixed order (raster order,
 then the holes), so the same seed gives the same noisy image whatever else is in the batch. The
-per-pixel work runs in one compiled (numba) pass: about 0.3 ms per 140x120 image.
+per-pixel work runs in compiled (numba) passes: about 0.8 ms per 140x120 image with ``kinect``.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from depthnav.camera import ray_slopes
 from depthnav.config import CameraConfig
 from depthnav.config.noise import NoiseConfig
 
@@ -48,13 +49,6 @@ def noise_rng(seed: int, *key: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy=seed, spawn_key=tuple(key))))
 
 
-def _slopes(camera: CameraConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(width,) and (height,) ray slopes: pixel (v, u) looks along (1, a[u], b[v])."""
-    a = -(np.arange(camera.width, dtype=np.float64) - camera.cx) / camera.fx
-    b = -(np.arange(camera.height, dtype=np.float64) - camera.cy) / camera.fy
-    return a, b
-
-
 def incidence_angles(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
     """(H, W) angle between each pixel's ray and the surface normal, radians (0 facing the camera).
 
@@ -62,7 +56,7 @@ def incidence_angles(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
     row and the column (one-sided where a neighbour is missing); pixels with no normal read 0.
     """
     out = np.zeros(depth.shape, dtype=np.float64)
-    _incidence(np.asarray(depth, dtype=np.float64), *_slopes(camera), out)
+    _incidence(np.asarray(depth, dtype=np.float64), *ray_slopes(camera), out)
     return out
 
 
@@ -78,9 +72,7 @@ def apply_noise(depth: np.ndarray, cfg: NoiseConfig, camera: CameraConfig,
     if not cfg.active:
         return clean.astype(np.float32)
     h, w = clean.shape
-    a, b = _slopes(camera)
-    theta = np.zeros((h, w))
-    _incidence(clean, a, b, theta)
+    theta = incidence_angles(clean, camera)
     params = np.array([cfg.lateral, cfg.lateral_base, cfg.lateral_angle, cfg.axial, cfg.axial_base,
                        cfg.axial_quadratic, cfg.axial_offset, cfg.axial_angle, cfg.max_incidence,
                        cfg.baseline * camera.fx, cfg.disparity_step * camera.width / cfg.native_width,

@@ -117,16 +117,13 @@ def _dask_block(block: int, config_yaml: str, root: str, poses: np.ndarray) -> t
     """One block, run on a worker: render, label, write the part file; (block, samples, timings)."""
     from depthnav.config import GenerateConfig, from_dict
     from depthnav.generate.partial import PartialRun
-    from depthnav.generate.stage import STAGES, SampleGenerator
+    from depthnav.generate.stage import SampleGenerator, run_block
 
     key = (config_yaml, threading.get_ident())
     generator = _CACHE.get(key)
     if generator is None:
         generator = _CACHE[key] = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses)
-    before = dict(generator.timings)
-    arrays = generator.block(block)
-    PartialRun(Path(root)).write_block(block, arrays)
-    return block, len(arrays["depth_offsets"]) - 1, {k: generator.timings[k] - before[k] for k in STAGES}
+    return run_block(generator, PartialRun(Path(root)), block)
 
 
 def run_blocks(client: Any, config_yaml: str, root: Path, poses: np.ndarray,

@@ -169,13 +169,17 @@ def _init_worker(config_yaml: str, root: str, poses: np.ndarray) -> None:
     _PARTIAL = PartialRun(Path(root))
 
 
+def run_block(generator: SampleGenerator, partial: PartialRun, block: int) -> tuple[int, int, dict[str, float]]:
+    """Make block ``block`` and write it as a part file: (block, samples, seconds by stage)."""
+    before = dict(generator.timings)
+    arrays = generator.block(block)
+    partial.write_block(block, arrays)
+    return block, len(arrays["depth_offsets"]) - 1, {k: generator.timings[k] - before[k] for k in STAGES}
+
+
 def _run_block(block: int) -> tuple[int, int, dict[str, float]]:
     assert _WORKER is not None and _PARTIAL is not None
-    before = dict(_WORKER.timings)
-    arrays = _WORKER.block(block)
-    _PARTIAL.write_block(block, arrays)
-    spent = {k: _WORKER.timings[k] - before[k] for k in STAGES}
-    return block, len(arrays["depth_offsets"]) - 1, spent
+    return run_block(_WORKER, _PARTIAL, block)
 
 
 def _manifest(cfg: GenerateConfig) -> dict[str, object]:
@@ -319,32 +323,24 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
     assembler = _Assembler(cfg, partial, poses, shard_dir(out), shard_size)
     try:
         assembler.ready(done)
-        if local is not None:
-            for block in pending:
-                before = dict(local.timings)
-                arrays = local.block(block)
-                partial.write_block(block, arrays)
-                for k in STAGES:
-                    timings[k] += local.timings[k] - before[k]
-                bar.update(len(arrays["depth_offsets"]) - 1)
-                assembler.ready([block])
-        elif pending and client is not None:  # blocks as tasks on a dask cluster
-            from depthnav.generate.engine_dask import run_blocks
+        with ExitStack() as engines:
+            finished: Iterable[tuple[int, int, dict[str, float]]] = ()
+            if local is not None:
+                finished = (run_block(local, partial, block) for block in pending)
+            elif pending and client is not None:  # blocks as tasks on a dask cluster
+                from depthnav.generate.engine_dask import run_blocks
 
-            for block, count, spent in run_blocks(client, dump_yaml(cfg), partial.root, poses, pending):
+                finished = run_blocks(client, dump_yaml(cfg), partial.root, poses, pending)
+            elif pending:
+                ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
+                pool = engines.enter_context(ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
+                                                      initargs=(dump_yaml(cfg), str(partial.root), poses)))
+                finished = pool.imap_unordered(_run_block, pending)
+            for block, count, spent in finished:
                 for k in STAGES:
                     timings[k] += spent[k]
                 bar.update(count)
-                assembler.ready([block])
-        elif pending:
-            ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
-            with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
-                          initargs=(dump_yaml(cfg), str(partial.root), poses)) as pool:
-                for block, count, spent in pool.imap_unordered(_run_block, pending):
-                    for k in STAGES:
-                        timings[k] += spent[k]
-                    bar.update(count)
-                    assembler.ready([block])  # the main process writes while workers work
+                assembler.ready([block])  # the main process writes while workers work
         assembler.finish(out)
     finally:
         bar.close()  # before any error line

@@ -148,8 +148,3 @@ def gather_rows(rows: torch.Tensor, ranks: Ranks, n: int) -> torch.Tensor:
         count = len(range(r, n, ranks.world))
         out[r::ranks.world] = part[:count]
     return out
-
-
-def barrier(ranks: Ranks) -> None:
-    if ranks.distributed:
-        dist.barrier()

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from depthnav.config import TrainConfig, dump_yaml, load_config, to_dict
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.config import world_differences
-from depthnav.config.noise import resolve_noise
+from depthnav.config.noise import NoiseConfig, resolve_noise
 from depthnav.learn.checkpoint import build_model, checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
 from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
                                 read_meta, targets_for)
@@ -130,8 +130,9 @@ def cached_features(model: DepthNavNet, dataset: DepthDataset, batch_size: int,
     return torch.cat(out)
 
 
-def _forward(model: DepthNavNet, frozen: bool) -> Callable[[torch.Tensor], torch.Tensor]:
-    return model.from_features if frozen else model
+def _forward(model: DepthNavNet, frozen: bool) -> nn.Module:
+    """What a batch goes through: the model, or (frozen) its neck and head on cached features."""
+    return _FromFeatures(model) if frozen else model
 
 
 def predict(model: DepthNavNet, loader: DataLoader, frozen: bool, device: torch.device,
@@ -269,10 +270,9 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
 
     from depthnav.learn.tensorboard_log import RunLogger
 
-    steps_per_epoch = len(RankBatches(len(train_set), cfg.batch_size, 0, ranks)) if ranks.distributed \
-        else math.ceil(len(train_set) / cfg.batch_size)
+    steps_per_epoch = len(RankBatches(len(train_set), cfg.batch_size, 0, ranks))  # one rank: ceil(n / batch)
     logger: Any = RunLogger(run_dir / "tb", cfg, steps_per_epoch, start_epoch) if ranks.main else _Silent()
-    trainer = wrap(_FromFeatures(model) if frozen else model, ranks, device)
+    trainer = wrap(_forward(model, frozen), ranks, device)
     result = TrainResult(out, 0, best_loss)
     best_epoch = int(ckpt.get("best_epoch", -1)) if ckpt is not None else -1
     try:
@@ -305,7 +305,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
             result.history.append(record)
             if val_loss < best_loss:
                 best_loss, best_epoch = val_loss, epoch
-            payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data, forced)
+            payload = _payload(model, optimizer, cfg, epoch, best_loss, train_meta, prior, record, data, noise, forced)
             payload["best_epoch"] = best_epoch
             payload["val_dataset"] = {"path": str(val), "seed": val_meta.seed, "split": val_meta.split,
                                       "n_samples": val_meta.n_samples}
@@ -441,7 +441,7 @@ def _train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.op
 
 def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
              best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
-             data: Path, forced: list[str] | None = None) -> dict[str, Any]:
+             data: Path, noise: NoiseConfig, forced: list[str] | None = None) -> dict[str, Any]:
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
         "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
@@ -455,7 +455,7 @@ def _payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainCon
         "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
                     "split": meta.split, "n_samples": meta.n_samples},
         "prior": prior, "metrics": _plain(record),
-        "augment": {"setting": cfg.augment, "noise": to_dict(resolve_noise(cfg.augment, "augment"))},
+        "augment": {"setting": cfg.augment, "noise": to_dict(noise)},
         "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),
     }
 

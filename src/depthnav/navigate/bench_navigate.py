@@ -14,7 +14,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -26,11 +26,8 @@ from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.deploy.modelfile import LoadedModel, in_memory_model, world_metadata
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import untrained_model
-from depthnav.navigate.episode import run_episode
-from depthnav.navigate.knowledge import make_knowledge
-from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS, make_planner
-from depthnav.navigate.route import Route
-from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec, spec_world
+from depthnav.navigate.planners import PLANNERS
+from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec
 
 LOADS = ("quiet", "loaded")
 PARTS = ("inference", "generation", "checking")
@@ -110,41 +107,30 @@ def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> N
     torch.set_num_threads(cfg.threads)
     models = {head: _fresh_model(world, head, arch) for head in ("collision_free", "best_angle")}
     runner = EpisodeRunner(cfg, world, {})
+    runner.models = models  # the in-memory networks stand where the runner holds loaded model files
     bench = NavBench(arch, barrels, scenes)
     for name in PLANNERS:
         for kind in (("perception",) if name == "naive" else KNOWLEDGE):
-            _episodes(cfg, world, runner, name, kind, models, 1)  # compiles and warms every kernel first
-            times: dict[str, list[float]] = {}
+            _episodes(cfg, runner, name, kind, 1)  # compiles and warms every kernel first
+            results = {}
             for load in LOADS:
-                if load == "quiet":
-                    results = _episodes(cfg, world, runner, name, kind, models, scenes)
-                else:
-                    with competing_process():
-                        results = _episodes(cfg, world, runner, name, kind, models, scenes)
-                times[load] = [1000.0 * s for r in results for s in r.plan_seconds]
-                if load == "quiet":
-                    replans = max(sum(r.replannings for r in results), 1)
-                    row = Row(sum(r.trajectories_checked for r in results) / replans,
-                              {k: 1000.0 * sum(r.timings[k] for r in results) / replans for k in PARTS})
+                with competing_process() if load == "loaded" else nullcontext():
+                    results[load] = _episodes(cfg, runner, name, kind, scenes)
+            quiet = results["quiet"]
+            replans = max(sum(r.replannings for r in quiet), 1)
+            row = Row(sum(r.trajectories_checked for r in quiet) / replans,
+                      {k: 1000.0 * sum(r.timings[k] for r in quiet) / replans for k in PARTS})
             for load in LOADS:
-                row.p50[load], row.p99[load] = (float(np.percentile(times[load], q)) for q in (50, 99))
+                times = [1000.0 * s for r in results[load] for s in r.plan_seconds]
+                row.p50[load], row.p99[load] = (float(np.percentile(times, q)) for q in (50, 99))
             bench.rows[(name, "none" if name == "naive" else kind)] = row
     return bench
 
 
-def _episodes(cfg: NavigateConfig, world: GenerateConfig, runner: EpisodeRunner, name: str, kind: str,
-              models: dict[str, LoadedModel], scenes: int) -> list:
+def _episodes(cfg: NavigateConfig, runner: EpisodeRunner, name: str, kind: str, scenes: int) -> list:
     """The results of planner ``name`` with ``kind`` knowledge over the first ``scenes`` scenes."""
-    results = []
-    for scene in range(scenes):
-        spec = EpisodeSpec(0, name, kind, "sparse", cfg.barrels[0], scene, cfg.planner.k)
-        knowledge = make_knowledge(kind, world, cfg.forest.bounds, cfg.planner)
-        planner = make_planner(name, cfg, world, knowledge, models.get(NEEDS_HEAD.get(name, "")), scene)
-        where = spec_world(cfg, world, spec)
-        route = Route(where, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
-                      cfg.planner.path_clearance)
-        results.append(run_episode(cfg, world, planner, runner.renderer(where), where, route))
-    return results
+    return [runner.run(EpisodeSpec(0, name, kind, "sparse", cfg.barrels[0], scene, cfg.planner.k))[1]
+            for scene in range(scenes)]
 
 
 def format_report(b: NavBench) -> str:

@@ -214,14 +214,13 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
                                     inputs=tuple(setup.models.values())), []
         results.write_settings(work, files, setup.forced, cfg.seed)
     pending = specs[len(rows):]
-    init_args = (dump_yaml(cfg), dump_yaml(world), {h: str(p) for h, p in setup.models.items()})
+    init_args = (dump_yaml(cfg), dump_yaml(world), {h: str(Path(p).resolve()) for h, p in setup.models.items()})
     finished: Iterable[tuple[EpisodeSpec, EpisodeResult]]
     bar = tqdm(total=len(specs), initial=len(rows), unit="episode", desc="navigate", disable=not progress)
     if client is not None and pending:
         from depthnav.generate.engine_dask import run_episodes
 
-        models = {h: str(Path(p).resolve()) for h, p in setup.models.items()}
-        finished, pool = run_episodes(client, init_args[0], init_args[1], models, pending), None
+        finished, pool = run_episodes(client, *init_args, pending), None
     elif workers == 1 or not pending:
         _init(*init_args)
         finished, pool = map(_run, pending), None
