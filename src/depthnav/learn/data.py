@@ -223,9 +223,11 @@ def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, generator: tor
     in_memory = getattr(dataset, "images", None) is not None
     workers = 0 if in_memory else num_workers
     sizes: dict[str, Any] = ({"batch_sampler": batch_sampler} if batch_sampler is not None else
-                             {"batch_size": batch_size, "shuffle": shuffle, "generator": generator})
+                             {"batch_size": batch_size, "shuffle": shuffle})
+    # The generator also seeds the loader's workers, so with it the loader draws nothing from
+    # torch's global random state (dropout's), with a batch sampler too.
     return _QuietLoader(dataset, num_workers=workers, collate_fn=_whole_batch if batched else None,
-                        worker_init_fn=_ignore_ctrl_c if workers else None, **sizes)
+                        worker_init_fn=_ignore_ctrl_c if workers else None, generator=generator, **sizes)
 
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}

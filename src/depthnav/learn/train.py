@@ -282,7 +282,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
                 train_set.epoch = epoch  # each epoch draws each image's noise afresh
             workers = 0 if frozen else cfg.num_workers
             if ranks.distributed:  # this rank's share of the one-process run's batches
-                loader = make_loader(train_set, cfg.batch_size, False, num_workers=workers,
+                loader = make_loader(train_set, cfg.batch_size, False, generator, workers,
                                      batch_sampler=RankBatches(len(train_set), cfg.batch_size,
                                                                cfg.seed * 1_000_003 + epoch, ranks))
             else:
