@@ -10,7 +10,7 @@ import pytest
 from depthnav.config import CameraConfig
 from depthnav.config.noise import PRESETS, NoiseConfig, resolve_noise
 from depthnav.errors import ConfigError
-from depthnav.noise import SensorNoise, apply_noise, incidence_angles, noise_rng
+from depthnav.noise import SensorNoise, apply_noise, incidence_angles
 
 CAMERA = CameraConfig()
 H, W = CAMERA.height, CAMERA.width
@@ -39,7 +39,7 @@ def test_incidence_angles_of_a_tilted_plane_match_the_geometry():
 def test_the_none_preset_passes_images_through_unchanged():
     depth, _ = _plane(np.array([-1.0, 0.0, 0.0]), -3.0)
     depth[10:20, 30:40] = np.nan
-    out = apply_noise(depth, PRESETS["none"], CAMERA, noise_rng(0))
+    out = apply_noise(depth, PRESETS["none"], CAMERA, np.random.default_rng([0]))
     assert out.dtype == np.float32 and np.array_equal(out, depth.astype(np.float32), equal_nan=True)
 
 
@@ -47,7 +47,7 @@ def test_the_none_preset_passes_images_through_unchanged():
 def test_axial_noise_has_nguyens_sigma_facing_a_wall(z):
     depth = np.full((H, W), z)  # a wall square to the optical axis: incidence under 0.5 rad
     cfg = NoiseConfig(axial=1.0)
-    out = np.concatenate([apply_noise(depth, cfg, CAMERA, noise_rng(1, i)).ravel() for i in range(4)])
+    out = np.concatenate([apply_noise(depth, cfg, CAMERA, np.random.default_rng([1, i])).ravel() for i in range(4)])
     sigma = 0.0012 + 0.0019 * (z - 0.4) ** 2  # the angle term stays below 2e-5 m here
     assert abs(float(np.mean(out)) - z) < 4 * sigma / math.sqrt(out.size) + 1e-6  # float32 rounding
     assert float(np.std(out)) == pytest.approx(sigma, rel=0.03)
@@ -58,7 +58,7 @@ def test_disparity_is_quantised_and_depth_resolution_grows_with_its_square():
     step = 0.125 * W / 640
     bf = cfg.baseline * CAMERA.fx
     ramp = np.linspace(0.5, 4.5, H * W).reshape(H, W)  # finer than any depth level
-    out = apply_noise(ramp, cfg, CAMERA, noise_rng(0)).astype(np.float64)
+    out = apply_noise(ramp, cfg, CAMERA, np.random.default_rng([0])).astype(np.float64)
     disparity = bf / out / step
     assert np.abs(disparity - np.round(disparity)).max() < 1e-3  # float32 depth: a thousandth of a step
     levels = np.unique(out)
@@ -77,7 +77,7 @@ def _step_scene(near: float = 1.0, far: float = 3.0) -> np.ndarray:
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_the_projector_shadow_is_the_disparity_difference_wide_on_one_side(side):
     cfg = NoiseConfig(shadow=1.0, shadow_side=side)
-    out = apply_noise(_step_scene(), cfg, CAMERA, noise_rng(0))
+    out = apply_noise(_step_scene(), cfg, CAMERA, np.random.default_rng([0]))
     width = math.ceil(cfg.baseline * CAMERA.fx * (1 / 1.0 - 1 / 3.0))  # 7 px
     missing = np.isnan(out)
     band = slice(80, 80 + width) if side == "right" else slice(50 - width, 50)
@@ -89,7 +89,7 @@ def test_the_projector_shadow_is_the_disparity_difference_wide_on_one_side(side)
 def test_flying_pixels_lie_between_the_two_surfaces_at_edges_only():
     cfg = NoiseConfig(flying_rate=1.0)
     clean = _step_scene()
-    out = apply_noise(clean, cfg, CAMERA, noise_rng(3)).astype(np.float64)
+    out = apply_noise(clean, cfg, CAMERA, np.random.default_rng([3])).astype(np.float64)
     changed = out != clean
     assert set(np.nonzero(changed.any(axis=0))[0]) <= {49, 50, 79, 80}  # the pixels on either side of each edge
     assert changed[:, [49, 50, 79, 80]].mean() > 0.95
@@ -100,7 +100,7 @@ def test_holes_are_squares_at_the_rate_asked_and_the_range_is_kept():
     cfg = NoiseConfig(hole_rate=0.002, hole_radius=1)
     depth = np.full((H, W), 2.0)
     depth[:, :5] = 6.0  # beyond the 5 m range
-    draws = [apply_noise(depth, cfg, CAMERA, noise_rng(4, i)) for i in range(10)]
+    draws = [apply_noise(depth, cfg, CAMERA, np.random.default_rng([4, i])) for i in range(10)]
     out = draws[0]
     assert all(np.isnan(d[:, :5]).all() for d in draws)
     holes = np.mean([np.isnan(d[:, 8:-2]).mean() for d in draws])
@@ -113,13 +113,13 @@ def test_holes_are_squares_at_the_rate_asked_and_the_range_is_kept():
 
 def test_the_same_seed_and_key_give_the_same_noisy_image():
     depth = _step_scene(1.5, 4.0)
-    noise = SensorNoise(PRESETS["kinect"], CAMERA, seed=5)
+    noise = SensorNoise(PRESETS["kinect"], CAMERA, "train/augment", seed=5)
     first, again, other = noise.image(depth, 2, 7), noise.image(depth, 2, 7), noise.image(depth, 2, 8)
     assert np.array_equal(first, again, equal_nan=True)
     assert not np.array_equal(first, other, equal_nan=True)
     batch = noise.batch(np.stack([depth, depth]), [(2, 8), (2, 7)])  # independent of the batch around it
     assert np.array_equal(batch[1], first, equal_nan=True) and np.array_equal(batch[0], other, equal_nan=True)
-    heavy = SensorNoise(PRESETS["kinect_heavy"], CAMERA, seed=5).image(depth, 2, 7)
+    heavy = SensorNoise(PRESETS["kinect_heavy"], CAMERA, "train/augment", seed=5).image(depth, 2, 7)
     clean = depth.astype(np.float32)
     for noisy in (first, heavy):
         assert np.isfinite(noisy).mean() < np.isfinite(clean).mean()  # shadows, holes

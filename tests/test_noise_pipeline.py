@@ -23,7 +23,7 @@ from depthnav.noise import NoisyRenderer, SensorNoise
 def test_augmented_batches_are_fresh_each_epoch_the_same_in_memory_and_keep_the_labels(tiny_dataset):
     meta = read_meta(tiny_dataset, "perception")
     targets = targets_for(meta, "collision_free", 0.05)
-    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, seed=3)
+    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, "train/augment", seed=3)
     from_file, in_memory = DepthDataset(tiny_dataset, targets, False, noise), DepthDataset(tiny_dataset, targets, True, noise)
     clean = DepthDataset(tiny_dataset, targets)
     batch = [4, 0, 9]
@@ -110,7 +110,7 @@ def test_inspect_and_predict_show_and_use_noisy_copies(tmp_path, tiny_dataset, t
     prediction, depth, loaded = predict(model, f"{tiny_val}:3", noise="kinect", noise_seed=2)
     camera = loaded.world.camera
     clean = read_depth(f"{tiny_val}:3", (camera.height, camera.width), loaded.world)
-    expected = SensorNoise(PRESETS["kinect"], camera, 2).image(clean)
+    expected = SensorNoise(PRESETS["kinect"], camera, "predict/noise", 2).image(clean, 0)
     assert np.array_equal(depth, expected, equal_nan=True)
     assert np.allclose(prediction.confidence, loaded.run(expected[None])[0])
     assert_one_line_error(run_cli("inspect", str(tiny_val), "--noise", "kinect"), "add --png FILE.png")
@@ -126,11 +126,11 @@ def test_the_robot_sees_and_checks_noisy_images_under_sensor_noise(tmp_path):
 
     world = GenerateConfig()
     renderer = RaycastDepthRenderer(world.robot, world.camera, 2)
-    noise = SensorNoise(PRESETS["kinect"], world.camera, 0)
-    noisy = NoisyRenderer(renderer, noise, 42)
+    noise = SensorNoise(PRESETS["kinect"], world.camera, "navigate/noise", 0)
+    noisy = NoisyRenderer(renderer, noise, 0, 42)
     cans = np.array([[2.0, 0.3, 0.229, 0.737], [3.0, -0.5, 0.229, 0.737]])
     seen = [noisy.render(cans) for _ in range(2)]
-    assert np.array_equal(seen[0], noise.image(renderer.render(cans), 42, 1), equal_nan=True)
+    assert np.array_equal(seen[0], noise.image(renderer.render(cans), 0, 42, 1), equal_nan=True)
     assert not np.array_equal(seen[0], seen[1], equal_nan=True)  # image n of the episode: a fresh draw
 
     rows = {}

@@ -39,14 +39,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from depthnav import rng
 from depthnav.camera import ray_slopes
 from depthnav.config import CameraConfig
 from depthnav.config.noise import NoiseConfig
-
-
-def noise_rng(seed: int, *key: int) -> np.random.Generator:
-    """The generator of one noisy image: seeded by ``seed`` and a key such as (epoch, sample)."""
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy=seed, spawn_key=tuple(key))))
 
 
 def incidence_angles(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
@@ -91,16 +87,18 @@ def apply_noise(depth: np.ndarray, cfg: NoiseConfig, camera: CameraConfig,
 
 @dataclass
 class SensorNoise:
-    """A noise setting bound to a camera and a seed: what training, evaluation, navigation and
-    generation hand around. Image keys (e.g. (epoch, sample)) pick each image's generator."""
+    """A noise setting bound to a camera, a named random stream (:mod:`depthnav.rng`) and a seed:
+    what training, evaluation, navigation and generation hand around. Each image's generator is
+    the stream's at the image's key (e.g. (epoch, sample) for ``train/augment``)."""
 
     cfg: NoiseConfig
     camera: CameraConfig
+    stream: str
     seed: int = 0
 
     def image(self, depth: np.ndarray, *key: int) -> np.ndarray:
         """(H, W) float32 noisy copy of ``depth`` (H, W) for ``key``."""
-        return apply_noise(depth, self.cfg, self.camera, noise_rng(self.seed, *key))
+        return apply_noise(depth, self.cfg, self.camera, rng.generator(self.stream, self.seed, *key))
 
     def batch(self, depth: np.ndarray, keys: list[tuple[int, ...]]) -> np.ndarray:
         """(N, H, W) float32 noisy copies of ``depth`` (N, H, W), image i keyed by ``keys[i]``."""
@@ -111,15 +109,15 @@ class SensorNoise:
 
 
 class NoisyRenderer:
-    """A renderer whose every image passes through ``noise``: image n is keyed by (``key``, n)."""
+    """A renderer whose every image passes through ``noise``: image n is keyed by (*``key``, n)."""
 
-    def __init__(self, renderer: Any, noise: SensorNoise, key: int) -> None:
+    def __init__(self, renderer: Any, noise: SensorNoise, *key: int) -> None:
         self.renderer, self.noise, self.key, self.count = renderer, noise, key, 0
 
     def render(self, *args: Any, **kwargs: Any) -> np.ndarray:
         depth = self.renderer.render(*args, **kwargs)
         self.count += 1
-        return self.noise.image(depth, self.key, self.count)
+        return self.noise.image(depth, *self.key, self.count)
 
 
 @njit(cache=True, nogil=True, inline="always")

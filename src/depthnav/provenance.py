@@ -1,4 +1,5 @@
-"""Provenance recorded in every artifact: package and library versions, git commit, host."""
+"""Provenance recorded in every artifact: package and library versions, the random streams' version,
+git commit, host."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import depthnav
+from depthnav.rng import STREAMS_VERSION
 
 
 def git_commit() -> str:
@@ -44,6 +46,7 @@ def provenance(**extra: Any) -> dict[str, Any]:
         "numba": _version("numba"),
         "mujoco": _version("mujoco"),
         "h5py": _version("h5py"),
+        "random_streams": STREAMS_VERSION,
         "platform": platform.platform(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }

@@ -146,7 +146,7 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     camera = model.world.camera
     depth = read_depth(spec, (camera.height, camera.width), model.world)
     if setting.active:
-        depth = SensorNoise(setting, camera, noise_seed).image(depth)
+        depth = SensorNoise(setting, camera, "predict/noise", noise_seed).image(depth, 0)
     return predict_depth(model, depth, spec, top_k, goal, sigma), depth, model
 
 

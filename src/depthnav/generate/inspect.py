@@ -137,7 +137,7 @@ def draw_sample(path: Path, index: int, out: Path, noise: str = "none") -> None:
         distance = {c: f[label_key(c, "distance")][index] for c in CHECKERS}
     cam = cfg.camera
     setting = resolve_noise(noise, "--noise")
-    noisy = SensorNoise(setting, cam).image(depth, 0, index) if noise != "none" else None
+    noisy = SensorNoise(setting, cam, "inspect/noise").image(depth, index) if noise != "none" else None
     ratios = [1.2, 1.2, 1] if noisy is not None else [1.2, 1]
     fig, axes = plt.subplots(1, len(ratios), figsize=(6 * len(ratios), 5), gridspec_kw={"width_ratios": ratios})
     ax_img, ax_top = axes[0], axes[-1]

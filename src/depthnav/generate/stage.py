@@ -40,13 +40,10 @@ from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles, sample_solids
 from depthnav.sensor import scene_renderer
 from depthnav.noise import SensorNoise
+from depthnav import rng as streams
 from depthnav.stats import PixelStats
 from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
 
-SPLIT_KEYS = {"train": 0, "test": 1}
-"""Mixed into every sample's seed, so train and test files never share a scene."""
-NOISE_KEY = 7
-"""Leads the key of a stored image's noise, a stream apart from the scenes' (seed, split, i)."""
 
 
 def noise_provenance(cfg: GenerateConfig) -> dict[str, object]:
@@ -63,8 +60,7 @@ STAGES = ("scene", "render", "perception_check", "world_check", "labels", "noise
 
 def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
     """The generator of sample ``index``: depends on (seed, split, index) only."""
-    seq = np.random.SeedSequence(entropy=cfg.seed, spawn_key=(SPLIT_KEYS[cfg.split], index))
-    return np.random.default_rng(seq)
+    return streams.generator(f"scene/{cfg.split}", cfg.seed, index)
 
 
 def n_blocks(cfg: GenerateConfig) -> int:
@@ -99,7 +95,7 @@ class SampleGenerator:
             SolidChecker(checked_radius(cfg.robot), cfg.robot.floor_tolerance, cfg.robot.height)
             if cfg.scene.family == "mixed" else WorldChecker(cfg.robot))
         noise = resolve_noise(cfg.noise, "noise")
-        self.noise = SensorNoise(noise, cfg.camera, cfg.seed) if noise.active else None
+        self.noise = SensorNoise(noise, cfg.camera, "generate/noise", cfg.seed) if noise.active else None
         self.timings = dict.fromkeys(STAGES, 0.0)
 
     def block(self, block: int) -> dict[str, np.ndarray]:
@@ -128,7 +124,7 @@ class SampleGenerator:
                 columns[key].append(value)
             t5 = time.perf_counter()
             if self.noise is not None:  # stored noisy; the labels above came from the clean image
-                depth = self.noise.image(depth, NOISE_KEY, SPLIT_KEYS[cfg.split], index)
+                depth = self.noise.image(depth, streams.STREAMS[f"scene/{cfg.split}"].tag, index)
             t6 = time.perf_counter()
             chunks.append(deflate_chunk(depth, cfg.compression_level))
             images.append(depth)

@@ -31,6 +31,7 @@ from depthnav.learn.data import MIB, DepthDataset, images_nbytes, make_loader, r
 from depthnav.learn.model import DepthNavNet, loss_fn
 from depthnav.learn.train import cached_features, peak_rss_mib, pick_device
 from depthnav.noise import SensorNoise
+from depthnav.rng import epoch_seed
 
 BENCH_DATASET_SAMPLES = 600
 """Size of the dataset made for the benchmark when none is given."""
@@ -135,7 +136,7 @@ def _rate(model: DepthNavNet, batches, optimizer: torch.optim.Optimizer, forward
 def _epochs(dataset: DepthDataset, cfg: TrainConfig) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
     """Batches exactly as `train` draws them: its loader, its per-epoch seeds, epoch after epoch."""
     for epoch in itertools.count():
-        generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+        generator = torch.Generator().manual_seed(epoch_seed(cfg.seed, epoch))
         yield from make_loader(dataset, cfg.batch_size, shuffle=True, generator=generator,
                                num_workers=cfg.num_workers)
 
@@ -168,7 +169,7 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     xs, ys = real.__getitems__(list(range(min(batch_size, len(real)))))
     synthetic = itertools.repeat((xs, ys))
     _rate(model, synthetic, optimizer, model, device, 2, warm_up=1)  # kernels chosen, memory allocated
-    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, cfg.seed)
+    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, "train/augment", cfg.seed)
     images = xs.numpy()
     noise.batch(images[:1], [(0, 0)])  # compiled once before timing
     real_rates, synthetic_rates, augment = [], [], []

@@ -23,6 +23,7 @@ from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_datas
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
 from depthnav.noise import SensorNoise
+from depthnav.rng import STREAMS
 
 
 @dataclass
@@ -138,8 +139,9 @@ class DepthDataset(Dataset):
         self._file: h5py.File | None = None
         self.images: torch.Tensor | None = _read_all(self.path) if in_memory else None
         self.noise = noise
-        self.epoch = 0
-        """Keys the noise of each sample with ``noise``; set it before each epoch's loader."""
+        self.epoch: int | None = 0 if noise is not None and STREAMS[noise.stream].arity == 2 else None
+        """Keys the noise of each sample with the sample (and, for a stream keyed by (epoch,
+        sample) such as ``train/augment``, this epoch); set it before each epoch's loader."""
 
     def __len__(self) -> int:
         return len(self.targets)
@@ -158,7 +160,8 @@ class DepthDataset(Dataset):
         with each image's noise (when set) drawn for its index and the current epoch."""
         images, targets = self._clean(indices)
         if self.noise is not None:
-            images = torch.from_numpy(self.noise.batch(images.numpy(), [(self.epoch, int(i)) for i in indices]))
+            keys = [(int(i),) if self.epoch is None else (self.epoch, int(i)) for i in indices]
+            images = torch.from_numpy(self.noise.batch(images.numpy(), keys))
         return images, targets
 
     def _clean(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -92,7 +92,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
                                                                     angles, threshold, tie)
         model = model_from_checkpoint(ckpt)
         for spec, noise in settings.items():
-            sensor = SensorNoise(noise, meta.world.camera, noise_seed) if noise.active else None
+            sensor = SensorNoise(noise, meta.world.camera, "evaluate/noise", noise_seed) if noise.active else None
             loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples), noise=sensor), batch_size,
                                  shuffle=False)
             outputs = []

@@ -36,6 +36,7 @@ from depthnav.learn.head_metrics import head_metrics, training_prior
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.weights import load_alexnet_weights
 from depthnav.noise import SensorNoise
+from depthnav.rng import epoch_seed
 from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
 from depthnav.provenance import provenance
 
@@ -251,7 +252,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     dataset_bytes = images_nbytes(train_meta) + images_nbytes(val_meta)
     in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
     noise = resolve_noise(cfg.augment, "augment")
-    augment = SensorNoise(noise, train_meta.world.camera, cfg.seed) if noise.active else None
+    augment = SensorNoise(noise, train_meta.world.camera, "train/augment", cfg.seed) if noise.active else None
     train_set: torch.utils.data.Dataset = DepthDataset(train_meta.path, train_targets, in_memory, augment)
     val_set: torch.utils.data.Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
     feature_seconds = 0.0
@@ -277,14 +278,14 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     best_epoch = int(ckpt.get("best_epoch", -1)) if ckpt is not None else -1
     try:
         for epoch in range(start_epoch, cfg.epochs):
-            generator = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+            generator = torch.Generator().manual_seed(epoch_seed(cfg.seed, epoch))
             if isinstance(train_set, DepthDataset):
                 train_set.epoch = epoch  # each epoch draws each image's noise afresh
             workers = 0 if frozen else cfg.num_workers
             if ranks.distributed:  # this rank's share of the one-process run's batches
                 loader = make_loader(train_set, cfg.batch_size, False, generator, workers,
                                      batch_sampler=RankBatches(len(train_set), cfg.batch_size,
-                                                               cfg.seed * 1_000_003 + epoch, ranks))
+                                                               epoch_seed(cfg.seed, epoch), ranks))
             else:
                 loader = make_loader(train_set, cfg.batch_size, shuffle=True, generator=generator, num_workers=workers)
             t0 = time.perf_counter()

@@ -37,6 +37,7 @@ from depthnav.navigate.route import Route, shortest_length
 from depthnav.navigate.world import World, check_world_name, episode_world, world_episodes
 from depthnav.navigate import results
 from depthnav.noise import NoisyRenderer, SensorNoise
+from depthnav import rng as streams
 from depthnav.paths import OutputLock, aside, prepare_output, replace_directory, require_new_file
 from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
@@ -103,7 +104,7 @@ class EpisodeRunner:
         self._mjcf: str | None = None
         self._renderer: Any = None
         noise = resolve_noise(cfg.sensor_noise, "sensor_noise")
-        self.noise = SensorNoise(noise, world.camera, cfg.seed) if noise.active else None
+        self.noise = SensorNoise(noise, world.camera, "navigate/noise", cfg.seed) if noise.active else None
 
     def renderer(self, scene: World) -> Any:
         """A renderer of ``scene``'s model (reused while the world stays the same)."""
@@ -123,14 +124,14 @@ class EpisodeRunner:
         scene = spec_world(cfg, self.world, spec)
         kind = "perception" if spec.knowledge == "none" else spec.knowledge
         knowledge = make_knowledge(kind, self.world, scene.bounds, cfg.planner)
-        seed = int(np.random.SeedSequence(entropy=cfg.seed, spawn_key=(9, spec.barrels, spec.scene)).generate_state(1)[0])
+        seed = streams.integer_seed("navigate/planner", cfg.seed, spec.barrels, spec.scene)
         planner = make_planner(spec.planner, cfg, self.world, knowledge,
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed)
         route = Route(scene, self.world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
                       cfg.planner.path_clearance)
         renderer = self.renderer(scene)
         if self.noise is not None:  # the same scene gives every planner the same noise stream
-            renderer = NoisyRenderer(renderer, self.noise, spec.barrels * 100_003 + spec.scene)
+            renderer = NoisyRenderer(renderer, self.noise, spec.barrels, spec.scene)
         result = run_episode(cfg, self.world, planner, renderer, scene, route, record)
         result.threads = _inference_threads() if self.models else 0
         result.shortest = shortest_length(scene, self.world.robot, cfg.planner.global_resolution)

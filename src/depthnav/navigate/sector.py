@@ -23,11 +23,11 @@ import numpy as np
 from depthnav import objects
 from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, SectorConfig
+from depthnav import rng as streams
 from depthnav.errors import DepthnavError
 from depthnav.navigate.global_planner import OccupancyGrid
 from depthnav.navigate.world import Layout, boundary_walls
 
-WORLD_KEYS = {"sector_sparse": 2, "sector_dense": 3}
 LAYOUT_ATTEMPTS = 20
 """Layouts drawn before giving up on one whose sector centres all reach each other."""
 PLACEMENT_ATTEMPTS = 200
@@ -88,7 +88,7 @@ def build_layout(name: str, cfg: SectorConfig, robot: RobotConfig, resolution: f
     bounds = (0.0, cfg.sectors_x * s, 0.0, cfg.sectors_y * s)
     centres = np.array([((i + 0.5) * s, (j + 0.5) * s) for j in range(cfg.sectors_y) for i in range(cfg.sectors_x)])
     for attempt in range(LAYOUT_ATTEMPTS):
-        rng = np.random.default_rng(np.random.SeedSequence(entropy=cfg.world_seed, spawn_key=(WORLD_KEYS[name], attempt)))
+        rng = streams.generator(f"sector/layout/{name}", cfg.world_seed, attempt)
         inner, door_list = _interior_walls(cfg, rng)
         walls = np.concatenate([boundary_walls(bounds, cfg.wall_thickness, cfg.wall_height), *inner])
         doors = np.asarray(door_list, dtype=float).reshape(-1, 2)
@@ -163,7 +163,7 @@ def all_connected(grid: OccupancyGrid, points: np.ndarray) -> bool:
 
 def sector_pair(n_sectors: int, seed: int, pair: int) -> tuple[int, int]:
     """(start sector, goal sector) of episode ``pair``: two different sectors drawn from (seed, pair)."""
-    rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(7, pair)))
+    rng = streams.generator("sector/pair", seed, pair)
     start = int(rng.integers(n_sectors))
     goal = int(rng.integers(n_sectors - 1))
     return start, goal + (goal >= start)

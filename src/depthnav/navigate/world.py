@@ -20,13 +20,13 @@ from depthnav import objects
 from typing import TYPE_CHECKING
 
 from depthnav.config import ForestConfig, RobotConfig, SceneConfig
+from depthnav import rng as streams
 from depthnav.errors import DepthnavError
 from depthnav.scene import sample_obstacles
 
 if TYPE_CHECKING:
     from depthnav.config import NavigateConfig
 
-SCENE_KEYS = {"sparse": 0, "dense": 1}
 BUILT_IN = ("forest", "sector_sparse", "sector_dense")
 
 
@@ -85,7 +85,7 @@ def boundary_walls(bounds: tuple[float, float, float, float], thickness: float, 
 
 def scene_rng(seed: int, density: str, barrels: int, scene: int) -> np.random.Generator:
     """The generator of one scene: depends on (seed, density, barrel count, scene index) only."""
-    return np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(SCENE_KEYS[density], barrels, scene)))
+    return streams.generator(f"forest/{density}", seed, barrels, scene)
 
 
 def sample_forest(cfg: ForestConfig, robot: RobotConfig, barrels: int, rng: np.random.Generator,
