@@ -44,34 +44,41 @@ sector:                 # the Sector Worlds (sector_sparse = world A, sector_den
   dense_kinds: [box, cylinder, pole, table, low, can]
   pairs: 35               # start/goal sector pairs per world (the paper's 35)
   world_seed: 0           # the static layout's seed
-planner:
-  exhaustive_angles: 200
-  dwa_speeds: 10        # 10 x 20 = 200 arcs
-  dwa_turn_rates: 20
-  dwa_window: 1.0       # s
-  dwa_horizon: 3.0      # s
-  k: 5
-  fallback: none        # none (the paper's) | widen | exhaustive: when every learned candidate is rejected
-  sigma: 0.3            # rad, Gaussian goal bias
-  integration_dt: 0.05  # s
-  min_free_distance: 0.5  # m
-  goal_heading: 1.0
-  path_heading: 0.3
-  path_distance: 0.3
-  goal_distance: 1.0
-  obstacle: 3.0
-  cartesian_period: 1.0     # s
-  perception_fraction: 0.6
-  check_period: 0.5         # s
-  costmap_resolution: 0.05  # m
-  costmap_obstacle_range: 5.0  # m: farther points are not marked (Nav2's obstacle_max_range)
-  costmap_min_height: 0.0   # m: marked from max(robot.floor_tolerance, this); 0.05-0.1 for a noisy sensor
-  mppi_samples: 1000        # MPPI control sequences per replanning (Nav2's batch)
-  mppi_horizon: 2.8         # s
-  mppi_noise_v: 0.2         # m/s
-  mppi_noise_w: 0.4         # rad/s
-  mppi_temperature: 0.03    # on costs normalised to [0, 1]
-  lookahead: 2.0            # m: the carrot's distance along the global path
-  global_resolution: 0.05   # m: the global planner's grid
-  rotate_threshold: 1.0     # rad: turn in place first towards a carrot this far off the heading
-  path_clearance: 0.2       # m: the global path's extra distance from the walls
+planner:                  # one section per part; each planner is built from its own
+  integration_dt: 0.05      # s: RK4 step of the planners' trajectories
+  cartesian_period: 1.0     # s: cost-map planners replan this often
+  perception_fraction: 0.6  # perception-space planners replan at this share of the trajectory
+  check_period: 0.5         # s: ... and look for a collision on it this often
+  score:                    # the critics every sampling planner and MPPI share
+    goal_heading: 1.0
+    path_heading: 0.3
+    path_distance: 0.3
+    goal_distance: 1.0
+    obstacle: 3.0
+    min_free_distance: 0.5  # m: a candidate survives with at least this much free
+  exhaustive:
+    angles: 200
+  dwa:
+    speeds: 10              # 10 x 20 = 200 arcs
+    turn_rates: 20
+    window: 1.0             # s
+    horizon: 3.0            # s
+  learned:
+    k: 5
+    fallback: none          # none (the paper's) | widen | exhaustive: when every learned candidate is rejected
+    sigma: 0.3              # rad, Gaussian goal bias
+  mppi:
+    samples: 1000           # control sequences per replanning (Nav2's batch)
+    horizon: 2.8            # s
+    noise_v: 0.2            # m/s
+    noise_w: 0.4            # rad/s
+    temperature: 0.03       # on costs normalised to [0, 1]
+  costmap:
+    resolution: 0.05        # m
+    obstacle_range: 5.0     # m: farther points are not marked (Nav2's obstacle_max_range)
+    min_height: 0.0         # m: marked from max(robot.floor_tolerance, this); 0.05-0.1 for a noisy sensor
+  route:
+    lookahead: 2.0          # m: the carrot's distance along the global path
+    resolution: 0.05        # m: the global planner's grid
+    rotate_threshold: 1.0   # rad: turn in place first towards a carrot this far off the heading
+    clearance: 0.2          # m: the global path's extra distance from the walls

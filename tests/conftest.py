@@ -1,10 +1,20 @@
-"""Shared fixtures: a tiny real dataset generated once per session, and a CLI runner."""
+"""Shared fixtures: a tiny real dataset generated once per session, models trained and exported
+from it once per session, and two CLI runners: :func:`cli` runs `depthnav ARGS` in this process
+(what most checks of a command's output need) and :func:`run_cli` in a fresh one (for exit codes
+of the console script itself, signals, locks held by another process, import-time environment)."""
 
 from __future__ import annotations
 
+import io
 import os
+import random
+import signal
 import subprocess
 import sys
+import tempfile
+import traceback
+import warnings
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import pytest
@@ -80,6 +90,89 @@ def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> 
                           text=True, env=full_env, cwd=cwd, timeout=600)
 
 
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD)
+
+
+def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """Run `depthnav ARGS` in this process through the console entry point (``depthnav.cli.main``)
+    and return what :func:`run_cli` would: the exit code and the text written to stdout and stderr.
+
+    The output is caught at the file descriptors, so what C code and child processes write is
+    caught too, in order with Python's own. An exception that escapes the CLI is printed as a
+    traceback with exit code 1, as the interpreter would. Everything a run changes for the whole
+    process is put back afterwards: the environment (``env`` is set for the run only), the working
+    directory, the signal handlers and mask the CLI sets (SIGTERM, the SIGINT it holds after a run,
+    SIGCHLD), sys.unraisablehook, warning filters, torch's thread count, the global random states
+    and the CLI's error bookkeeping."""
+    import numpy as np
+
+    import depthnav.cli as cli_module
+    from depthnav import errors
+
+    torch = sys.modules.get("torch")
+    saved_env = {key: os.environ.get(key) for key in (env or {})}
+    saved_signals = {sig: signal.getsignal(sig) for sig in _SIGNALS}
+    saved_mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    saved_hook, saved_argv, saved_cwd = sys.unraisablehook, sys.argv, os.getcwd()
+    saved_state = (list(cli_module._REDELIVERED), list(errors._OPENED), random.getstate(), np.random.get_state())
+    saved_torch = (torch.get_num_threads(), torch.random.get_rng_state()) if torch is not None else None
+    code = 0
+    with tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        saved_fds = os.dup(1), os.dup(2)
+        try:
+            os.dup2(out_file.fileno(), 1)
+            os.dup2(err_file.fileno(), 2)
+            streams = [io.TextIOWrapper(io.FileIO(fd, "w", closefd=False), encoding="utf-8", errors="replace",
+                                        write_through=True) for fd in (1, 2)]
+            for key, value in (env or {}).items():
+                os.environ[key] = value
+            os.chdir(cwd)
+            sys.argv = ["depthnav", *args]
+            with redirect_stdout(streams[0]), redirect_stderr(streams[1]), warnings.catch_warnings():
+                try:
+                    cli_module.main()
+                except SystemExit as exc:
+                    if exc.code is None or isinstance(exc.code, int):
+                        code = exc.code or 0
+                    else:  # the interpreter prints a non-integer exit status and exits 1
+                        print(exc.code, file=sys.stderr)
+                        code = 1
+                except Exception:  # what the interpreter would print before exiting 1
+                    traceback.print_exc()
+                    code = 1
+                finally:
+                    for stream in streams:
+                        stream.flush()
+        finally:
+            os.dup2(saved_fds[0], 1)
+            os.dup2(saved_fds[1], 2)
+            for fd in saved_fds:
+                os.close(fd)
+            os.chdir(saved_cwd)
+            sys.argv, sys.unraisablehook = saved_argv, saved_hook
+            for key, value in saved_env.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+            for sig, handler in saved_signals.items():
+                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+            signal.pthread_sigmask(signal.SIG_SETMASK, saved_mask)
+            cli_module._REDELIVERED[:], errors._OPENED[:] = saved_state[0], saved_state[1]
+            random.setstate(saved_state[2])
+            np.random.set_state(saved_state[3])
+            if saved_torch is not None:
+                torch.set_num_threads(saved_torch[0])
+                torch.random.set_rng_state(saved_torch[1])
+        out_file.seek(0)
+        err_file.seek(0)
+        stdout = out_file.read().decode("utf-8", errors="replace")
+        stderr = err_file.read().decode("utf-8", errors="replace")
+    return subprocess.CompletedProcess(["depthnav", *args], code, stdout, stderr)
+
+
 @pytest.fixture(scope="session")
 def tiny_val(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 20-sample held-out file (split test)."""
@@ -118,18 +211,59 @@ def train_config(**overrides: object):
                        [f"{k.replace('__', '.')}={v}" for k, v in overrides.items()])
 
 
+class CompactRuns:
+    """One-epoch compact runs on the tiny files, one per head, trained when first asked for and
+    shared by the whole session, with their TorchScript exports (verified on the held-out file).
+    Read them; copy a run (:meth:`copy`) before anything that may change it."""
+
+    def __init__(self, root: Path, data: Path, val: Path) -> None:
+        self.root, self.data, self.val = root, data, val
+
+    def run(self, head: str = "collision_free") -> Path:
+        """The run directory of ``train --arch compact --epochs 1 --head HEAD`` (train_tiny.yaml)."""
+        out = self.root / head
+        if not (out / "best.pt").is_file():
+            from depthnav.learn.train import train
+
+            train(train_config(head=head, arch="compact", epochs=1), self.data, self.val, out, progress=False)
+        return out
+
+    def checkpoint(self, head: str = "collision_free") -> Path:
+        return self.run(head) / "best.pt"
+
+    def model(self, head: str = "collision_free") -> Path:
+        """The run's best.pt exported to TorchScript."""
+        out = self.root / f"{head}.pt"
+        if not out.is_file():
+            from depthnav.deploy.export import export
+
+            export(self.checkpoint(head), out, "torchscript", self.val)
+        return out
+
+    def copy(self, head: str, to: Path) -> Path:
+        """A private copy of the run directory at ``to``, as if it had been trained there."""
+        import shutil
+
+        shutil.copytree(self.run(head), to)
+        return to
+
+
+@pytest.fixture(scope="session")
+def compact_runs(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path, tiny_val: Path) -> CompactRuns:
+    return CompactRuns(tmp_path_factory.mktemp("compact_runs"), tiny_dataset, tiny_val)
+
+
 def forest_episode(cfg, world, planner, barrels, renderer: str = "gl", record: bool = True):
     """Run one episode of ``planner`` in the walled barrel forest around ``barrels`` (n, 4)."""
     from depthnav.navigate.episode import run_episode
-    from depthnav.navigate.route import Route
+    from depthnav.navigate.routing.route import Route
     from depthnav.navigate.runner import scene_mjcf
-    from depthnav.navigate.world import forest_world
+    from depthnav.navigate.worlds.forest import forest_world
     from depthnav.sensor import make_renderer
 
     scene = forest_world(cfg.forest, barrels)
     drawn = make_renderer(renderer, world.robot, world.camera, 0, scene_mjcf(scene, world))
-    route = Route(scene, world.robot, cfg.planner.global_resolution, cfg.planner.lookahead,
-                      cfg.planner.path_clearance)
+    route = Route(scene, world.robot, cfg.planner.route)
     try:
         return run_episode(cfg, world, planner, drawn, scene, route, record)
     finally:

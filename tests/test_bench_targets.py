@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from conftest import assert_one_line_error, run_cli
+from conftest import assert_one_line_error, cli
 from depthnav.bench_targets import Target, check, missed, require_arch, require_count
 from depthnav.errors import DepthnavError
 
@@ -58,8 +58,8 @@ def test_each_report_prints_its_targets_lines():
     from depthnav.generate.bench import format_report as generate_report
     from depthnav.learn.bench_train import TrainBench
     from depthnav.learn.bench_train import format_report as train_report
-    from depthnav.navigate.bench_navigate import NavBench, Row
-    from depthnav.navigate.bench_navigate import format_report as navigate_report
+    from depthnav.navigate.bench import NavBench, Row
+    from depthnav.navigate.bench import format_report as navigate_report
 
     gen = BenchResult(100, "gl", {1: 100.0, 2: 150.0}, {1: 90.0, 2: 120.0}, {"render": 1.0})
     assert [t.name for t in gen.targets()] == ["end to end / render-only at 2 workers",
@@ -105,7 +105,7 @@ def test_the_competing_process_runs_only_as_long_as_it_is_wanted():
     import os
     import time
 
-    from depthnav.navigate.bench_navigate import competing_process
+    from depthnav.navigate.bench import competing_process
 
     with competing_process() as busy:
         time.sleep(0.5)
@@ -114,7 +114,7 @@ def test_the_competing_process_runs_only_as_long_as_it_is_wanted():
         assert int(fields[11]) + int(fields[12]) > 0.2 * os.sysconf("SC_CLK_TCK"), fields  # user+sys ticks
         assert busy.poll() is None
     assert busy.returncode is not None
-    orphan = ("import os, sys, time\nfrom depthnav.navigate.bench_navigate import competing_process\n"
+    orphan = ("import os, sys, time\nfrom depthnav.navigate.bench import competing_process\n"
               "with competing_process() as busy:\n    print(busy.pid, flush=True)\n    os._exit(0)\n")
     child = subprocess.run([sys.executable, "-c", orphan], capture_output=True, text=True, timeout=120)
     pid = int(child.stdout.split()[0])
@@ -135,7 +135,7 @@ def test_bench_targets_import_neither_torch_nor_mujoco():
 
 
 def test_bench_check_exit_status_follows_the_printed_target():
-    proc = run_cli("bench", "export", "--arch", "compact", "--repeats", "2", "--check")
+    proc = cli("bench", "export", "--arch", "compact", "--repeats", "2", "--check")
     lines = [line.strip() for line in proc.stdout.splitlines() if "(target " in line]
     assert len(lines) == 1, proc.stdout + proc.stderr
     match = re.fullmatch(r"slowest file latency / eager: \d+\.\d\d \(target <= 1\.00\) (ok|MISSED)", lines[0])
@@ -156,6 +156,6 @@ def test_bench_check_exit_status_follows_the_printed_target():
     (("generate", "--samples", "0", "--check"), "--samples must be >= 1"),
 ])
 def test_bad_bench_arguments_are_one_line_errors(args, pattern):
-    proc = run_cli("bench", *args)
+    proc = cli("bench", *args)
     assert proc.returncode == 2
     assert_one_line_error(proc, pattern)

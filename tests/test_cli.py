@@ -1,11 +1,13 @@
 """Bad input through the real command line: one line on stderr, non-zero exit, no traceback,
-nothing at --out."""
+nothing at --out. The console entry point runs in this process (`cli`) except where the check
+needs a process of its own (`run_cli`): an OpenGL backend chosen at import, and typer's usage
+errors as the installed script's exit status."""
 
 import h5py
 import numpy as np
 import pytest
 
-from conftest import TINY, assert_one_line_error, run_cli
+from conftest import TINY, assert_one_line_error, cli, run_cli
 
 
 @pytest.mark.parametrize("extra, pattern", [
@@ -21,7 +23,7 @@ from conftest import TINY, assert_one_line_error, run_cli
 ])
 def test_bad_generate_input(tmp_path, extra, pattern):
     out = tmp_path / "out.h5"
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(out), *extra)
+    proc = cli("generate", "--config", str(TINY), "--out", str(out), *extra)
     assert_one_line_error(proc, pattern)
     assert not out.exists() and not (tmp_path / "out.h5.partial").exists()
 
@@ -31,27 +33,27 @@ def test_unwritable_and_missing_output_directories(tmp_path):
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        proc = run_cli("generate", "--config", str(TINY), "--out", str(locked / "x.h5"))
+        proc = cli("generate", "--config", str(TINY), "--out", str(locked / "x.h5"))
         if proc.returncode == 0:  # root ignores permission bits: use a path under a file instead
-            proc = run_cli("generate", "--config", str(TINY), "--out", str(TINY / "x.h5"))
+            proc = cli("generate", "--config", str(TINY), "--out", str(TINY / "x.h5"))
             assert_one_line_error(proc, "does not exist")
         else:
             assert_one_line_error(proc, "not writable")
     finally:
         locked.chmod(0o700)
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "no" / "such" / "x.h5"))
+    proc = cli("generate", "--config", str(TINY), "--out", str(tmp_path / "no" / "such" / "x.h5"))
     assert_one_line_error(proc, "does not exist")
 
 
 def test_existing_output_needs_overwrite(tmp_path, tiny_dataset):
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(tiny_dataset))
+    proc = cli("generate", "--config", str(TINY), "--out", str(tiny_dataset))
     assert_one_line_error(proc, "already exists; pass --overwrite")
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(tiny_dataset), "--resume")
+    proc = cli("generate", "--config", str(TINY), "--out", str(tiny_dataset), "--resume")
     assert_one_line_error(proc, "already complete")
 
 
 def test_missing_config_file(tmp_path):
-    proc = run_cli("generate", "--config", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o.h5"))
+    proc = cli("generate", "--config", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o.h5"))
     assert_one_line_error(proc, "does not exist")
 
 
@@ -68,13 +70,13 @@ def test_inspect_and_resume_refuse_bad_files(tmp_path, tiny_dataset, kind):
     else:
         bad.write_bytes(tiny_dataset.read_bytes()[:5000])
         pattern = "bad.h5"
-    assert_one_line_error(run_cli("inspect", str(bad)), pattern)
-    assert_one_line_error(run_cli("generate", "--config", str(TINY), "--out", str(bad), "--resume"), pattern)
+    assert_one_line_error(cli("inspect", str(bad)), pattern)
+    assert_one_line_error(cli("generate", "--config", str(TINY), "--out", str(bad), "--resume"), pattern)
     assert bad.exists()  # a refused resume leaves the user's file alone
 
 
 def test_resume_with_nothing_to_resume(tmp_path):
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "n.h5"), "--resume")
+    proc = cli("generate", "--config", str(TINY), "--out", str(tmp_path / "n.h5"), "--resume")
     assert_one_line_error(proc, "nothing to resume")
 
 

@@ -77,9 +77,9 @@ def test_a_goal_is_a_point_not_a_range():
 
 
 def test_a_camera_outside_the_checked_height_band_is_one_line(tmp_path):
-    from conftest import assert_one_line_error, run_cli
+    from conftest import assert_one_line_error, cli
 
     with pytest.raises(ConfigError, match=r"camera\.mount_z \(0\.6\) must lie inside"):
         load_config(GenerateConfig, None, ["camera.mount_z=0.6"])
-    proc = run_cli("generate", "--samples", "2", "--out", str(tmp_path / "x.h5"), "--set", "camera.mount_z=0.6")
+    proc = cli("generate", "--samples", "2", "--out", str(tmp_path / "x.h5"), "--set", "camera.mount_z=0.6")
     assert_one_line_error(proc, "camera.mount_z (0.6) must lie inside the robot's checked height band")

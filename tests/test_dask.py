@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import assert_one_line_error, assert_same_arrays, run_cli, tiny_config
+from conftest import assert_one_line_error, assert_same_arrays, cli, tiny_config
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate
 
@@ -106,14 +106,15 @@ def test_a_real_scheduler_survives_a_killed_worker(tmp_path, pool_file, monkeypa
 
 
 def test_an_unreachable_scheduler_fails_in_seconds_with_one_line(tmp_path):
-    started = time.monotonic()
-    proc = run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
-                   str(tmp_path / "x.h5"), "--dask", "tcp://127.0.0.1:9")
-    assert time.monotonic() - started < 60
+    assert_one_line_error(cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
+                              str(tmp_path / "y.h5"), "--dask", "slurm"), "must be local, local:N or tcp://")
+    started = time.monotonic()  # in this process, dask already imported: the time is the wait itself
+    proc = cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
+               str(tmp_path / "x.h5"), "--dask", "tcp://127.0.0.1:9")
+    waited = time.monotonic() - started
     assert_one_line_error(proc, "cannot reach the dask scheduler at tcp://127.0.0.1:9 within 5 s")
-    assert not (tmp_path / "x.h5").exists()
-    assert_one_line_error(run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "10", "--out",
-                                  str(tmp_path / "y.h5"), "--dask", "slurm"), "must be local, local:N or tcp://")
+    assert 5.0 <= waited < 8.0, waited  # the 5 s connect timeout, not a hang nor an instant give-up
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "y.h5").exists()
 
 
 def test_navigation_on_a_local_cluster_gives_the_pools_episodes(tmp_path):

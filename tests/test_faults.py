@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, TINY, assert_one_line_error, run_cli, tiny_config, train_config
+from conftest import ROOT, TINY, assert_one_line_error, cli, run_cli, tiny_config, train_config
 from depthnav.errors import DepthnavError
 from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.generate.stage import SampleGenerator, _manifest, generate
 from depthnav.paths import OutputLock
 
 NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast",
-            "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2"]
+            "--set", "planner.exhaustive.angles=20", "--set", "planner.dwa.turn_rates=2"]
 
 
 def _default_sigint() -> None:
@@ -68,7 +68,7 @@ def test_a_second_generate_on_the_same_output_is_refused_naming_the_first(tmp_pa
     first = _start("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out))
     try:
         _wait_for(lambda: bool(_blocks(out)))
-        second = run_cli("generate", "--config", str(TINY), "--samples", "20", "--out", str(out), "--overwrite")
+        second = cli("generate", "--config", str(TINY), "--samples", "20", "--out", str(out), "--overwrite")
         assert_one_line_error(second, f"is being written by another depthnav run (PID {first.pid})")
     finally:
         code, err = _finish(first, signal.SIGINT)
@@ -76,17 +76,14 @@ def test_a_second_generate_on_the_same_output_is_refused_naming_the_first(tmp_pa
 
 
 @pytest.mark.parametrize("command", ["train", "navigate", "export"])
-def test_every_writing_command_takes_the_lock(tmp_path, tiny_dataset, tiny_val, command):
+def test_every_writing_command_takes_the_lock(tmp_path, tiny_dataset, tiny_val, compact_runs, command):
     out = tmp_path / ("model.pt" if command == "export" else "run")
     args = {"train": ["train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--arch", "compact"],
             "navigate": ["navigate", "--scenes", "1", *NAV_FAST],
             "export": ["export", "--checkpoint", str(tmp_path / "ckpt.pt")]}[command]
     if command == "export":
-        from depthnav.learn.train import train
-
-        train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, tmp_path / "r", progress=False)
-        shutil.copy(tmp_path / "r" / "best.pt", tmp_path / "ckpt.pt")
-    with OutputLock(out):
+        shutil.copy(compact_runs.checkpoint("collision_free"), tmp_path / "ckpt.pt")
+    with OutputLock(out):  # held by this process; the command runs in another
         proc = run_cli(*args, "--out", str(out))
     assert_one_line_error(proc, f"is being written by another depthnav run (PID {os.getpid()})")
     assert not out.exists()
@@ -98,17 +95,27 @@ def test_an_interrupted_generate_overwrite_keeps_the_old_file(tmp_path, tiny_dat
     out = tmp_path / "old.h5"
     shutil.copy(tiny_dataset, out)
     before = out.read_bytes()
-    proc = _start("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out), "--overwrite")
+    # Blocks of one sample: the first part appears within moments and hundreds are still to come
+    # when Ctrl-C lands, yet the --resume below has only a few seconds' work left.
+    args = ["generate", "--config", str(TINY), "--samples", "400", "--set", "block_size=1", "--out", str(out)]
+    proc = _start(*args, "--overwrite")
     _wait_for(lambda: bool(_blocks(out)))
     code, err = _finish(proc, signal.SIGINT)
     assert code == 130 and "Traceback" not in err
     assert _last_line(err).startswith("interrupted (Ctrl-C): ") and "the old" in _last_line(err)
     assert out.read_bytes() == before
     kept = len(_blocks(out))
+    assert 1 <= kept < 400
     # The advice works: --resume finishes the new file from the kept blocks and only then replaces the old.
-    resumed = run_cli("generate", "--config", str(TINY), "--samples", "40000", "--out", str(out), "--resume")
+    resumed = cli(*args, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert f"{kept} blocks reused" in resumed.stdout and out.read_bytes() != before
+    assert not partial_dir(out).exists()
+    from depthnav.dataset import open_dataset
+
+    with open_dataset(out) as f:
+        assert f.attrs["n_samples"] == 400
+        assert np.array_equal(f["depth"][:30], _arrays(tiny_dataset)["depth"], equal_nan=True)  # the same seed
 
 
 def test_an_interrupted_navigate_overwrite_keeps_the_old_directory(tmp_path):
@@ -127,12 +134,11 @@ def test_an_interrupted_navigate_overwrite_keeps_the_old_directory(tmp_path):
 
 # 3. Checkpoints are consistent at every instant --------------------------------------------------
 
-def test_resume_restores_a_lost_best_checkpoint_and_leaves_no_tmp(tmp_path, tiny_dataset, tiny_val):
+def test_resume_restores_a_lost_best_checkpoint_and_leaves_no_tmp(tmp_path, tiny_dataset, tiny_val, compact_runs):
     from depthnav.learn.checkpoint import load_checkpoint
     from depthnav.learn.train import train
 
-    out = tmp_path / "run"
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    out = compact_runs.copy("collision_free", tmp_path / "run")  # train(compact, epochs=1) into out
     (out / "best.pt").unlink()  # stopped between last.pt and best.pt
     (out / "last.pt.tmp").write_bytes(b"half a checkpoint")
     with pytest.raises(DepthnavError, match="already has 1 epochs; nothing to resume"):
@@ -174,13 +180,13 @@ def test_an_interrupt_before_the_first_checkpoint_says_so(tmp_path, tiny_dataset
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    original = train_module._train_one_epoch
-    train_module._train_one_epoch = interrupt
+    original = train_module.train_one_epoch
+    train_module.train_one_epoch = interrupt
     try:
         with pytest.raises(Interrupted, match="no checkpoint yet"):
             train_module.train(train_config(arch="compact"), tiny_dataset, tiny_val, tmp_path / "r", progress=False)
     finally:
-        train_module._train_one_epoch = original
+        train_module.train_one_epoch = original
 
 
 # 4. Interrupted-run directories never mix runs ---------------------------------------------------
@@ -213,7 +219,7 @@ def test_parts_of_another_seed_or_damaged_parts_are_rebuilt_not_mixed(tmp_path, 
     run.write_block(1, SampleGenerator(cfg).block(1))
     part = run.block_path(1)
     part.write_bytes(part.read_bytes()[: part.stat().st_size // 2])
-    proc = run_cli("generate", "--config", str(TINY), "--samples", "30", "--out", str(out2), "--resume")
+    proc = cli("generate", "--config", str(TINY), "--samples", "30", "--out", str(out2), "--resume")
     assert proc.returncode == 0, proc.stderr
     for key, value in _arrays(out2).items():
         assert np.array_equal(value, reference[key], equal_nan=True), key
@@ -239,7 +245,7 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_that_looks_complete(tmp_path
                       capture_output=True).returncode != 0:
         pytest.skip("cannot mount a small tmpfs here (needs root)")
     try:
-        proc = run_cli("generate", "--config", str(TINY), "--samples", "400", "--out", str(disk / "x.h5"))
+        proc = cli("generate", "--config", str(TINY), "--samples", "400", "--out", str(disk / "x.h5"))
         assert_one_line_error(proc, "No space left on device", after_progress=True)
         assert "free some space" in proc.stderr
         assert not (disk / "x.h5").exists()
@@ -258,9 +264,9 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
         fh.seek(info.byte_offset + 16)
         fh.write(b"\x00garbage" * 40)
     for budget in ("4096", "0"):  # decompressed into memory, and read batch by batch
-        proc = run_cli("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(bad),
-                       "--val", str(tiny_val), "--out", str(tmp_path / f"run{budget}"), "--arch", "compact",
-                       "--set", f"memory_budget_mb={budget}")
+        proc = cli("train", "--config", str(ROOT / "configs" / "train_tiny.yaml"), "--data", str(bad),
+                   "--val", str(tiny_val), "--out", str(tmp_path / f"run{budget}"), "--arch", "compact",
+                   "--set", f"memory_budget_mb={budget}")
         assert_one_line_error(proc, "is damaged: depth image", after_progress=True)
         assert str(bad) in proc.stderr
 
@@ -274,11 +280,11 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
     (["generate", "--set", "trajectory.max_angle=10"], "max_angle must be in (0, pi/2]"),
     (["generate", "--set", "labels.min_check_x=-100"], "min_check_x must not be negative"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--set", "forest.goal=[0,0]"], "within goal_tolerance"),
-    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.obstacle=-3"], "planner.obstacle must not be negative"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.score.obstacle=-3"], "planner.score.obstacle must not be negative"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--seed", "-1"], "seed must not be negative"),
     (["navigate", "--scenes", "1", *NAV_FAST[2:], "--planners", "exhaustive,exhaustive"], "exhaustive twice"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--k", "0"], "k=0 must be in 1..51"),
-    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.k=1000"], "k=1000 must be in 1..51"),
+    (["navigate", "--scenes", "1", *NAV_FAST, "--set", "planner.learned.k=1000"], "k=1000 must be in 1..51"),
     (["navigate", "--scenes", "1", *NAV_FAST, "--episode", "5"], "--episode 5 is out of range"),
     (["generate", "--set", "camera.width=1", "--set", "camera.height=1"], "must be at least 16 pixels"),
     (["generate", "--set", "camera.cx=-100000"], "must lie inside the image"),
@@ -287,7 +293,7 @@ def test_a_corrupt_depth_chunk_is_one_line_naming_the_file(tmp_path, tiny_datase
 ])
 def test_meaningless_values_are_refused(tmp_path, args, pattern):
     out = tmp_path / ("x.h5" if args[0] == "generate" else "nav")
-    proc = run_cli(*args, "--out", str(out))
+    proc = cli(*args, "--out", str(out))
     assert_one_line_error(proc, pattern)
     assert not out.exists()
 
@@ -295,19 +301,19 @@ def test_meaningless_values_are_refused(tmp_path, args, pattern):
 def test_inputs_that_would_be_ignored_are_refused(tmp_path, tiny_dataset):
     empty = tmp_path / "empty.yaml"
     empty.write_text("# nothing here yet\n")
-    assert_one_line_error(run_cli("generate", "--config", str(empty), "--out", str(tmp_path / "x.h5")),
+    assert_one_line_error(cli("generate", "--config", str(empty), "--out", str(tmp_path / "x.h5")),
                           f"config file {empty} is empty")
-    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--index", "3"),
+    assert_one_line_error(cli("inspect", str(tiny_dataset), "--index", "3"),
                           "--index 3 chooses the sample drawn to --png")
-    assert_one_line_error(run_cli("bench", "train", "--data", str(tiny_dataset), "--arch", "compact",
-                                  "--batch-size", "500", "--steps", "1"), "is larger than")
+    assert_one_line_error(cli("bench", "train", "--data", str(tiny_dataset), "--arch", "compact",
+                              "--batch-size", "500", "--steps", "1"), "is larger than")
 
 
 @pytest.mark.parametrize("setting, pattern", [("lr=1e-300", "lr must be at least 1e-8"),
                                               ("preprocess.fill=-5", "fill (-5.0) must be a depth in [0, 20] m")])
 def test_meaningless_training_values_are_refused(tmp_path, tiny_dataset, tiny_val, setting, pattern):
-    proc = run_cli("train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--out", str(tmp_path / "run"),
-                   "--arch", "compact", "--set", setting)
+    proc = cli("train", "--data", str(tiny_dataset), "--val", str(tiny_val), "--out", str(tmp_path / "run"),
+               "--arch", "compact", "--set", setting)
     assert_one_line_error(proc, pattern)
     assert not (tmp_path / "run").exists()
 
@@ -324,8 +330,8 @@ def test_two_quick_ctrl_c_still_say_what_was_kept(tmp_path):
 
 
 def test_a_threshold_beyond_reach_warns_in_one_line(tmp_path):
-    proc = run_cli("generate", "--config", str(TINY), "--samples", "10", "--out", str(tmp_path / "x.h5"),
-                   "--set", "labels.collision_free_threshold=6", "--renderer", "raycast")
+    proc = cli("generate", "--config", str(TINY), "--samples", "10", "--out", str(tmp_path / "x.h5"),
+               "--set", "labels.collision_free_threshold=6", "--renderer", "raycast")
     assert proc.returncode == 0, proc.stderr
     warnings = [line for line in proc.stderr.splitlines() if line.startswith("warning: ")]
     assert len(warnings) == 1 and "beyond the trajectories' reach (4.96 m)" in warnings[0]
@@ -333,11 +339,10 @@ def test_a_threshold_beyond_reach_warns_in_one_line(tmp_path):
 
 # 7. Files are checked against each other ---------------------------------------------------------
 
-def test_resume_keeps_the_runs_settings(tmp_path, tiny_dataset, tiny_val):
+def test_resume_keeps_the_runs_settings(tmp_path, tiny_dataset, tiny_val, compact_runs):
     from depthnav.learn.train import train
 
-    out = tmp_path / "run"
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    out = compact_runs.copy("collision_free", tmp_path / "run")  # train(compact, epochs=1) into out
     with pytest.raises(DepthnavError, match=r"continues the run's own settings \(dropout 0.5 in the run vs 0.1"):
         train(train_config(arch="compact", epochs=2, dropout=0.1), tiny_dataset, tiny_val, out, resume=True,
               progress=False)
@@ -351,17 +356,17 @@ def test_outputs_that_would_destroy_an_input_are_refused(tmp_path, tiny_dataset,
     run.mkdir()
     data = run / "train.h5"
     shutil.copy(tiny_dataset, data)
-    proc = run_cli("train", "--data", str(data), "--val", str(tiny_val), "--out", str(run), "--arch", "compact",
-                   "--overwrite")
+    proc = cli("train", "--data", str(data), "--val", str(tiny_val), "--out", str(run), "--arch", "compact",
+               "--overwrite")
     assert_one_line_error(proc, "holds the input")
     assert data.is_file()
     before = tiny_dataset.read_bytes()
-    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--json", str(tiny_dataset)), "should end in .json")
+    assert_one_line_error(cli("inspect", str(tiny_dataset), "--json", str(tiny_dataset)), "should end in .json")
     json_twin = tmp_path / "d.json"
     shutil.copy(tiny_dataset, json_twin)  # an input that happens to end in .json
-    assert_one_line_error(run_cli("inspect", str(json_twin), "--json", str(json_twin)), "is one of the inputs")
-    assert_one_line_error(run_cli("inspect", str(tiny_dataset), "--png", str(tmp_path / "x.jpg")), "should end in .png")
-    assert_one_line_error(run_cli("generate", "--config", str(TINY), "--out", str(tmp_path / "x.txt")),
+    assert_one_line_error(cli("inspect", str(json_twin), "--json", str(json_twin)), "is one of the inputs")
+    assert_one_line_error(cli("inspect", str(tiny_dataset), "--png", str(tmp_path / "x.jpg")), "should end in .png")
+    assert_one_line_error(cli("generate", "--config", str(TINY), "--out", str(tmp_path / "x.txt")),
                           "should end in .h5")
     assert tiny_dataset.read_bytes() == before
 
@@ -374,17 +379,17 @@ def test_damaged_or_inconsistent_datasets_are_refused(tmp_path, tiny_dataset):
     with h5py.File(shapes, "r+") as f:
         del f["labels/world/distance"]
         f["labels/world/distance"] = np.zeros((30, 7), np.float32)
-    assert_one_line_error(run_cli("inspect", str(shapes)), "labels/world/distance has shape (30, 7)")
+    assert_one_line_error(cli("inspect", str(shapes)), "labels/world/distance has shape (30, 7)")
     config = tmp_path / "config.h5"
     shutil.copy(tiny_dataset, config)
     with h5py.File(config, "r+") as f:
         f.attrs["config"] = "samples: [1, 2"
-    assert_one_line_error(run_cli("inspect", str(config)), "its stored config cannot be read")
+    assert_one_line_error(cli("inspect", str(config)), "its stored config cannot be read")
     stats = tmp_path / "stats.h5"
     shutil.copy(tiny_dataset, stats)
     with h5py.File(stats, "r+") as f:
         f["stats/mean"][0, 0] = np.nan
-    assert_one_line_error(run_cli("inspect", str(stats)), "stats/mean holds NaN or infinite values")
+    assert_one_line_error(cli("inspect", str(stats)), "stats/mean holds NaN or infinite values")
     infinite = tmp_path / "inf.h5"
     shutil.copy(tiny_dataset, infinite)
     with h5py.File(infinite, "r+") as f:
@@ -396,22 +401,21 @@ def test_damaged_or_inconsistent_datasets_are_refused(tmp_path, tiny_dataset):
 
 
 def test_messages_name_the_real_problem(tmp_path, tiny_val):
-    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(tmp_path), "--data", str(tiny_val)),
+    assert_one_line_error(cli("evaluate", "--checkpoint", str(tmp_path), "--data", str(tiny_val)),
                           "is a directory")
-    assert_one_line_error(run_cli("inspect", str(tmp_path)), "is a directory")
-    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(tmp_path)), "is a directory")
+    assert_one_line_error(cli("inspect", str(tmp_path)), "is a directory")
+    assert_one_line_error(cli("predict", f"{tiny_val}:0", "--model", str(tmp_path)), "is a directory")
 
 
-def test_resume_refuses_other_training_data(tmp_path, tiny_dataset, tiny_val):
+def test_resume_refuses_other_training_data(tmp_path, tiny_dataset, tiny_val, compact_runs):
     from depthnav.learn.train import train
 
-    out = tmp_path / "run"
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, out, progress=False)
+    out = compact_runs.copy("collision_free", tmp_path / "run")  # train(compact, epochs=1) into out
     other = tmp_path / "other.h5"
     generate(tiny_config(samples=20, seed=3), other, progress=False)
     with pytest.raises(DepthnavError, match=r"is not the file this run was trained on \(seed 0 vs 3"):
         train(train_config(arch="compact", epochs=2), other, tiny_val, out, resume=True, progress=False)
-    own = run_cli("evaluate", "--checkpoint", str(out / "best.pt"), "--data", str(tiny_dataset))
+    own = cli("evaluate", "--checkpoint", str(out / "best.pt"), "--data", str(tiny_dataset))
     assert own.returncode == 0 and "warning: " in own.stderr and "metrics are not held-out" in own.stderr
 
 
@@ -424,19 +428,19 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def test_navigate_resume_reuses_finished_episodes(tmp_path):
     out = tmp_path / "nav"
-    args = ["navigate", "--scenes", "6", *NAV_FAST, "--set", "planner.k=3"]
+    args = ["navigate", "--scenes", "6", *NAV_FAST, "--set", "planner.learned.k=3"]
     proc = _start(*args, "--out", str(out), "--workers", "2")
     partial = out / "episodes.csv.partial"
     _wait_for(lambda: partial.is_file() and len(partial.read_text().splitlines()) >= 4)
     code, err = _finish(proc, signal.SIGINT)
     assert code == 130 and "--resume" in _last_line(err) and not (out / "episodes.csv").exists()
     kept = _rows(partial)
-    resumed = run_cli(*args, "--out", str(out), "--resume")
+    resumed = cli(*args, "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
-    straight = run_cli(*args, "--out", str(tmp_path / "straight"))
+    straight = cli(*args, "--out", str(tmp_path / "straight"))
     assert straight.returncode == 0, straight.stderr
     rows = _rows(out / "episodes.csv")
     assert rows == _rows(tmp_path / "straight" / "episodes.csv") and len(rows) == 12
     assert rows[:len(kept)] == kept and not partial.exists()
-    again = run_cli(*args, "--out", str(out), "--resume")
+    again = cli(*args, "--out", str(out), "--resume")
     assert_one_line_error(again, "holds a complete run; nothing to resume")

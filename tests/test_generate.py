@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import ROOT, TINY, run_cli, tiny_config
+from conftest import ROOT, TINY, cli, tiny_config
 from depthnav.dataset import CHECKERS, DEPTH, OBSTACLES, per_sample_keys, open_dataset, stored_config
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate
@@ -112,8 +112,8 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_file(tmp_path, tin
 
 def test_killed_run_leaves_nothing_complete_and_a_rerun_finishes_it(tmp_path, tiny_dataset):
     out = tmp_path / "killed.h5"
-    args = ["generate", "--config", str(TINY), "--samples", "30", "--out", str(out), "--set", "block_size=10"]
-    proc = subprocess.Popen([sys.executable, "-m", "depthnav.cli", *args, "--samples", "2000"],
+    args = ["generate", "--config", str(TINY), "--samples", "30", "--out", str(out), "--set", "block_size=2"]
+    proc = subprocess.Popen([sys.executable, "-m", "depthnav.cli", *args, "--samples", "400"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     work = partial_dir(out)
     deadline = time.time() + 120
@@ -124,14 +124,14 @@ def test_killed_run_leaves_nothing_complete_and_a_rerun_finishes_it(tmp_path, ti
     assert len(list(work.glob("block_*.npz"))) >= 3
     assert not out.exists()
     # The same command again refuses to mix settings...
-    wrong = run_cli(*args)
+    wrong = cli(*args)
     assert wrong.returncode == 2 and "different config" in wrong.stderr
     # ...and finishes the run with its own settings.
-    done = run_cli(*args, "--samples", "2000", "--resume")
+    done = cli(*args, "--samples", "400", "--resume")
     assert done.returncode == 0, done.stderr
     assert "blocks reused" in done.stdout and not work.exists()
     with open_dataset(out) as f:
-        assert f.attrs["n_samples"] == 2000
+        assert f.attrs["n_samples"] == 400
         assert np.array_equal(f[DEPTH][:30], _arrays(tiny_dataset)[DEPTH], equal_nan=True)
 
 
@@ -155,11 +155,37 @@ def test_generation_does_not_import_torch(tmp_path):
     assert out.stdout.strip() == "False"
 
 
-def test_generate_benchmark_reports_every_stage():
+def test_generate_benchmark_reports_every_stage(monkeypatch):
+    """Every stage's share is the 2-worker run's own time for it, and the rates are the runs'."""
+    from depthnav.generate import bench
     from depthnav.generate.bench import format_report, run_benchmark
+    from depthnav.generate.stage import STAGES
 
+    runs, baselines, render_only = {}, {}, bench.render_only
+
+    def generate_recorded(cfg, out, workers, progress):
+        runs[workers] = generate(cfg, out, workers=workers, progress=progress)
+        return runs[workers]
+
+    def render_recorded(cfg, workers):
+        baselines[workers] = render_only(cfg, workers)
+        return baselines[workers]
+
+    monkeypatch.setattr(bench, "generate", generate_recorded)
+    monkeypatch.setattr(bench, "render_only", render_recorded)
     report = run_benchmark(40, "raycast", TINY)
-    assert set(report.render_only) == {1, 2} and set(report.end_to_end) == {1, 2}
-    assert all(v > 0 for v in (*report.render_only.values(), *report.end_to_end.values()))
-    assert abs(sum(report.shares.values()) - 1.0) < 1e-9 and report.shares["render"] > 0
-    assert "target >= 0.60" in format_report(report)
+    assert report.render_only == baselines and set(baselines) == {1, 2}
+    assert report.end_to_end == {w: run.samples / run.seconds for w, run in runs.items()} and set(runs) == {1, 2}
+    assert all(run.samples == 40 for run in runs.values())
+    timings = runs[2].timings
+    assert set(timings) == {*STAGES, "assemble"} == set(report.shares)
+    total = sum(timings.values())
+    assert report.shares == {stage: seconds / total for stage, seconds in timings.items()}
+    for stage in ("scene", "render", "perception_check", "world_check", "labels", "encode", "stats", "assemble"):
+        assert timings[stage] > 0, stage  # every stage ran and was timed (noise is off: no time there)
+    assert timings["noise"] < 0.01 * total
+    text = format_report(report)
+    for stage in (*STAGES, "assemble"):
+        assert f"  {stage:<18}{100 * report.shares[stage]:6.1f} %" in text.splitlines(), stage
+    assert f"{report.end_to_end[1]:>10.0f}/s{report.end_to_end[2]:>10.0f}/s" in text
+    assert [line for line in text.splitlines() if "(target " in line] == [t.line() for t in report.targets()]

@@ -3,7 +3,7 @@ import json
 import h5py
 import numpy as np
 
-from conftest import run_cli
+from conftest import cli
 from depthnav.camera import project_floor_points
 from depthnav.generate.inspect import summarize
 from depthnav.config import CameraConfig, RobotConfig
@@ -24,7 +24,7 @@ def test_summary_matches_the_stored_labels(tiny_dataset):
 
 def test_inspect_prints_the_summary_and_draws_a_sample(tmp_path, tiny_dataset):
     png, js = tmp_path / "s.png", tmp_path / "s.json"
-    proc = run_cli("inspect", str(tiny_dataset), "--png", str(png), "--index", "3", "--json", str(js))
+    proc = cli("inspect", str(tiny_dataset), "--png", str(png), "--index", "3", "--json", str(js))
     assert proc.returncode == 0, proc.stderr
     for text in ("30 samples", "schema version 1", "perception", "world", "checkers disagree", "n_cans: 3"):
         assert text in proc.stdout
@@ -33,7 +33,7 @@ def test_inspect_prints_the_summary_and_draws_a_sample(tmp_path, tiny_dataset):
 
 
 def test_inspect_index_out_of_range(tmp_path, tiny_dataset):
-    proc = run_cli("inspect", str(tiny_dataset), "--png", str(tmp_path / "x.png"), "--index", "30")
+    proc = cli("inspect", str(tiny_dataset), "--png", str(tmp_path / "x.png"), "--index", "30")
     assert proc.returncode == 2 and "out of range" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x.png").exists()
 

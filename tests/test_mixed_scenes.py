@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import TINY, assert_one_line_error, run_cli, tiny_config, train_config
+from conftest import TINY, assert_one_line_error, cli, tiny_config, train_config
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import GenerateConfig, RobotConfig, from_dict
 from depthnav.dataset import (DEPTH, OBJECT_INDEX, OBSTACLES, SOLIDS, config_yaml, open_dataset,
@@ -202,6 +202,6 @@ def test_cans_configs_store_what_they_always_did():
 ])
 def test_bad_mixed_values_are_one_line_errors(tmp_path, sets, message):
     args = [a for s in ["scene.family=mixed", *sets] for a in ("--set", s)]
-    proc = run_cli("generate", "--config", str(TINY), "--samples", "5", "--out", str(tmp_path / "x.h5"), *args)
+    proc = cli("generate", "--config", str(TINY), "--samples", "5", "--out", str(tmp_path / "x.h5"), *args)
     assert_one_line_error(proc, message)
     assert not (tmp_path / "x.h5").exists()

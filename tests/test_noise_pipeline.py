@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import torch
 
-from conftest import assert_one_line_error, run_cli, tiny_config, train_config
+from conftest import assert_one_line_error, cli, tiny_config, train_config
 from depthnav.config import NavigateConfig, load_config
 from depthnav.config.noise import PRESETS
 from depthnav.generate.stage import generate
@@ -38,9 +38,8 @@ def test_augmented_batches_are_fresh_each_epoch_the_same_in_memory_and_keep_the_
     assert torch.allclose(single, from_file.__getitems__([9])[0][0], equal_nan=True) and torch.equal(label, labels[2])
 
 
-def test_train_augment_and_evaluate_noise_end_to_end(tmp_path, tiny_dataset, tiny_val):
-    clean, noisy = tmp_path / "clean", tmp_path / "noisy"
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, clean, progress=False)
+def test_train_augment_and_evaluate_noise_end_to_end(tmp_path, tiny_dataset, tiny_val, compact_runs):
+    clean, noisy = compact_runs.run("collision_free"), tmp_path / "noisy"  # clean: train(compact, epochs=1)
     train(train_config(arch="compact", epochs=1, augment="kinect"), tiny_dataset, tiny_val, noisy, progress=False)
     ckpt = load_checkpoint(noisy / "best.pt")
     assert ckpt["augment"]["setting"] == "kinect" and ckpt["augment"]["noise"]["axial"] == 1.0
@@ -48,8 +47,8 @@ def test_train_augment_and_evaluate_noise_end_to_end(tmp_path, tiny_dataset, tin
     a, b = load_checkpoint(clean / "best.pt")["model"], ckpt["model"]
     assert any(not torch.equal(a[k], b[k]) for k in a)  # the same seed; only the images' noise differs
     js = tmp_path / "eval.json"
-    proc = run_cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val),
-                   "--noise", "none,kinect,kinect_heavy", "--json", str(js))
+    proc = cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val),
+               "--noise", "none,kinect,kinect_heavy", "--json", str(js))
     assert proc.returncode == 0, proc.stderr
     report = json.loads(js.read_text())
     names = [n for n in report["columns"] if n != "baseline (train prior)"]
@@ -58,16 +57,16 @@ def test_train_augment_and_evaluate_noise_end_to_end(tmp_path, tiny_dataset, tin
     assert all(report["info"][n]["trained_with"] == "kinect" for n in names)
     aucs = [report["columns"][n]["roc_auc"] for n in names]
     assert len(set(aucs)) > 1  # the noisy copies changed the outputs
-    again = run_cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val), "--noise", "kinect")
+    again = cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val), "--noise", "kinect")
     assert again.returncode == 0 and f"{report['columns'][names[1]]['roc_auc']:.4f}" in again.stdout  # seeded
-    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val),
-                                  "--noise", "kinect,fog"), "--noise 'fog' is neither a preset")
+    assert_one_line_error(cli("evaluate", "--checkpoint", str(noisy / "best.pt"), "--data", str(tiny_val),
+                              "--noise", "kinect,fog"), "--noise 'fog' is neither a preset")
     base = ["train", "--config", "configs/train_tiny.yaml", "--data", str(tiny_dataset), "--val", str(tiny_val),
             "--epochs", "1", "--arch", "compact"]
-    assert_one_line_error(run_cli(*base, "--out", str(tmp_path / "x"), "--augment", "kinect2"),
+    assert_one_line_error(cli(*base, "--out", str(tmp_path / "x"), "--augment", "kinect2"),
                           "augment 'kinect2' is neither a preset")
-    assert_one_line_error(run_cli(*base[:-2], "--out", str(tmp_path / "y"), "--augment", "kinect",
-                                  "--freeze-backbone"), "augment needs full training")
+    assert_one_line_error(cli(*base[:-2], "--out", str(tmp_path / "y"), "--augment", "kinect",
+                              "--freeze-backbone"), "augment needs full training")
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
@@ -90,21 +89,18 @@ def test_generate_noise_stores_noisy_images_with_the_clean_labels(tmp_path):
     generate(tiny_config(samples=12, noise="kinect"), again, workers=2, progress=False)
     with h5py.File(noisy) as n, h5py.File(again) as a:
         assert np.array_equal(n["depth"][:], a["depth"][:], equal_nan=True)  # seeded per sample, any workers
-    assert_one_line_error(run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "5", "--out",
-                                  str(tmp_path / "bad.h5"), "--noise", "foggy"), "noise 'foggy' is neither a preset")
+    assert_one_line_error(cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "5", "--out",
+                              str(tmp_path / "bad.h5"), "--noise", "foggy"), "noise 'foggy' is neither a preset")
     assert not (tmp_path / "bad.h5").exists()
 
 
-def test_inspect_and_predict_show_and_use_noisy_copies(tmp_path, tiny_dataset, tiny_val):
-    from depthnav.deploy.export import export
+def test_inspect_and_predict_show_and_use_noisy_copies(tmp_path, tiny_val, compact_runs):
     from depthnav.deploy.predict import predict, read_depth
 
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, tmp_path / "run", progress=False)
-    model = tmp_path / "model.pt"
-    export(tmp_path / "run" / "best.pt", model, "torchscript", tiny_val)
+    model = compact_runs.model("collision_free")  # compact, epochs=1, exported to TorchScript
     png = tmp_path / "p.png"
-    proc = run_cli("predict", f"{tiny_val}:3", "--model", str(model), "--noise", "kinect", "--noise-seed", "2",
-                   "--png", str(png))
+    proc = cli("predict", f"{tiny_val}:3", "--model", str(model), "--noise", "kinect", "--noise-seed", "2",
+               "--png", str(png))
     assert proc.returncode == 0, proc.stderr
     assert "predicted on a noisy copy of the input (kinect, noise seed 2)" in proc.stdout and png.is_file()
     prediction, depth, loaded = predict(model, f"{tiny_val}:3", noise="kinect", noise_seed=2)
@@ -113,8 +109,8 @@ def test_inspect_and_predict_show_and_use_noisy_copies(tmp_path, tiny_dataset, t
     expected = SensorNoise(PRESETS["kinect"], camera, "predict/noise", 2).image(clean, 0)
     assert np.array_equal(depth, expected, equal_nan=True)
     assert np.allclose(prediction.confidence, loaded.run(expected[None])[0])
-    assert_one_line_error(run_cli("inspect", str(tiny_val), "--noise", "kinect"), "add --png FILE.png")
-    ok = run_cli("inspect", str(tiny_val), "--png", str(tmp_path / "i.png"), "--noise", "kinect_heavy")
+    assert_one_line_error(cli("inspect", str(tiny_val), "--noise", "kinect"), "add --png FILE.png")
+    ok = cli("inspect", str(tiny_val), "--png", str(tmp_path / "i.png"), "--noise", "kinect_heavy")
     assert ok.returncode == 0 and (tmp_path / "i.png").is_file()
 
 
@@ -143,6 +139,6 @@ def test_the_robot_sees_and_checks_noisy_images_under_sensor_noise(tmp_path):
             assert {r["sensor_noise"] for r in csv.DictReader(fh)} == {setting}
     # The same scenes, different images: the planner's checks and so its paths changed.
     assert [r["path_length_m"] for r in rows["none"]] != [r["path_length_m"] for r in rows["kinect"]]
-    assert_one_line_error(run_cli("navigate", "--planners", "exhaustive", "--scenes", "1", "--barrels", "3",
-                                  "--out", str(tmp_path / "bad"), "--sensor-noise", "hazy"),
+    assert_one_line_error(cli("navigate", "--planners", "exhaustive", "--scenes", "1", "--barrels", "3",
+                              "--out", str(tmp_path / "bad"), "--sensor-noise", "hazy"),
                           "sensor_noise 'hazy' is neither a preset")

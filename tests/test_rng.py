@@ -40,7 +40,7 @@ def test_a_stream_takes_exactly_its_indices():
 
 def test_sensor_noise_and_sector_start_goal_draws_are_independent():
     """Image n of pair 7's episodes and pair n's start/goal once shared SeedSequence(0, (7, n))."""
-    from depthnav.navigate.sector import sector_pair
+    from depthnav.navigate.worlds.sector import sector_pair
 
     seed = NavigateConfig().seed
     pairs = {p: rng.generator("sector/pair", seed, p).random(8) for p in range(12)}

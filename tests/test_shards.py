@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import assert_one_line_error, dataset_arrays, run_cli, tiny_config
+from conftest import assert_one_line_error, cli, dataset_arrays, tiny_config
 from depthnav.dataset import open_dataset
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate, shard_dir
@@ -64,7 +64,7 @@ def test_shards_are_replaced_only_with_overwrite_and_bad_sizes_are_refused(tmp_p
     assert [p.name for p in shard_dir(out).iterdir()] == ["shard-00000.h5"]
     generate(cfg, out, progress=False, overwrite=True)  # one file again: the old shards go
     assert not shard_dir(out).exists() and not h5py.File(out)["depth"].is_virtual
-    proc = run_cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "20", "--out",
-                   str(tmp_path / "e.h5"), "--shard-size", "15")
+    proc = cli("generate", "--config", "configs/generate_tiny.yaml", "--samples", "20", "--out",
+               str(tmp_path / "e.h5"), "--shard-size", "15")
     assert_one_line_error(proc, "--shard-size 15 must be a positive multiple of block_size (10)")
     assert not (tmp_path / "e.h5").exists() and not (tmp_path / "e.shards").exists()

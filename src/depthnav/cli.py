@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import functools
-import importlib
-import os
-import signal
-import sys
-import threading
 from pathlib import Path
 from typing import Any, Callable, Optional
 
 import typer
 
+from depthnav.bench_targets import check as check_targets
+from depthnav.cli_errors import run_app, user_errors
 from depthnav.config.loader import collect_overrides
-from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind,
-                             last_opened, os_error_line, signal_name)
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
@@ -32,84 +26,6 @@ def _config_path(given: Optional[Path], default: Path) -> Optional[Path]:
     if given is not None:
         return given
     return default if default.is_file() else None
-
-
-def _terminate(signum: int, frame: Any) -> None:
-    raise Terminated()
-
-
-def _redeliver(unraisable: Any) -> None:
-    """A signal whose exception Python had to swallow (it arrived inside a weakref callback or a
-    __del__, so it "is ignored") is raised again at the next safe point instead of being lost
-    with a traceback; anything else is reported as Python would."""
-    exc = unraisable.exc_value
-    if isinstance(exc, KeyboardInterrupt) and _REDELIVERED[0] < 3:
-        # Sent again from another thread a moment later, so it lands in ordinary code, not in the
-        # clean-up that swallowed it; at most three times, so it can never loop.
-        _REDELIVERED[0] += 1
-        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-        timer = threading.Timer(0.05, os.kill, (os.getpid(), sig))
-        timer.daemon = True
-        timer.start()
-        return
-    if isinstance(exc, KeyboardInterrupt):
-        return
-    sys.__unraisablehook__(unraisable)
-
-
-_REDELIVERED = [0]
-
-
-def _quiet_cleanup() -> None:
-    """After an interrupt, objects the signal caught half-built (a progress bar, say) are freed as
-    the process ends; their __del__ errors are noise, not news, so they are not printed."""
-    sys.unraisablehook = lambda _: None
-
-
-def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C and SIGTERM into the stage's
-    own line about what was kept (exit 130 and 143); an unexpected OS error (a full disk, a file
-    that cannot be read) into one line naming the file."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        signal.signal(signal.SIGTERM, _terminate)
-        sys.unraisablehook = _redeliver
-        try:
-            value = fn(*args, **kwargs)
-            hold_interrupts()  # done and printed: a late Ctrl-C must not make a finished run look failed
-            return value
-        except Interrupted as exc:
-            hold_interrupts()
-            _quiet_cleanup()
-            typer.echo(f"interrupted ({exc.signal_name}): {exc}", err=True)
-            raise typer.Exit(143 if exc.signal_name == "SIGTERM" else 130) from None
-        except DepthnavError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(2) from None
-        except KeyboardInterrupt as exc:
-            hold_interrupts()
-            _quiet_cleanup()
-            typer.echo(f"interrupted ({signal_name(exc)}): stopped; no output was left half-written", err=True)
-            raise typer.Exit(143 if isinstance(exc, Terminated) else 130) from None
-        except Exception as exc:
-            behind = interrupt_behind(exc)
-            if behind is not None:  # the interrupt surfaced as another error from a clean-up it hit
-                hold_interrupts()
-                _quiet_cleanup()
-                typer.echo(f"interrupted ({signal_name(behind)}): stopped; no output was left half-written",
-                           err=True)
-                raise typer.Exit(143 if isinstance(behind, Terminated) else 130) from None
-            if isinstance(exc, OSError):
-                typer.echo(f"error: {os_error_line(exc, last_opened())}", err=True)
-                raise typer.Exit(2) from None
-            if isinstance(exc, MemoryError):
-                typer.echo("error: not enough memory for this run; lower its sizes (samples, batch size, angles, "
-                           "poses, candidates)", err=True)
-                raise typer.Exit(2) from None
-            raise
-
-    return wrapper
 
 
 @app.command()
@@ -210,9 +126,9 @@ def evaluate(
     noise_seed: int = typer.Option(0, help="Seed of the noisy copies (image i keyed by it and i)."),
 ) -> None:
     """Metrics of checkpoints on a dataset beside the training set's per-angle prior."""
-    from depthnav.learn.evaluate import run_evaluate
+    from depthnav.learn.evaluate import run
 
-    typer.echo(run_evaluate(checkpoint, data, json_out, force, noise, noise_seed))
+    typer.echo(run(checkpoint, data, json_out, force, noise, noise_seed))
 
 
 @app.command()
@@ -257,11 +173,11 @@ def predict(
                                          ".gif (or .mp4 with imageio-ffmpeg)."),
 ) -> None:
     """Rank the departure angles of one depth image (or every frame of a recording) with an exported model."""
-    from depthnav.deploy.predict import run_predict
+    from depthnav.deploy.predict import run
     from depthnav.deploy.recording import RecordingOptions
 
-    typer.echo(run_predict(model, input, top_k, goal, sigma, png, threads, noise, noise_seed,
-                           RecordingOptions(topic, intrinsics, csv, video)))
+    typer.echo(run(model, input, top_k, goal, sigma, png, threads, noise, noise_seed,
+                   RecordingOptions(topic, intrinsics, csv, video)))
 
 
 @app.command()
@@ -296,11 +212,11 @@ def navigate(
                                              "as MJCF, for MuJoCo's viewer."),
     dask: Optional[str] = typer.Option(None, help="Run the episodes on dask.distributed: local, local:N or "
                                        "tcp://HOST:PORT (model files on storage every worker sees)."),
-    set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.sigma=0.2"),
+    set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.learned.sigma=0.2"),
 ) -> None:
     """Closed-loop navigation benchmark (barrel forest, Sector Worlds, world files): learned
     informed sampling against exhaustive search, DWA and MPPI."""
-    from depthnav.navigate.runner import navigate as run
+    from depthnav.navigate.stage import run
 
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
                                   knowledge=knowledge, threads=threads, sensor_noise=sensor_noise)
@@ -313,8 +229,6 @@ CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (ma
 
 def _finish_bench(bench: str, result: Any, report: Callable[[Any], str], check: bool) -> None:
     """Print the report; with --check, one stderr line and exit 1 when a target is missed."""
-    from depthnav.bench_targets import check as check_targets
-
     typer.echo(report(result))
     problem = check_targets(bench, result.targets()) if check else None
     if problem:
@@ -404,32 +318,14 @@ def bench_navigate(
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """Checks and planning ms per replanning of every planner, p50/p99, quiet and beside a busy process."""
-    from depthnav.navigate.bench_navigate import format_report, run_benchmark
+    from depthnav.navigate.bench import format_report, run_benchmark
 
     _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)
 
 
 def main() -> None:
-    """The console entry point: typer's usage errors (a wrong option or value type) become one
-    line naming the problem and where to look, like every other error."""
-    usage_errors = []
-    for module in ("typer._click.exceptions", "click.exceptions"):  # typer 0.2x vendors its own click;
-        try:  # an installed click (dask brings one) is another class of the same name
-            usage_errors.append(importlib.import_module(module).UsageError)
-        except ImportError:
-            pass
-    try:
-        code = app(standalone_mode=False)
-    except tuple(usage_errors) as exc:
-        message = exc.format_message()
-        if message:
-            names, ctx = [], exc.ctx
-            while ctx is not None and ctx.parent is not None:  # the root's name is the program's
-                names.insert(0, ctx.info_name or "")
-                ctx = ctx.parent
-            typer.echo(f"error: {message} (see {' '.join(['depthnav', *names, '--help'])})", err=True)
-        raise SystemExit(2) from None
-    raise SystemExit(code if isinstance(code, int) else 0)
+    """The console entry point (``depthnav``): every error one line (:mod:`depthnav.cli_errors`)."""
+    run_app(app)
 
 
 if __name__ == "__main__":

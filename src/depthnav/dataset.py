@@ -19,8 +19,9 @@ import numpy as np
 import yaml
 
 from depthnav.config import GenerateConfig, SceneConfig, from_dict, to_dict
-from depthnav.errors import DepthnavError, opening
+from depthnav.errors import DepthnavError
 from depthnav.objects import SOLID_COLUMNS
+from depthnav.paths import require_input_file
 from depthnav.stats import PixelStats
 
 SCHEMA = "depthnav.dataset"
@@ -242,12 +243,8 @@ def _create_solids(f: h5py.File, n: int, slots: int, rows: int, packed: dict[str
 
 def open_dataset(path: Path) -> h5py.File:
     """Open a finished depthnav dataset read-only, or raise a one-line DepthnavError saying why not."""
-    path = Path(path)
-    opening(path)
-    if path.is_dir():
-        raise DepthnavError(f"{path} is a directory; give a dataset file written by `depthnav generate`")
-    if not path.is_file():
-        raise DepthnavError(f"{path} does not exist; create it with `depthnav generate --out {path}`")
+    path = require_input_file(path, "", f"create it with `depthnav generate --out {path}`",
+                              "give a dataset file written by `depthnav generate`")
     if not h5py.is_hdf5(path):
         raise DepthnavError(f"{path} is not an HDF5 file (corrupt or another format); "
                             "regenerate it with `depthnav generate`")

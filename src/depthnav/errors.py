@@ -7,6 +7,11 @@ traceback and exits non-zero. Internal invariants use ``assert`` instead.
 
 from __future__ import annotations
 
+import errno
+import os
+import re
+import signal
+import threading
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
@@ -35,9 +40,6 @@ def hold_interrupts() -> Callable[[], None]:
     """Ignore further Ctrl-C until the returned function is called: used while an interrupt is
     being handled, so a second Ctrl-C cannot cut short the line that says what was kept. Off the
     main thread (where signals cannot be set) it does nothing."""
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -91,10 +93,6 @@ def last_opened() -> str | None:
 def os_error_line(exc: OSError, fallback: str | None = None) -> str:
     """One line for an operating-system error: what failed, on which file (``fallback`` when the
     error names none), and the remedy."""
-    import errno
-    import os
-    import re
-
     text = str(exc)
     code = exc.errno
     if code is None:  # HDF5 reports the errno inside its message

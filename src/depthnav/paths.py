@@ -1,12 +1,60 @@
-"""The one rule for output paths, applied before any work so a bad path fails fast with one line."""
+"""The rules for the paths a command is given, applied before any work so a bad path fails fast
+with one line: the one rule for outputs (refuse, overwrite or create), the check of an input file,
+and which kind of saved torch file an input is."""
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
+import zipfile
 from pathlib import Path
+from typing import Literal
 
-from depthnav.errors import DepthnavError
+from depthnav.errors import DepthnavError, opening
+
+
+def require_input_file(path: Path, name: str, missing: str, directory: str | None = None) -> Path:
+    """``path`` as a Path, noted as the file being read (:func:`depthnav.errors.opening`), or a
+    one-line DepthnavError when it is a directory or does not exist.
+
+    Args:
+        path: the input the user gave.
+        name: what it is, before the path in messages ("checkpoint", "model file"; "" for none).
+        missing: the remedy when it does not exist, e.g. "train one with `depthnav train`".
+        directory: the remedy when it is a directory (default: ``missing``).
+    """
+    path = Path(path)
+    opening(path)
+    label = f"{name} {path}" if name else str(path)
+    if path.is_dir():
+        raise DepthnavError(f"{label} is a directory; {directory or missing}")
+    if not path.is_file():
+        raise DepthnavError(f"{label} does not exist; {missing}")
+    return path
+
+
+def saved_torch_kind(path: Path) -> Literal["model", "checkpoint"] | None:
+    """What a file saved by torch holds, from the names in its zip (nothing is unpickled):
+
+    - ``"model"``: a file written by `depthnav export` (a zip holding ``depthnav.json``, or ONNX);
+    - ``"checkpoint"``: a ``torch.save`` of plain data (a ``data.pkl`` and no TorchScript code or
+      extra files), as `depthnav train` writes;
+    - None: neither (not a zip, or another program's scripted or exported module).
+    """
+    path = Path(path)
+    if path.suffix == ".onnx":
+        return "model"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return None
+    if any(n.endswith("depthnav.json") for n in names):
+        return "model"
+    if any("/code/" in n or "/extra/" in n for n in names):
+        return None
+    return "checkpoint" if any(n.endswith("/data.pkl") for n in names) else None
 
 
 def require_writable(path: Path, option: str) -> None:
@@ -92,8 +140,6 @@ class OutputLock:
         self.fd: int | None = None
 
     def __enter__(self) -> "OutputLock":
-        import fcntl
-
         _require_parent(self.out, "--out")
         for _ in range(20):  # a run that just ended may unlink the file we opened: open again
             try:

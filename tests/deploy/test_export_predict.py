@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY, assert_one_line_error, run_cli, train_config
+from conftest import TINY, assert_one_line_error, cli
 from depthnav.config import GenerateConfig, load_config
 from depthnav.learn.checkpoint import load_checkpoint, model_from_checkpoint
 from depthnav.learn.model import scores
@@ -15,20 +15,14 @@ from depthnav.deploy.export import export
 from depthnav.deploy.modelfile import load_model
 from depthnav.deploy.predict import predict, read_depth
 from depthnav.goal import gaussian_goal_bias, to_goal_angles
-from depthnav.learn.train import train
 
 FORMATS = [("torchscript", ".pt"), ("export", ".pt2"), ("onnx", ".onnx")]
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, tiny_dataset, tiny_val):
-    """One short compact run per head."""
-    root = tmp_path_factory.mktemp("runs")
-    out = {}
-    for head in ("collision_free", "best_angle", "regression"):
-        train(train_config(head=head, arch="compact", epochs=1), tiny_dataset, tiny_val, root / head, progress=False)
-        out[head] = root / head / "best.pt"
-    return out
+def runs(compact_runs):
+    """One short compact run per head (the session's): head -> best.pt."""
+    return {head: compact_runs.checkpoint(head) for head in ("collision_free", "best_angle", "regression")}
 
 
 @pytest.mark.parametrize("fmt, suffix", FORMATS)
@@ -58,9 +52,8 @@ def test_every_head_exports_in_every_format_with_parity(tmp_path, runs, tiny_val
         assert ((y >= 0) & (y <= 1)).all()
 
 
-def test_torchscript_file_runs_with_torch_alone_and_checks_its_input(tmp_path, runs):
-    out = tmp_path / "m.pt"
-    export(runs["collision_free"], out, "torchscript")
+def test_torchscript_file_runs_with_torch_alone_and_checks_its_input(compact_runs):
+    out = compact_runs.model("collision_free")  # runs["collision_free"] exported to TorchScript
     code = f"""
 import sys, warnings, torch
 warnings.simplefilter("ignore", FutureWarning)
@@ -91,11 +84,11 @@ def test_goal_rules():
     assert np.all(gaussian_goal_bias(conf, angles, goal, sigma=1e3) == pytest.approx(conf))
 
 
-def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
+def test_predict_reads_every_input_type(tmp_path, runs, tiny_val, compact_runs):
     from PIL import Image
 
     model = tmp_path / "m.pt"
-    export(runs["collision_free"], model, "torchscript")
+    shutil.copy(compact_runs.model("collision_free"), model)  # runs["collision_free"] exported to TorchScript
     with h5py.File(tiny_val, "r") as f:
         depth = f["depth"][4]
     npy, png = tmp_path / "d.npy", tmp_path / "d.png"
@@ -110,13 +103,13 @@ def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
     assert np.array_equal(read_depth(str(png), (120, 140))[np.isnan(depth)], np.full(np.isnan(depth).sum(), np.nan),
                           equal_nan=True)
     out = tmp_path / "rays.png"
-    proc = run_cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "6,-1", "--top-k", "3",
-                   "--png", str(out))
+    proc = cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "6,-1", "--top-k", "3",
+               "--png", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "top 3 angles by P(collision-free)" in proc.stdout
     assert "to-goal candidates" in proc.stdout and "Gaussian goal bias" in proc.stdout
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20000
-    behind = run_cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "-5,0")
+    behind = cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "-5,0")
     assert behind.returncode == 0, behind.stderr
     warned = [line for line in behind.stderr.splitlines() if line.startswith("warning: ")]
     assert len(warned) == 1 and "more than 3 sigma" in warned[0]
@@ -124,59 +117,86 @@ def test_predict_reads_every_input_type(tmp_path, runs, tiny_val):
     shutil.copy(tiny_val, blank)
     with h5py.File(blank, "r+") as f:
         f["depth"][...] = np.nan
-    proc = run_cli("export", "--checkpoint", str(runs["collision_free"]), "--out", str(tmp_path / "b.pt"),
-                   "--data", str(blank))
+    proc = cli("export", "--checkpoint", str(runs["collision_free"]), "--out", str(tmp_path / "b.pt"),
+               "--data", str(blank))
     assert proc.returncode == 0, proc.stderr
     assert "almost all no-return" in proc.stderr
 
 
-def test_bad_export_and_predict_input(tmp_path, runs, tiny_val):
+def test_bad_export_and_predict_input(tmp_path, runs, tiny_val, compact_runs):
     from PIL import Image
 
     model = tmp_path / "m.pt"
-    export(runs["best_angle"], model, "torchscript")
+    shutil.copy(compact_runs.model("best_angle"), model)  # runs["best_angle"] exported to TorchScript
     foreign_ckpt = tmp_path / "x.pt"
     torch.save({"weights": torch.zeros(1)}, foreign_ckpt)
-    assert_one_line_error(run_cli("export", "--checkpoint", str(foreign_ckpt), "--out", str(tmp_path / "y.pt")),
+    assert_one_line_error(cli("export", "--checkpoint", str(foreign_ckpt), "--out", str(tmp_path / "y.pt")),
               "not a depthnav checkpoint")
-    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(model)), "already exists")
-    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "no" / "m.pt")),
+    assert_one_line_error(cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(model)), "already exists")
+    assert_one_line_error(cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "no" / "m.pt")),
               "does not exist")
-    assert_one_line_error(run_cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "m.onnx"),
+    assert_one_line_error(cli("export", "--checkpoint", str(runs["best_angle"]), "--out", str(tmp_path / "m.onnx"),
                       "--format", "tflite"), "unknown --format")
     not_model = tmp_path / "not_model.pt"
     not_model.write_bytes(b"hello")
-    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(not_model)), "not a depthnav model file")
+    assert_one_line_error(cli("predict", f"{tiny_val}:0", "--model", str(not_model)), "not a depthnav model file")
     scripted = tmp_path / "plain.pt"
     torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(scripted))
-    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(scripted)), "not a depthnav model file")
+    assert_one_line_error(cli("predict", f"{tiny_val}:0", "--model", str(scripted)), "not a depthnav model file")
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((100, 140), np.float32))
-    assert_one_line_error(run_cli("predict", str(wrong), "--model", str(model)), "is 140x100 but the model takes 140x120")
+    assert_one_line_error(cli("predict", str(wrong), "--model", str(model)), "is 140x100 but the model takes 140x120")
     ints = tmp_path / "ints.npy"
     np.save(ints, np.zeros((120, 140), np.int32))
-    assert_one_line_error(run_cli("predict", str(ints), "--model", str(model)), "must be float depth in metres")
+    assert_one_line_error(cli("predict", str(ints), "--model", str(model)), "must be float depth in metres")
     eight = tmp_path / "eight.png"
     Image.fromarray(np.zeros((120, 140), np.uint8)).save(eight)
-    assert_one_line_error(run_cli("predict", str(eight), "--model", str(model)), "not 16-bit")
-    assert_one_line_error(run_cli("predict", f"{tiny_val}:999", "--model", str(model)), "index 999 is out of range")
-    assert_one_line_error(run_cli("predict", f"{tiny_val}:0", "--model", str(model), "--png", str(tmp_path / "no" / "x.png")),
+    assert_one_line_error(cli("predict", str(eight), "--model", str(model)), "not 16-bit")
+    assert_one_line_error(cli("predict", f"{tiny_val}:999", "--model", str(model)), "index 999 is out of range")
+    assert_one_line_error(cli("predict", f"{tiny_val}:0", "--model", str(model), "--png", str(tmp_path / "no" / "x.png")),
               "does not exist")
 
 
-def test_missing_onnx_packages_are_named(tmp_path, runs):
-    code = ("import sys; sys.modules['onnxruntime'] = None; sys.argv = ['depthnav'] + sys.argv[1:]; "
-            "from depthnav.cli import app; app()")
-    proc = subprocess.run([sys.executable, "-c", code, "export", "--checkpoint", str(runs["collision_free"]),
-                           "--out", str(tmp_path / "m.onnx"), "--format", "onnx"], capture_output=True, text=True)
+def test_missing_onnx_packages_are_named(tmp_path, runs, monkeypatch):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # as if it were not installed
+    proc = cli("export", "--checkpoint", str(runs["collision_free"]), "--out", str(tmp_path / "m.onnx"),
+               "--format", "onnx")
     assert_one_line_error(proc, "needs onnxruntime")
     assert not (tmp_path / "m.onnx").exists()
 
 
-def test_export_benchmark_measures_three_variants():
+def test_export_benchmark_measures_three_variants(monkeypatch):
+    """Three different callables (the eager model, the TorchScript file loaded back, the
+    torch.export file loaded back) that compute the same function, each timed at batch 1 and at
+    the batch asked for; the rows are those timings."""
+    from depthnav.deploy import bench_export
     from depthnav.deploy.bench_export import format_report, run_benchmark
 
+    timed, median_seconds = [], bench_export.median_seconds
+
+    def recorded(fn, arg, repeats):
+        seconds = median_seconds(fn, arg, repeats)
+        timed.append((fn, arg, repeats, seconds))
+        return seconds
+
+    monkeypatch.setattr(bench_export, "median_seconds", recorded)
     bench = run_benchmark("compact", repeats=3, batch=8)
-    assert set(bench.rows) == {"eager", "torchscript file", "torch.export file"}
-    assert all(lat > 0 and thr > 0 for lat, thr in bench.rows.values())
-    assert "batch-1 ms" in format_report(bench)
+    names = ["eager", "torchscript file", "torch.export file"]
+    assert list(bench.rows) == names and len(timed) == 6
+    fns = [timed[2 * i][0] for i in range(3)]
+    assert len({id(fn) for fn in fns}) == 3 and all(timed[2 * i + 1][0] is fns[i] for i in range(3))
+    assert isinstance(fns[1], torch.jit.ScriptModule) and not isinstance(fns[2], torch.jit.ScriptModule)
+    one, many = timed[0][1], timed[1][1]
+    assert one.shape == (1, 120, 140) and many.shape == (8, 120, 140)
+    assert [(arg is one, repeats) for _, arg, repeats, _ in timed[::2]] == [(True, 3)] * 3
+    assert [(arg is many, repeats) for _, arg, repeats, _ in timed[1::2]] == [(True, 3)] * 3
+    with torch.no_grad():
+        outputs = [fn(many) for fn in fns]
+    assert all(torch.allclose(out, outputs[0], atol=1e-5) for out in outputs[1:])  # the same model
+    for i, name in enumerate(names):
+        assert bench.rows[name] == (timed[2 * i][3] * 1000.0, 8 / timed[2 * i + 1][3])
+    text = format_report(bench)
+    for name, (latency, throughput) in bench.rows.items():
+        assert f"  {name:<20}{latency:>12.2f}{throughput:>16.1f}" in text.splitlines()
+    worst = max(latency for latency, _ in bench.rows.values()) / bench.rows["eager"][0]
+    assert bench.targets()[0].value == worst

@@ -4,7 +4,6 @@ and ranked frame by frame, against the same images given as .npy files."""
 from __future__ import annotations
 
 import csv
-import subprocess
 import sys
 from pathlib import Path
 
@@ -12,8 +11,9 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, run_cli, train_config
-from depthnav.deploy.predict import predict, run_predict
+from conftest import assert_one_line_error, cli
+from depthnav.deploy.predict import predict
+from depthnav.deploy.predict import run as run_predict
 from depthnav.deploy.recording import RecordingOptions
 from depthnav.errors import DepthnavError
 
@@ -26,14 +26,9 @@ TOPIC, INFO = "/camera/depth/image_raw", "/camera/depth/camera_info"
 
 
 @pytest.fixture(scope="module")
-def model(tmp_path_factory, tiny_dataset, tiny_val):
-    from depthnav.deploy.export import export
-    from depthnav.learn.train import train
-
-    root = tmp_path_factory.mktemp("recording")
-    train(train_config(arch="compact", epochs=1), tiny_dataset, tiny_val, root / "run", progress=False)
-    export(root / "run" / "best.pt", root / "model.pt", "torchscript", tiny_val)
-    return root / "model.pt"
+def model(compact_runs):
+    """The session's compact collision-free model, exported to TorchScript."""
+    return compact_runs.model("collision_free")
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +116,8 @@ def test_a_larger_recording_is_resampled_to_the_models_intrinsics(tmp_path, mode
     big = np.repeat(np.repeat(images, 2, axis=1), 2, axis=2)  # 280x240, twice the focal length
     path = write_bag(tmp_path / "big.bag", big, fx=2 * 138.565, cx=139.5, cy=119.5)
     out, sheet, gif = tmp_path / "f.csv", tmp_path / "sheet.png", tmp_path / "frames.gif"
-    proc = run_cli("predict", str(path), "--model", str(model), "--csv", str(out), "--png", str(sheet),
-                   "--video", str(gif))
+    proc = cli("predict", str(path), "--model", str(model), "--csv", str(out), "--png", str(sheet),
+               "--video", str(gif))
     assert proc.returncode == 0, proc.stderr
     want = _expected(model, tmp_path, images[1])
     row = _rows(out)[1]
@@ -156,7 +151,7 @@ def test_bad_recordings_are_one_line_errors(tmp_path, model, images):
     refuse(tmp_path / "rgb.bag", "image encoding 'rgb8' is not a depth encoding depthnav reads", intrinsics="1,1,0,0")
     broken = tmp_path / "broken.bag"
     broken.write_bytes(bag.read_bytes()[:200])
-    proc = run_cli("predict", str(broken), "--model", str(model), "--csv", str(csv_out))
+    proc = cli("predict", str(broken), "--model", str(model), "--csv", str(csv_out))
     assert_one_line_error(proc, "is not a readable ROS bag")
     with pytest.raises(DepthnavError, match="say where its per-frame predictions go with --csv"):
         run_predict(model, str(bag), 5, None, 0.3, None)
@@ -165,11 +160,9 @@ def test_bad_recordings_are_one_line_errors(tmp_path, model, images):
         run_predict(model, str(tmp_path / "one.npy"), 5, None, 0.3, None, recording=RecordingOptions(topic=TOPIC))
 
 
-def test_a_missing_rosbags_names_the_extra(tmp_path, model, images):
+def test_a_missing_rosbags_names_the_extra(tmp_path, model, images, monkeypatch):
     bag = write_bag(tmp_path / "r.bag", images[:1])
-    code = ("import sys; sys.modules['rosbags'] = None; sys.modules['rosbags.highlevel'] = None\n"
-            "from depthnav.cli import main\n"
-            f"sys.argv = ['depthnav', 'predict', {str(bag)!r}, '--model', {str(model)!r}, '--csv', "
-            f"{str(tmp_path / 'o.csv')!r}]\nmain()\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    for name in ("rosbags", "rosbags.highlevel"):  # as if it were not installed
+        monkeypatch.setitem(sys.modules, name, None)
+    proc = cli("predict", str(bag), "--model", str(model), "--csv", str(tmp_path / "o.csv"))
     assert_one_line_error(proc, "reading ROS bags needs the rosbags package: pip install 'depthnav[ros]'")

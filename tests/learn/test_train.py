@@ -5,8 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import TINY, run_cli, train_config
-from depthnav.learn.checkpoint import load_checkpoint, model_from_checkpoint
+from conftest import TINY, cli, train_config
+from depthnav.learn.checkpoint import build_model, load_checkpoint, model_from_checkpoint
+from depthnav.learn.data import DepthDataset, read_meta, targets_for
+from depthnav.learn.head_metrics import head_metrics
+from depthnav.learn.model import loss_fn, scores
 from depthnav.learn.train import train
 
 TRAIN_TINY = TINY.parent / "train_tiny.yaml"
@@ -15,7 +18,8 @@ TRAIN_TINY = TINY.parent / "train_tiny.yaml"
 @pytest.mark.parametrize("head", ["regression", "best_angle", "collision_free"])
 def test_every_head_trains_checkpoints_and_logs(tmp_path, tiny_dataset, tiny_val, head):
     out = tmp_path / "run"
-    result = train(train_config(head=head, arch="compact"), tiny_dataset, tiny_val, out, progress=False)
+    cfg = train_config(head=head, arch="compact")
+    result = train(cfg, tiny_dataset, tiny_val, out, progress=False)
     assert result.epochs_run == 2 and len(result.history) == 2
     record = result.history[-1]
     assert np.isfinite(record["train_loss"]) and np.isfinite(record["val_loss"])
@@ -35,11 +39,29 @@ def test_every_head_trains_checkpoints_and_logs(tmp_path, tiny_dataset, tiny_val
     tags = acc.Tags()
     assert {"train/loss", "val/loss", "train/lr", "perf/train_samples_per_s", f"val/{key}"} <= set(tags["scalars"])
     assert "images/val_true_top_pred_bottom" in tags["images"]
-    # The checkpoint alone rebuilds the model, and it predicts what training measured.
-    model = model_from_checkpoint(ckpt)
-    with h5py.File(tiny_val, "r") as f:
-        x = torch.from_numpy(f["depth"][:4])
-    assert torch.isfinite(model(x)).all()
+    # The checkpoint alone rebuilds the model, and it predicts what training measured: its loss and
+    # metrics on the whole held-out file, computed here, are the last epoch's record.
+    model = model_from_checkpoint(ckpt).eval()
+    val_meta = read_meta(tiny_val, "perception")
+    x, y = DepthDataset(tiny_val, targets_for(val_meta, head, cfg.tie_tolerance)).__getitems__(list(range(20)))
+    with torch.no_grad():
+        logits = model(x)
+    assert float(loss_fn(logits, y, head)) == pytest.approx(record["val_loss"], rel=1e-5)
+    measured = head_metrics(head, scores(logits, head).numpy(), val_meta.distance, val_meta.angles,
+                            val_meta.threshold, cfg.tie_tolerance)
+    assert measured.keys() == record["metrics"].keys()
+    for name, value in measured.items():
+        assert value == pytest.approx(record["metrics"][name], rel=1e-5, abs=1e-6), name
+    # It trained: on the training images its loss is well below that of the same network as
+    # initialised (the run's seed rebuilds the starting weights).
+    train_meta = read_meta(tiny_dataset, "perception")
+    x, y = DepthDataset(tiny_dataset, targets_for(train_meta, head, cfg.tie_tolerance)).__getitems__(list(range(30)))
+    torch.manual_seed(cfg.seed)
+    start = build_model(cfg, train_meta.mean, train_meta.std, train_meta.valid_fraction, len(train_meta.angles),
+                        None).eval()
+    with torch.no_grad():
+        before, after = float(loss_fn(start(x), y, head)), float(loss_fn(model(x), y, head))
+    assert np.isfinite(after) and after < 0.9 * before, (before, after)
 
 
 def _weights(path):
@@ -84,8 +106,8 @@ def test_evaluate_compares_checkpoints_with_the_baseline(tmp_path, tiny_dataset,
     train(train_config(arch="compact"), tiny_dataset, tiny_val, compact, progress=False)
     train(train_config(freeze_backbone="true"), tiny_dataset, tiny_val, alex, progress=False)
     js = tmp_path / "eval.json"
-    proc = run_cli("evaluate", "--checkpoint", str(alex / "best.pt"), "--checkpoint", str(compact / "best.pt"),
-                   "--data", str(tiny_val), "--json", str(js))
+    proc = cli("evaluate", "--checkpoint", str(alex / "best.pt"), "--checkpoint", str(compact / "best.pt"),
+               "--data", str(tiny_val), "--json", str(js))
     assert proc.returncode == 0, proc.stderr
     for text in ("baseline (train prior)", "alexnet, collision_free", "compact, collision_free",
                  "top5_precision", "roc_auc", "latency_ms_batch1"):
@@ -101,17 +123,48 @@ def test_evaluate_compares_checkpoints_with_the_baseline(tmp_path, tiny_dataset,
 
 def test_cli_train_end_to_end(tmp_path, tiny_dataset, tiny_val, imagenet_home):
     out = tmp_path / "cli"
-    proc = run_cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
-                   "--out", str(out), "--head", "best_angle", "--arch", "compact", "--epochs", "1",
-                   env={"TORCH_HOME": str(imagenet_home)})
+    proc = cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
+               "--out", str(out), "--head", "best_angle", "--arch", "compact", "--epochs", "1",
+               env={"TORCH_HOME": str(imagenet_home)})
     assert proc.returncode == 0, proc.stderr
     assert "trained 1 epochs" in proc.stdout and (out / "best.pt").is_file()
 
 
-def test_train_benchmark_measures_both_paths(tiny_dataset):
+def test_train_benchmark_measures_both_paths(tiny_dataset, monkeypatch):
+    """The real path feeds train's loader over the file (other images every step), the baseline
+    one batch held in memory (the same every step), and the figures are the rates measured on them."""
+    from depthnav.learn import bench_train
     from depthnav.learn.bench_train import format_report, run_benchmark
 
+    measured, rate = [], bench_train._rate
+
+    def recorded(model, batches, optimizer, forward, device, steps, warm_up=1):
+        fed = []
+
+        def tee():
+            for batch in batches:
+                fed.append(batch)
+                yield batch
+        value = rate(model, tee(), optimizer, forward, device, steps, warm_up)
+        measured.append((forward, steps, fed, value))
+        return value
+
+    monkeypatch.setattr(bench_train, "_rate", recorded)
     bench = run_benchmark(tiny_dataset, arch="compact", batch_size=4, steps=2, device_name="cpu", rounds=1)
-    assert bench.real_samples_per_s > 0 and bench.synthetic_samples_per_s > 0 and bench.frozen_samples_per_s > 0
-    assert bench.epoch_samples == 30
-    assert "data path cost" in format_report(bench)
+    assert [steps for _, steps, _, _ in measured] == [2, 2, 2, 20]  # warm-up, real, in memory, frozen
+    _, (_, _, real, real_rate), (_, _, held, held_rate), (frozen, _, _, frozen_rate) = measured
+    assert len(real) == len(held) == 3 and all(x.shape == (4, 120, 140) for x, _ in real)
+    assert all(batch is held[0] for batch in held)  # one batch, held in memory
+    with h5py.File(tiny_dataset, "r") as f:
+        images = f["depth"][:]
+    seen = [next(i for i in range(30) if np.array_equal(image, images[i], equal_nan=True))
+            for x, _ in real for image in x.numpy()]  # every image of the real path is one of the file's
+    assert len(set(seen)) == 12  # and none repeats: 3 batches of 4 from a shuffled pass over 30
+    assert frozen.__func__ is type(frozen.__self__).from_features
+    assert (bench.real_samples_per_s, bench.synthetic_samples_per_s, bench.frozen_samples_per_s) == (
+        real_rate, held_rate, frozen_rate)
+    assert bench.epoch_samples == 30 and bench.in_memory and bench.batch_size == 4
+    report = format_report(bench)
+    assert f"real data path (train's loader):  {real_rate:8.1f}" in report
+    assert f"one batch held in memory:        {held_rate:8.1f}" in report
+    assert f"data path cost: {100 * (1 - real_rate / held_rate):.1f} %" in report

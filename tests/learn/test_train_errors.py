@@ -6,23 +6,22 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import TINY, assert_one_line_error, run_cli, tiny_config
+from conftest import TINY, assert_one_line_error, cli, tiny_config
 from depthnav.generate.stage import generate
 
 TRAIN_TINY = TINY.parent / "train_tiny.yaml"
 
 
 def _train(data, val, out, *extra, env=None):
-    return run_cli("train", "--config", str(TRAIN_TINY), "--data", str(data), "--val", str(val),
-                   "--out", str(out), "--arch", "compact", *extra, env=env)
+    return cli("train", "--config", str(TRAIN_TINY), "--data", str(data), "--val", str(val),
+               "--out", str(out), "--arch", "compact", *extra, env=env)
 
 
-@pytest.fixture(scope="module")
-def compact_run(tmp_path_factory, tiny_dataset, tiny_val):
-    out = tmp_path_factory.mktemp("runs") / "compact"
-    proc = _train(tiny_dataset, tiny_val, out, "--epochs", "1")
-    assert proc.returncode == 0, proc.stderr
-    return out
+@pytest.fixture()
+def compact_run(tmp_path, compact_runs):
+    """A finished one-epoch compact collision-free run of its own (a copy of the session's):
+    what `depthnav train --config train_tiny.yaml --arch compact --epochs 1` leaves."""
+    return compact_runs.copy("collision_free", tmp_path / "compact")
 
 
 def test_dataset_without_the_labels_asked_for(tmp_path, tiny_dataset, tiny_val):
@@ -85,17 +84,17 @@ def test_resume_with_another_head(tiny_dataset, tiny_val, compact_run):
 def test_corrupt_and_foreign_checkpoints(tmp_path, tiny_val, compact_run):
     broken = tmp_path / "broken.pt"
     broken.write_bytes((compact_run / "best.pt").read_bytes()[:3000])
-    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(broken), "--data", str(tiny_val)), "corrupt or truncated")
+    assert_one_line_error(cli("evaluate", "--checkpoint", str(broken), "--data", str(tiny_val)), "corrupt or truncated")
     import torch
 
     foreign = tmp_path / "foreign.pt"
     torch.save({"state_dict": {}}, foreign)
-    assert_one_line_error(run_cli("evaluate", "--checkpoint", str(foreign), "--data", str(tiny_val)), "not a depthnav checkpoint")
+    assert_one_line_error(cli("evaluate", "--checkpoint", str(foreign), "--data", str(tiny_val)), "not a depthnav checkpoint")
 
 
 def test_missing_imagenet_weights_offline(tmp_path, tiny_dataset, tiny_val):
-    proc = run_cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
-                   "--out", str(tmp_path / "r"), env={"TORCH_HOME": str(tmp_path / "empty")})
+    proc = cli("train", "--config", str(TRAIN_TINY), "--data", str(tiny_dataset), "--val", str(tiny_val),
+               "--out", str(tmp_path / "r"), env={"TORCH_HOME": str(tmp_path / "empty")})
     assert_one_line_error(proc, "alexnet-owt-7be5be79.pth")
     assert "--weights none" in proc.stderr and not (tmp_path / "r").exists()
 

@@ -8,8 +8,11 @@ from scipy.stats import binomtest, norm
 
 from depthnav.config import GenerateConfig, NavigateConfig
 from conftest import forest_episode
-from depthnav.navigate.knowledge import make_knowledge, to_local, to_world
-from depthnav.navigate.planners import LocalPlanner
+from depthnav.navigate.geometry import to_local, to_world
+from depthnav.navigate.knowledge import make_knowledge
+from depthnav.navigate.local import make_planner
+from depthnav.navigate.local.critics import Scored
+from depthnav.navigate.local.sampling import SamplingPlanner
 from depthnav.navigate.report import wilson
 from depthnav.trajectory import departure_angles
 from depthnav.sensor import make_renderer
@@ -33,13 +36,17 @@ def test_wilson_interval_matches_scipy():
     assert all(math.isnan(b) for b in wilson(0, 0))
 
 
-def _planner(weights: dict[str, float]) -> LocalPlanner:
+def _planner(weights: dict[str, float]) -> SamplingPlanner:
     cfg = NavigateConfig()
-    cfg.forest.goal = (6.0, 2.0)
     for term in TERMS:
-        setattr(cfg.planner, term, weights.get(term, 0.0))
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
-    return LocalPlanner("exhaustive", cfg, WORLD, knowledge)
+        setattr(cfg.planner.score, term, weights.get(term, 0.0))
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
+    return make_planner("exhaustive", cfg.planner, WORLD, knowledge, (6.0, 2.0))
+
+
+def _score(planner: SamplingPlanner, ends: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """The planner's critics on evaluation poses (C, 3) with free shares (C,)."""
+    return planner.critics.total(Scored(ends[:, None], 1.0 - free, planner.target))
 
 
 # End poses (x, y, heading) and free shares, with the goal at (6, 2); path heading atan(1/3).
@@ -63,14 +70,21 @@ BY_HAND = {
 
 @pytest.mark.parametrize("term", TERMS)
 def test_each_score_term_by_hand(term):
-    cost = _planner({term: 2.5})._score(ENDS.copy(), FREE.copy())
+    planner = _planner({term: 2.5})
+    cost = _score(planner, ENDS.copy(), FREE.copy())
     assert cost == pytest.approx(2.5 * np.array(BY_HAND[term]), abs=1e-9)
 
 
 def test_score_is_the_weighted_sum_of_the_terms():
     weights = {"goal_heading": 1.0, "path_heading": 0.3, "path_distance": 0.7, "goal_distance": 1.5, "obstacle": 3.0}
     expected = sum(w * np.array(BY_HAND[t]) for t, w in weights.items())
-    assert _planner(weights)._score(ENDS.copy(), FREE.copy()) == pytest.approx(expected, abs=1e-9)
+    planner = _planner(weights)
+    scored = Scored(ENDS[:, None], 1.0 - FREE, planner.target)
+    assert _score(planner, ENDS.copy(), FREE.copy()) == pytest.approx(expected, abs=1e-9)
+    each = planner.critics.costs(scored)  # every critic's own weighted cost, by name
+    assert sorted(each) == sorted(TERMS)
+    for term, w in weights.items():
+        assert each[term] == pytest.approx(w * np.array(BY_HAND[term]), abs=1e-9)
 
 
 class StraightAhead:
@@ -94,8 +108,8 @@ def test_naive_planner_drives_straight_into_a_barrel(offset, outcome):
     cfg = NavigateConfig()
     barrels = np.array([[3.0, offset, 0.229, 0.737]])
     model = StraightAhead()
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
-    planner = LocalPlanner("naive", cfg, WORLD, knowledge, model)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
+    planner = make_planner("naive", cfg.planner, WORLD, knowledge, cfg.forest.goal, model)
     result = forest_episode(cfg, WORLD, planner, barrels, "raycast")
     assert result.outcome == outcome and model.calls == result.replannings > 0
     assert result.trajectories_checked == 0
@@ -112,8 +126,8 @@ def test_naive_planner_drives_straight_into_a_barrel(offset, outcome):
 
 def test_timeout_ends_an_episode_that_is_still_moving():
     cfg = NavigateConfig(timeout=2.0)
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
-    planner = LocalPlanner("exhaustive", cfg, WORLD, knowledge)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
+    planner = make_planner("exhaustive", cfg.planner, WORLD, knowledge, cfg.forest.goal)
     result = forest_episode(cfg, WORLD, planner, np.zeros((0, 4)), "raycast")
     assert result.outcome == "TIMED_OUT"
     assert cfg.timeout <= result.time < cfg.timeout + WORLD.trajectory.pose_dt + 1e-9
@@ -142,17 +156,17 @@ def test_the_fallback_is_reached_when_every_learned_candidate_is_rejected(fallba
     """A barrel 2.2 m dead ahead: the k = 5 most confident (straightest) angles are all stopped
     short of the required 2 m free; widening reaches the outer angles that pass it."""
     from depthnav.navigate.runner import scene_mjcf
-    from depthnav.navigate.world import forest_world
+    from depthnav.navigate.worlds.forest import forest_world
 
     cfg = NavigateConfig()
-    cfg.planner.min_free_distance = 2.0
-    cfg.planner.fallback = fallback
+    cfg.planner.score.min_free_distance = 2.0
+    cfg.planner.learned.fallback = fallback
     scene = forest_world(cfg.forest, np.array([[2.2, 0.0, 0.229, 0.737]]))
     renderer = make_renderer("raycast", WORLD.robot, WORLD.camera, 0, scene_mjcf(scene, WORLD))
     depth = renderer.render(None, (0.0, 0.0, 0.0))
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner)
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
     knowledge.observe(depth, (0.0, 0.0, 0.0))
-    planner = LocalPlanner("learned_gaussian", cfg, WORLD, knowledge, StraightAhead())
+    planner = make_planner("learned_gaussian", cfg.planner, WORLD, knowledge, cfg.forest.goal, StraightAhead())
     plan = planner.plan(depth, (0.0, 0.0, 0.0), 0.0, 0.0)
     if fallback == "none":
         assert plan is None
@@ -161,4 +175,4 @@ def test_the_fallback_is_reached_when_every_learned_candidate_is_rejected(fallba
     if fallback == "widen":
         assert 5 < plan.checked < 51 and plan.checked % 5 == 0  # stages of k until one survives
     else:
-        assert plan.checked == 5 + cfg.planner.exhaustive_angles
+        assert plan.checked == 5 + cfg.planner.exhaustive.angles

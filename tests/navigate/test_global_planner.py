@@ -9,8 +9,9 @@ import time
 import numpy as np
 
 from depthnav.objects import footprint_distance
-from depthnav.navigate.global_planner import (Carrot, OccupancyGrid, path_length,
-                                              shortest_path)
+from depthnav.navigate.grid import OccupancyGrid
+from depthnav.navigate.routing.astar import path_length, shortest_path
+from depthnav.navigate.routing.carrot import Carrot
 
 RES = 0.05
 INFLATION = 0.25

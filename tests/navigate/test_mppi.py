@@ -8,8 +8,8 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.navigate.knowledge import CostMapKnowledge
-from depthnav.navigate.mppi import MPPIPlanner, clip_controls, rollout
-from depthnav.navigate.planners import wrap
+from depthnav.navigate.local import wrap
+from depthnav.navigate.local.mppi import MPPIPlanner, clip_controls, rollout
 
 WORLD = GenerateConfig()
 SAMPLES = 300  # fewer than the default 1000, for speed
@@ -17,10 +17,10 @@ SAMPLES = 300  # fewer than the default 1000, for speed
 
 def setup(seed: int = 0, samples: int = SAMPLES) -> tuple[NavigateConfig, CostMapKnowledge, MPPIPlanner]:
     cfg = NavigateConfig()
-    cfg.planner.mppi_samples = samples
+    cfg.planner.mppi.samples = samples
     f = cfg.forest
-    knowledge = CostMapKnowledge(WORLD.robot, WORLD.camera, (*f.world_x, *f.world_y), cfg.planner)
-    return cfg, knowledge, MPPIPlanner(cfg, WORLD, knowledge, seed)
+    knowledge = CostMapKnowledge(WORLD.robot, WORLD.camera, (*f.world_x, *f.world_y), cfg.planner.costmap)
+    return cfg, knowledge, MPPIPlanner(cfg.planner, WORLD, knowledge, f.goal, seed)
 
 
 def fill(knowledge: CostMapKnowledge, centre: tuple[float, float], outer: float, inner: float = -1.0) -> None:
@@ -64,7 +64,7 @@ def test_the_plan_avoids_an_obstacle_on_the_line_to_the_target():
     assert set(planner.last_timings) == {"inference", "generation", "checking"} and planner.last_timings["inference"] == 0.0
     assert plan.candidates.ndim == 3 and len(plan.candidates) <= 50
     assert np.array_equal(plan.poses[0], (0.0, 0.0, 0.0))
-    steps = round(cfg.planner.mppi_horizon / WORLD.trajectory.pose_dt)
+    steps = round(cfg.planner.mppi.horizon / WORLD.trajectory.pose_dt)
     assert len(plan.poses) <= steps + 1 and plan.velocities.shape == (len(plan.poses), 2)
     pose, plans = drive(planner, 8, round(cfg.planner.cartesian_period / WORLD.trajectory.pose_dt))
     assert not any(knowledge.collides(p.poses[None]).any() for p in plans)
@@ -128,10 +128,12 @@ def test_a_blocked_surrounding_gives_no_plan():
     aim(planner, (4.0, 0.0))
     assert planner.plan(np.zeros((1, 1)), (0.0, 0.0, 0.0), 0.0, 0.0) is None
     assert planner.solution is None
-    # Walled in by a ring: whatever it plans stays inside, free of the ring.
+    # Walled in by a ring it can stop inside (0.23 m from 0.5 m/s): it plans, and the plan stays
+    # inside, free of the ring.
     _, knowledge, planner = setup()
     fill(knowledge, (0.0, 0.0), 0.9, 0.5)
     aim(planner, (4.0, 0.0))
     plan = planner.plan(np.zeros((1, 1)), (0.0, 0.0, 0.0), 0.5, 0.0)
-    assert plan is None or (not knowledge.collides(plan.poses[None]).any()
-                            and np.linalg.norm(plan.poses[:, :2], axis=1).max() < 0.5 + knowledge.res)
+    assert plan is not None and planner.solution is not None
+    assert not knowledge.collides(plan.poses[None]).any()
+    assert np.linalg.norm(plan.poses[:, :2], axis=1).max() < 0.5 + knowledge.res

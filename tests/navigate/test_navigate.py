@@ -3,17 +3,15 @@ import csv
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, forest_episode, run_cli, train_config
+from conftest import assert_one_line_error, cli, forest_episode
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
-from depthnav.deploy.export import export
 from depthnav.errors import DepthnavError
-from depthnav.learn.train import train
 from depthnav.navigate.episode import StuckDetector
 from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
-from depthnav.navigate.planners import LocalPlanner
+from depthnav.navigate.local import make_planner
 from depthnav.navigate.models import ModelSetup
 from depthnav.navigate.runner import run_navigation
-from depthnav.navigate.world import sample_forest, scene_rng
+from depthnav.navigate.worlds.forest import sample_forest, scene_rng
 from depthnav.sensor import GLDepthRenderer
 
 CFG = NavigateConfig()
@@ -21,15 +19,9 @@ WORLD = GenerateConfig()
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory, tiny_dataset, tiny_val):
-    """Exported compact models for both heads the planners use."""
-    root = tmp_path_factory.mktemp("nav_models")
-    out = {}
-    for head in ("collision_free", "best_angle"):
-        train(train_config(head=head, arch="compact", epochs=1), tiny_dataset, tiny_val, root / head, progress=False)
-        export(root / head / "best.pt", root / f"{head}.pt", "torchscript")
-        out[head] = root / f"{head}.pt"
-    return out
+def models(compact_runs):
+    """Exported compact models for both heads the planners use (the session's)."""
+    return {head: compact_runs.model(head) for head in ("collision_free", "best_angle")}
 
 
 def test_forests_keep_the_spacing_and_the_spawn_zone():
@@ -99,8 +91,8 @@ def test_stuck_detector():
 def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
     from depthnav.navigate.knowledge import make_knowledge
 
-    k = make_knowledge(knowledge, WORLD, CFG.forest.bounds, CFG.planner)
-    result = forest_episode(CFG, WORLD, LocalPlanner(name, CFG, WORLD, k), np.zeros((0, 4)))
+    k = make_knowledge(knowledge, WORLD, CFG.forest.bounds, CFG.planner.costmap)
+    result = forest_episode(CFG, WORLD, make_planner(name, CFG.planner, WORLD, k, CFG.forest.goal), np.zeros((0, 4)))
     assert result.outcome == "SUCCEEDED"
     assert 7.6 < result.path_length < 9.0 and result.time < 30
     assert result.trajectories_checked == 200 * result.replannings
@@ -110,8 +102,9 @@ def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
 def test_exhaustive_search_avoids_a_barrel_dead_ahead():
     barrels = np.array([[3.0, 0.0, 0.229, 0.737]])
     for knowledge in (PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels),
-                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner)):
-        result = forest_episode(CFG, WORLD, LocalPlanner("exhaustive", CFG, WORLD, knowledge), barrels)
+                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner.costmap)):
+        planner = make_planner("exhaustive", CFG.planner, WORLD, knowledge, CFG.forest.goal)
+        result = forest_episode(CFG, WORLD, planner, barrels)
         assert result.outcome == "SUCCEEDED", knowledge.kind
         clearance = np.hypot(result.path[:, 0] - 3.0, result.path[:, 1]).min()
         assert clearance > 0.229 + 0.178 + 0.02  # it went round, with the safety margin
@@ -131,7 +124,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
         assert len(list(csv.DictReader(fh))) == len(one)
     assert not (tmp_path / "one" / "episodes.csv.partial").exists()
     learned = [r for r in one if r["planner"] == "learned_gaussian"]
-    assert all(r["checked_per_replanning"] <= cfg.planner.k for r in learned)
+    assert all(r["checked_per_replanning"] <= cfg.planner.learned.k for r in learned)
     assert all(r["trajectories_checked"] == 0 for r in one if r["planner"] == "naive")
     # Inference ran with one intra-op thread in the main process and in both spawned workers.
     assert {r["inference_threads"] for r in one + two} == {1}
@@ -144,16 +137,16 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
 
 def test_navigate_cli_end_to_end(tmp_path, models):
     out = tmp_path / "nav"
-    proc = run_cli("navigate", "--model", str(models["collision_free"]), "--model", str(models["best_angle"]),
-                   "--planners", "all", "--barrels", "3", "--scenes", "1", "--out", str(out), "--episode", "0",
-                   "--set", "planner.exhaustive_angles=40", "--set", "planner.dwa_turn_rates=4")
+    proc = cli("navigate", "--model", str(models["collision_free"]), "--model", str(models["best_angle"]),
+               "--planners", "all", "--barrels", "3", "--scenes", "1", "--out", str(out), "--episode", "0",
+               "--set", "planner.exhaustive.angles=40", "--set", "planner.dwa.turn_rates=4")
     assert proc.returncode == 0, proc.stderr
     for text in ("exhaustive", "dwa", "learned_to_goal", "learned_gaussian", "naive", "95% CI"):
         assert text in proc.stdout
     for name in ("episodes.csv", "summary.json", "success.png", "pareto.png", "episode_0.png", "config.yaml"):
         assert (out / name).is_file()
-    sweep = run_cli("navigate", "--model", str(models["collision_free"]), "--planners", "learned_gaussian",
-                    "--barrels", "5", "--scenes", "1", "--k", "2,3", "--out", str(tmp_path / "sweep"))
+    sweep = cli("navigate", "--model", str(models["collision_free"]), "--planners", "learned_gaussian",
+                "--barrels", "5", "--scenes", "1", "--k", "2,3", "--out", str(tmp_path / "sweep"))
     assert sweep.returncode == 0, sweep.stderr
     assert "dense" in sweep.stdout and sweep.stdout.count("learned_gaussian") == 4
 
@@ -161,27 +154,27 @@ def test_navigate_cli_end_to_end(tmp_path, models):
 def test_bad_navigate_input(tmp_path, models):
     cf, best = str(models["collision_free"]), str(models["best_angle"])
     base = ["navigate", "--scenes", "1", "--barrels", "3", "--out"]
-    assert_one_line_error(run_cli(*base, str(tmp_path / "a"), "--model", cf, "--planners", "teb"), "unknown planner 'teb'")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "b"), "--model", cf, "--planners", "naive"), "needs a best_angle model")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
+    assert_one_line_error(cli(*base, str(tmp_path / "a"), "--model", cf, "--planners", "teb"), "unknown planner 'teb'")
+    assert_one_line_error(cli(*base, str(tmp_path / "b"), "--model", cf, "--planners", "naive"), "needs a best_angle model")
+    assert_one_line_error(cli(*base, str(tmp_path / "c"), "--model", best, "--planners", "learned_to_goal"),
               "needs a collision_free model")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
+    assert_one_line_error(cli(*base, str(tmp_path / "d"), "--model", cf, "--set", "camera.fx=100", "--set", "camera.fy=100"),
               "camera.fx, camera.fy comes from the model")
-    forced = run_cli(*base, str(tmp_path / "e"), "--model", cf, "--planners", "learned_to_goal",
-                     "--set", "camera.fx=100", "--set", "camera.fy=100", "--force")
+    forced = cli(*base, str(tmp_path / "e"), "--model", cf, "--planners", "learned_to_goal",
+                 "--set", "camera.fx=100", "--set", "camera.fy=100", "--force")
     assert forced.returncode == 0 and "warning: overriding the model's camera.fx=100" in forced.stderr
     assert "camera.fx=100 (model: 138.565)" in (tmp_path / "e" / "provenance.json").read_text()
-    assert_one_line_error(run_cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
+    assert_one_line_error(cli("navigate", "--scenes", "1", "--barrels", "60", "--out", str(tmp_path / "f"),
                       "--planners", "exhaustive"), "cannot place")
     (tmp_path / "g").mkdir()
-    assert_one_line_error(run_cli(*base, str(tmp_path / "g"), "--planners", "exhaustive"), "already exists")
-    note = run_cli(*base, str(tmp_path / "h"), "--model", cf, "--planners", "all",
-                   "--set", "planner.exhaustive_angles=20", "--set", "planner.dwa_turn_rates=2")
+    assert_one_line_error(cli(*base, str(tmp_path / "g"), "--planners", "exhaustive"), "already exists")
+    note = cli(*base, str(tmp_path / "h"), "--model", cf, "--planners", "all",
+               "--set", "planner.exhaustive.angles=20", "--set", "planner.dwa.turn_rates=2")
     assert note.returncode == 0 and "note: skipping planner naive" in note.stderr
 
 
 def test_navigation_benchmark_reports_checks_and_planning_percentiles_quiet_and_loaded():
-    from depthnav.navigate.bench_navigate import format_report, run_benchmark
+    from depthnav.navigate.bench import format_report, run_benchmark
 
     bench = run_benchmark("compact", barrels=3, scenes=1)
     assert set(name for name, _ in bench.rows) == {"exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian",
@@ -223,7 +216,7 @@ def test_every_planner_reaches_the_goal_in_an_empty_sector_world(tmp_path, model
     the global path through the door (the naive planner checks nothing, so it is left out)."""
     cfg = load_config(NavigateConfig, None, ["world=sector_sparse", "sector.sectors_x=2", "sector.sectors_y=1",
                                              "sector.sparse_objects=0", "sector.pairs=1", "renderer=raycast",
-                                             "planner.exhaustive_angles=50", "planner.mppi_samples=300"])
+                                             "planner.exhaustive.angles=50", "planner.mppi.samples=300"])
     heads = ModelSetup(WORLD, {"collision_free": models["collision_free"]})
     planners = ["exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian"]
     rows, _ = run_navigation(cfg, heads, planners, tmp_path / "sector", workers=2, progress=False)

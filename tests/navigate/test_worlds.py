@@ -7,15 +7,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import assert_one_line_error, run_cli
+from conftest import assert_one_line_error, cli
 from depthnav import objects
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
-from depthnav.navigate.global_planner import OccupancyGrid
+from depthnav.navigate.grid import OccupancyGrid
 from depthnav.navigate.results import spl
 from depthnav.navigate.runner import scene_mjcf
-from depthnav.navigate.sector import all_connected, build_layout, sector_pair
-from depthnav.navigate.world import World, episode_world, forest_world
+from depthnav.navigate.geometry import World
+from depthnav.navigate.worlds import episode_world
+from depthnav.navigate.worlds.forest import forest_world
+from depthnav.navigate.worlds.sector import all_connected, build_layout, sector_pair
 from depthnav.sensor import make_renderer
 from depthnav.trajectory import trajectory_poses
 
@@ -52,13 +54,22 @@ def test_the_dense_world_has_more_kinds_and_objects_than_the_sparse_one():
 
 
 def test_sector_pairs_are_two_different_sectors_and_start_facing_the_route():
-    pairs = {sector_pair(9, 0, p) for p in range(35)}
-    assert all(a != g for a, g in pairs) and len(pairs) > 10
+    drawn = [sector_pair(9, 0, p) for p in range(35)]
+    # Drawn as documented: PCG64 over SeedSequence(seed, spawn_key=(7, pair)), a start of the 9
+    # sectors and a goal of the other 8.
+    expected = []
+    for p in range(35):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(0, spawn_key=(7, p))))
+        start, goal = int(rng.integers(9)), int(rng.integers(8))
+        expected.append((start, goal + (goal >= start)))
+    assert drawn == expected and all(a != g for a, g in drawn)
+    assert len(set(drawn)) == 26  # 35 draws from the 72 ordered pairs of two different sectors
+    assert {sector_pair(9, 0, p) for p in range(2000)} == {(a, g) for a in range(9) for g in range(9) if a != g}
     cfg = load_config(NavigateConfig, None, ["world=sector_sparse"])
     scene = episode_world(cfg, ROBOT, "-", 0, 0)
-    from depthnav.navigate.route import known_path
+    from depthnav.navigate.routing.route import known_path
 
-    path = known_path(scene, ROBOT, 0.05, cfg.planner.path_clearance)
+    path = known_path(scene, ROBOT, 0.05, cfg.planner.route.clearance)
     d = path[1] - path[0]
     assert scene.start[2] == pytest.approx(np.arctan2(d[1], d[0]))
     assert np.allclose(path[0], scene.start[:2]) and np.allclose(path[-1], scene.goal)
@@ -102,9 +113,9 @@ def test_walls_are_collisions_and_a_world_file_runs(tmp_path):
                                   "episodes:\n  - {start: [0, 0, 0], goal: [0, 0.7]}\n"
                                   "  - {start: [0, 0, 1.5708], goal: [0, 0.7]}\n")
     out = tmp_path / "run"
-    proc = run_cli("navigate", "--world", str(world), "--planners", "exhaustive", "--renderer", "raycast",
-                   "--set", "planner.exhaustive_angles=20", "--set", "planner.rotate_threshold=0",
-                   "--out", str(out), "--save-mjcf", str(tmp_path / "w.xml"))
+    proc = cli("navigate", "--world", str(world), "--planners", "exhaustive", "--renderer", "raycast",
+               "--set", "planner.exhaustive.angles=20", "--set", "planner.route.rotate_threshold=0",
+               "--out", str(out), "--save-mjcf", str(tmp_path / "w.xml"))
     assert proc.returncode == 0, proc.stderr
     with open(out / "episodes.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -119,14 +130,14 @@ def test_walls_are_collisions_and_a_world_file_runs(tmp_path):
 def test_world_checks_the_bumper_against_walls():
     from conftest import forest_episode
     from depthnav.navigate.knowledge import make_knowledge
-    from depthnav.navigate.planners import LocalPlanner
+    from depthnav.navigate.local import make_planner
     from test_analytic import StraightAhead
 
     cfg = NavigateConfig()
     cfg.forest.world_x = (-1.0, 3.0)  # the wall stands 3 m ahead
     cfg.forest.goal = (2.5, 0.9)  # off the straight line: the naive planner never gets there
-    planner = LocalPlanner("naive", cfg, WORLD, make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner),
-                           StraightAhead())
+    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
+    planner = make_planner("naive", cfg.planner, WORLD, knowledge, cfg.forest.goal, StraightAhead())
     result = forest_episode(cfg, WORLD, planner, np.zeros((0, 4)), "raycast")
     assert result.outcome == "COLLISION"
     step = WORLD.trajectory.speed * WORLD.trajectory.pose_dt
@@ -135,23 +146,23 @@ def test_world_checks_the_bumper_against_walls():
 
 def test_bad_world_input_is_one_line(tmp_path):
     base = ["navigate", "--planners", "exhaustive", "--renderer", "raycast", "--out"]
-    assert_one_line_error(run_cli(*base, str(tmp_path / "a"), "--world", "moon"), "unknown world 'moon'")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "b"), "--world", str(tmp_path / "none.yaml")),
+    assert_one_line_error(cli(*base, str(tmp_path / "a"), "--world", "moon"), "unknown world 'moon'")
+    assert_one_line_error(cli(*base, str(tmp_path / "b"), "--world", str(tmp_path / "none.yaml")),
                           "does not exist")
     overlap = _world_file(tmp_path, "bounds: {x: [0, 6], y: [0, 4]}\nobjects:\n"
                                     "  - {kind: box, x: 2, y: 2, length: 1, width: 1, height: 0.8}\n"
                                     "  - {kind: cylinder, x: 2.6, y: 2, radius: 0.2, height: 0.8}\n"
                                     "episodes:\n  - {start: [0.5, 0.5, 0], goal: [5, 3]}\n")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "c"), "--world", str(overlap)),
+    assert_one_line_error(cli(*base, str(tmp_path / "c"), "--world", str(overlap)),
                           "objects 0 (box) and 1 (cylinder) overlap")
     closed = _world_file(tmp_path, "bounds: {x: [0, 6], y: [0, 4]}\nwalls:\n  - {x0: 3, y0: 0, x1: 3, y1: 4}\n"
                                    "episodes:\n  - {start: [1, 2, 0], goal: [5, 2]}\n")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "d"), "--world", str(closed)),
+    assert_one_line_error(cli(*base, str(tmp_path / "d"), "--world", str(closed)),
                           "episode 0: the goal (5.0, 2.0) cannot be reached")
     typo = _world_file(tmp_path, "bounds: {x: [0, 6], y: [0, 4]}\nobjects:\n  - {kind: box, x: 2, y: 2, lenght: 1}\n"
                                  "episodes:\n  - {start: [1, 2, 0], goal: [5, 2]}\n")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "e"), "--world", str(typo)), "unknown key 'lenght'")
-    assert_one_line_error(run_cli(*base, str(tmp_path / "f"), "--barrels", "40", "--scenes", "1"),
+    assert_one_line_error(cli(*base, str(tmp_path / "e"), "--world", str(typo)), "unknown key 'lenght'")
+    assert_one_line_error(cli(*base, str(tmp_path / "f"), "--barrels", "40", "--scenes", "1"),
                           "cannot place 40 barrels 1.0 m apart in forest.spawn_x")
     for path in "abcdef":
         assert not (tmp_path / path).exists()

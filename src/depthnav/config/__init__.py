@@ -10,7 +10,8 @@ from depthnav.config.generate import (WORLD_SECTIONS, CameraConfig, GenerateConf
                                       world_differences, world_of)
 from depthnav.config.loader import (Point, Range, collect_overrides, dump_yaml, from_dict,
                                     load_config, merge_overrides, parse_override, read_yaml, to_dict)
-from depthnav.config.navigate import ForestConfig, NavigateConfig, PlannerConfig, SectorConfig
+from depthnav.config.navigate import ForestConfig, NavigateConfig, SectorConfig
+from depthnav.config.planner import PlannerConfig
 from depthnav.config.train import PreprocessConfig, TrainConfig
 
 __all__ = [

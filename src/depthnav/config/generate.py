@@ -14,7 +14,6 @@ from typing import Any, ClassVar, Literal
 
 from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
 from depthnav.errors import ConfigError
-from depthnav.objects import OBJECT_KINDS
 
 MAX_POSES = 100_000
 """Poses per trajectory (and RK4 steps per pose) beyond this are refused: memory, not physics."""
@@ -23,6 +22,10 @@ MAX_RANGE = 20.0
 """The far clip plane of the rendered scenes, metres."""
 MAX_SAMPLES = 100_000_000
 """More samples than this would take weeks on one machine; such a run is refused."""
+
+OBJECT_KINDS = ("can", "cylinder", "pole", "box", "table", "low", "wall")
+"""The object kinds of the obstacle library (:mod:`depthnav.objects` builds and samples each):
+the names ``scene.kinds`` and world files may use."""
 
 WORLD_SECTIONS = ("robot", "camera", "trajectory", "labels")
 """The generation config's sections a trained model depends on (the scene does not: a model

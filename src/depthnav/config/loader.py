@@ -54,7 +54,11 @@ def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
     hints = get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     kwargs: dict[str, Any] = {}
+    renamed = getattr(cls, "RENAMED", {})
     for key, value in data.items():
+        if key in renamed:
+            raise ConfigError(f"config key '{prefix}{key}' is now '{prefix}{renamed[key]}'; rename it in the "
+                              "YAML file or --set")
         if key not in fields:
             raise ConfigError(f"unknown config key '{prefix}{key}' (known keys here: "
                               f"{', '.join(sorted(fields))})")
@@ -155,6 +159,9 @@ def load_config(cls: type[T], path: Path | None, overrides: list[str] | None = N
 
 
 def _convert(tp: Any, value: Any, key: str) -> Any:
+    """``value`` converted to the field type ``tp`` (``key`` names it in errors): dataclasses,
+    Literal, list, tuple, Optional and Annotated points here, bool, int, float and str in
+    :func:`_convert_scalar`."""
     origin = get_origin(tp)
     if origin is Annotated:
         inner, *extras = get_args(tp)
@@ -170,26 +177,42 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
             raise ConfigError(f"{key} must be one of {', '.join(map(str, choices))}; got {value!r}")
         return value
     if origin is list:
-        if isinstance(value, str):
-            value = [v for v in value.split(",") if v.strip()]  # "3,5,7" from the command line
-        if isinstance(value, (int, float)):
-            value = [value]
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{key} must be a list like [3, 5, 7]; got {value!r}")
-        return [_convert(get_args(tp)[0], v, key) for v in value]
+        return _convert_list(get_args(tp)[0], value, key)
     if origin is tuple:
-        args = get_args(tp)
-        if isinstance(value, (int, float, str)) and len(args) == 2:
-            value = [value, value]  # a scalar range means a fixed value
-        if not isinstance(value, (list, tuple)) or len(value) != len(args):
-            raise ConfigError(f"{key} must be a list of {len(args)} values like [low, high]; "
-                              f"got {value!r}")
-        return tuple(_convert(a, v, key) for a, v in zip(args, value))
+        return _convert_tuple(get_args(tp), value, key)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in get_args(tp) if a is not type(None)]
         if value is None:
             return None
         return _convert(args[0], value, key)
+    return _convert_scalar(tp, value, key)
+
+
+def _convert_list(item: Any, value: Any, key: str) -> list:
+    """A list of ``item``: from a YAML list, a comma-separated string ("3,5,7" from the command
+    line) or one number."""
+    if isinstance(value, str):
+        value = [v for v in value.split(",") if v.strip()]
+    if isinstance(value, (int, float)):
+        value = [value]
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{key} must be a list like [3, 5, 7]; got {value!r}")
+    return [_convert(item, v, key) for v in value]
+
+
+def _convert_tuple(args: tuple, value: Any, key: str) -> tuple:
+    """A tuple of the types ``args``; a scalar for a pair (a range) means a fixed value."""
+    if isinstance(value, (int, float, str)) and len(args) == 2:
+        value = [value, value]
+    if not isinstance(value, (list, tuple)) or len(value) != len(args):
+        raise ConfigError(f"{key} must be a list of {len(args)} values like [low, high]; "
+                          f"got {value!r}")
+    return tuple(_convert(a, v, key) for a, v in zip(args, value))
+
+
+def _convert_scalar(tp: Any, value: Any, key: str) -> Any:
+    """``value`` as a bool (only true or false), an int (a whole number, also written as a float
+    or a string), a finite float (YAML reads 1e-3 as a string) or a str; other types as given."""
     if tp is bool:
         if isinstance(value, bool):
             return value
@@ -208,7 +231,7 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
         if isinstance(value, bool):
             raise ConfigError(f"{key} must be a number; got {value!r}")
         try:
-            result = float(value)  # YAML reads 1e-3 as a string
+            result = float(value)
         except (TypeError, ValueError):
             raise ConfigError(f"{key} must be a number; got {value!r}") from None
         if not math.isfinite(result):

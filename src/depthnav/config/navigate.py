@@ -12,6 +12,7 @@ from typing import Literal
 
 from depthnav.config.loader import Point, Range, check_range, non_negative, positive
 from depthnav.config.noise import resolve_noise
+from depthnav.config.planner import PlannerConfig
 from depthnav.errors import ConfigError
 
 
@@ -123,106 +124,6 @@ class SectorConfig:
                               f"({self.sector_size} m)")
         if self.sparse_objects > 50 or self.dense_objects > 50:
             raise ConfigError(f"{prefix}sparse_objects and dense_objects must be at most 50 per sector")
-
-
-@dataclass
-class PlannerConfig:
-    """Candidate generation, collision knowledge, scoring and replanning of the local planners."""
-
-    exhaustive_angles: int = 200
-    """Departure angles the exhaustive planner checks every replanning."""
-    dwa_speeds: int = 10
-    """Linear speeds sampled in the dynamic window (dwa_speeds x dwa_turn_rates arcs)."""
-    dwa_turn_rates: int = 20
-    """Angular speeds sampled in the dynamic window."""
-    dwa_window: float = 1.0
-    """Time the acceleration limits act over to form the dynamic window, seconds."""
-    dwa_horizon: float = 3.0
-    """How far ahead each DWA arc is simulated, seconds (constant arcs curl into circles beyond)."""
-    k: int = 5
-    """Angles the learned planners take from the model."""
-    fallback: Literal["none", "widen", "exhaustive"] = "none"
-    """When every learned candidate is rejected: none (the paper's table), widen (the next k most
-    confident angles, then the next, then the exhaustive family) or exhaustive (that family at
-    once); the extra checks are counted."""
-    sigma: float = 0.3
-    """Std of the Gaussian goal bias, radians (unpublished in the paper)."""
-    integration_dt: float = 0.05
-    """RK4 step of the planners' trajectories, seconds (within 1 mm of the dataset's 0.01 s)."""
-    min_free_distance: float = 0.5
-    """A candidate survives when at least this much of it is collision-free, metres."""
-    goal_heading: float = 1.0
-    """Weight of |end heading - direction from the end to the goal|, per radian."""
-    path_heading: float = 0.3
-    """Weight of |end heading - the start-to-goal path's heading|, per radian."""
-    path_distance: float = 0.3
-    """Weight of the end point's distance from the start-to-goal line, per metre."""
-    goal_distance: float = 1.0
-    """Weight of the end point's distance to the goal, per metre."""
-    obstacle: float = 3.0
-    """Weight of the candidate's blocked share (0: free to its end, 1: blocked at once)."""
-    cartesian_period: float = 1.0
-    """Cost-map planners replan this often, seconds."""
-    perception_fraction: float = 0.6
-    """Perception-space planners replan once this share of the trajectory is done."""
-    check_period: float = 0.5
-    """How often perception-space planners look for a collision on the current trajectory, s."""
-    costmap_resolution: float = 0.05
-    """Cell side of the Cartesian cost map, metres."""
-    costmap_obstacle_range: float = 5.0
-    """Points farther than this (z-depth from the camera) are not marked in the cost map, metres
-    (Nav2's obstacle_max_range; 5 m: the whole sensor range, as the paper's setup)."""
-    costmap_min_height: float = 0.0
-    """Points are marked from max(robot.floor_tolerance, this) above the floor, metres: raise it
-    (Nav2 configurations use 0.05-0.1 m) so a noisy sensor's floor is not mapped as obstacles."""
-    mppi_samples: int = 1000
-    """Control sequences MPPI samples per replanning (its check count; Nav2's default batch)."""
-    mppi_horizon: float = 2.8
-    """How far ahead MPPI rolls its sequences out, seconds (Nav2: 56 steps of 0.05 s)."""
-    mppi_noise_v: float = 0.2
-    """Std of MPPI's linear-speed perturbations, m/s."""
-    mppi_noise_w: float = 0.4
-    """Std of MPPI's turn-rate perturbations, rad/s."""
-    mppi_temperature: float = 0.03
-    """Softmax temperature of MPPI's averaging. The costs are normalised to [0, 1] first, so
-    Nav2's 0.3 (on its unnormalised critics) weighs the samples almost evenly here: the robot
-    then crept at about 0.2 m/s (33 s against 15 s for 8 m); 0.03 drives at the others' speed."""
-    lookahead: float = 2.0
-    """Distance along the global path from the robot's nearest path point to its carrot (the
-    local planners' goal), metres; the barrel forest's path is the straight line to the goal and
-    its carrot the goal itself."""
-    global_resolution: float = 0.05
-    """Cell side of the global planner's occupancy grid, metres."""
-    rotate_threshold: float = 1.0
-    """Following a global path, the robot first turns in place to face a carrot more than this
-    far off its heading, radians (as Nav2's rotation shim does); 0 turns it off. Never in the
-    barrel forest, whose target is the goal ahead."""
-    path_clearance: float = 0.2
-    """The global path keeps this much more than the robot's checked radius from the walls,
-    metres (SPL's shortest path does not: it is the tightest a robot of that size can drive)."""
-
-    def validate(self, prefix: str) -> None:
-        for name in ("exhaustive_angles", "dwa_speeds", "dwa_turn_rates", "dwa_window", "dwa_horizon", "k", "sigma",
-                     "integration_dt", "cartesian_period", "check_period", "costmap_resolution", "mppi_samples",
-                     "mppi_horizon", "mppi_noise_v", "mppi_noise_w", "mppi_temperature", "lookahead",
-                     "global_resolution"):
-            positive(self, name, prefix)
-        for name in ("min_free_distance", "goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle",
-                     "path_clearance", "rotate_threshold", "costmap_min_height"):
-            non_negative(self, name, prefix)
-        positive(self, "costmap_obstacle_range", prefix)
-        if (self.exhaustive_angles > 10_000 or self.dwa_speeds * self.dwa_turn_rates > 10_000
-                or self.mppi_samples > 10_000):
-            raise ConfigError(f"{prefix}exhaustive_angles, dwa_speeds x dwa_turn_rates and mppi_samples must be at "
-                              "most 10000 candidates per replanning")
-        if self.mppi_horizon > 30 or self.global_resolution < 0.01 or self.lookahead > 100:
-            raise ConfigError(f"{prefix}mppi_horizon must be <= 30 s, global_resolution >= 0.01 m and lookahead "
-                              "<= 100 m")
-        if self.integration_dt < 1e-3 or self.costmap_resolution < 0.005:
-            raise ConfigError(f"{prefix}integration_dt must be >= 0.001 s and costmap_resolution >= 0.005 m "
-                              "(finer ones only cost time and memory)")
-        if not 0 < self.perception_fraction <= 1:
-            raise ConfigError(f"{prefix}perception_fraction must be in (0, 1]; got {self.perception_fraction}")
 
 
 @dataclass

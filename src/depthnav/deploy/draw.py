@@ -10,7 +10,7 @@ import numpy as np
 
 from depthnav.camera import angle_columns, project_floor_points
 from depthnav.config import CameraConfig
-from depthnav.deploy.predict import Prediction
+from depthnav.deploy.prediction import Prediction
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
 

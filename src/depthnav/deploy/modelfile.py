@@ -20,7 +20,8 @@ from typing import Any, Callable
 import numpy as np
 
 from depthnav.config import GenerateConfig, from_dict, to_dict
-from depthnav.errors import ConfigError, DepthnavError, opening
+from depthnav.errors import ConfigError, DepthnavError
+from depthnav.paths import require_input_file, saved_torch_kind
 from depthnav.trajectory import departure_angles
 
 META_FILE = "depthnav.json"
@@ -90,14 +91,10 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
 
     ``threads``: intra-op threads of its inference (torch's, process-wide, or the ONNX
     session's); None leaves the runtime's default (every core)."""
-    path = Path(path)
-    opening(path)
-    if path.is_dir():
-        raise DepthnavError(f"model file {path} is a directory; give a file written by `depthnav export`")
-    if not path.is_file():
-        raise DepthnavError(f"model file {path} does not exist; write one with `depthnav export`")
+    path = require_input_file(path, "model file", "write one with `depthnav export`",
+                              "give a file written by `depthnav export`")
     not_ours = DepthnavError(f"{path} is not a depthnav model file; give one written by `depthnav export`")
-    if path.suffix != ".onnx" and _is_checkpoint(path):
+    if saved_torch_kind(path) == "checkpoint":
         raise DepthnavError(f"{path} is a training checkpoint, not an exported model; export it with "
                             f"`depthnav export --checkpoint {path} --out MODEL.pt`")
     if path.suffix == ".onnx":
@@ -116,24 +113,11 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
     return loaded
 
 
-def _is_checkpoint(path: Path) -> bool:
-    """Whether ``path`` looks like a `depthnav train` checkpoint (a torch zip with its data.pkl)."""
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(path) as z:
-            names = z.namelist()
-    except (zipfile.BadZipFile, OSError):
-        return False
-    scripted = any("/code/" in n or n.endswith("depthnav.json") or "/extra/" in n for n in names)
-    return any(n.endswith("/data.pkl") for n in names) and not scripted
-
-
 def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
     try:
         import torch
     except ImportError:
-        raise DepthnavError("model files need torch; pip install 'depthnav[learn]'") from None
+        raise DepthnavError(f"model file {path} needs PyTorch to load: pip install 'depthnav[learn]'") from None
     extra = {META_FILE: ""}
     quiet = logging.getLogger("torch.export")
     level = quiet.level

@@ -1,6 +1,6 @@
 """Depth images recorded by a real robot: ROS 1 ``.bag`` files and ROS 2 bags (``.db3`` or
 ``.mcap``, or their directory) read with the pure-Python ``rosbags`` library, no ROS install,
-and `depthnav predict RECORDING` (:func:`run_recording`).
+and `depthnav predict RECORDING` (:func:`run_recording`, called by :mod:`depthnav.deploy.predict`).
 
 Each sensor_msgs/Image on the chosen topic becomes one frame in the model's image format:
 
@@ -17,6 +17,7 @@ Each sensor_msgs/Image on the chosen topic becomes one frame in the model's imag
 
 from __future__ import annotations
 
+import csv
 import math
 import posixpath
 from dataclasses import dataclass
@@ -26,7 +27,10 @@ from typing import Any
 import numpy as np
 
 from depthnav.config import CameraConfig
+from depthnav.deploy.draw import contact_sheet, write_video
+from depthnav.deploy.prediction import Prediction, predict_depth, prediction_model
 from depthnav.errors import DepthnavError
+from depthnav.goal import parse_goal
 from depthnav.paths import require_new_file
 
 ROS_EXTRA = "pip install 'depthnav[ros]'"
@@ -221,9 +225,6 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
                                    (opts.video, "--video", (".gif", ".mp4"))):
         if path is not None:
             require_new_file(path, option, suffixes, inputs)
-    from depthnav.deploy.predict import predict_depth, prediction_model
-    from depthnav.goal import parse_goal
-
     target = parse_goal(goal) if goal is not None else None
     model = prediction_model(model_path, top_k, target, sigma, threads)
     camera = model.world.camera
@@ -239,23 +240,18 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
         _write_frames_csv(opts.csv, frames, stamps, predictions)
         lines.append(f"per-frame predictions written to {opts.csv}")
     images = [f.depth for f in frames]
-    if png is not None or opts.video is not None:
-        from depthnav.deploy.draw import contact_sheet, write_video
-
-        if png is not None:
-            contact_sheet(predictions, images, stamps, camera, png)
-            lines.append(f"contact sheet drawn to {png}")
-        if opts.video is not None:
-            write_video(predictions, images, stamps, camera, opts.video)
-            lines.append(f"video written to {opts.video}")
+    if png is not None:
+        contact_sheet(predictions, images, stamps, camera, png)
+        lines.append(f"contact sheet drawn to {png}")
+    if opts.video is not None:
+        write_video(predictions, images, stamps, camera, opts.video)
+        lines.append(f"video written to {opts.video}")
     return "\n".join(lines)
 
 
-def _write_frames_csv(path: Path, frames: list[Frame], stamps: list[float], predictions: list[Any]) -> None:
+def _write_frames_csv(path: Path, frames: list[Frame], stamps: list[float], predictions: list[Prediction]) -> None:
     """One row per frame: index, stamp (ns and s from the first), the top-k angles (rad) and
     confidences, and the to-goal candidates when a goal was given; written whole, then renamed."""
-    import csv
-
     k = len(predictions[0].top)
     header = ["frame", "stamp_ns", "time_s"] + [f"{c}{r + 1}" for r in range(k) for c in ("angle", "confidence")]
     if predictions[0].to_goal is not None:

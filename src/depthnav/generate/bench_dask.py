@@ -18,7 +18,8 @@ from pathlib import Path
 from depthnav.bench_targets import Target, require_count
 from depthnav.config import GenerateConfig, load_config
 from depthnav.errors import DepthnavError
-from depthnav.generate.stage import generate
+from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.generate.stage import SampleGenerator, generate
 
 
 @dataclass
@@ -67,9 +68,6 @@ def run_benchmark(samples: int = 2000, rounds: int = 2) -> DaskBench:
                 out.unlink()
         bench.block_seconds = worker_seconds / rounds / -(-samples // cfg.block_size)
         probe = Path(tmp) / "parts.h5"
-        from depthnav.generate.partial import PartialRun, partial_dir
-        from depthnav.generate.stage import SampleGenerator
-
         arrays = SampleGenerator(cfg).block(0)
         parts = PartialRun(partial_dir(probe))
         parts.create({"probe": True})

@@ -9,16 +9,17 @@ from typing import Any
 
 import numpy as np
 
+from depthnav.camera import project_floor_points
+from depthnav.config import GenerateConfig
+from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, SOLIDS, STATS, label_key,
                               open_dataset, stored_config)
-from depthnav.camera import project_floor_points
-from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.errors import DepthnavError
-from depthnav.objects import unpad_solids
 from depthnav.figures import pyplot, save_figure
-from depthnav.noise import SensorNoise
-from depthnav.paths import require_new_file
 from depthnav.labels import collision_free
+from depthnav.noise import SensorNoise
+from depthnav.objects import CYLINDER, HALF_A, KIND, X, Y, box_corners, unpad_solids
+from depthnav.paths import require_new_file
 
 HISTOGRAM_EDGES = np.arange(0.0, 5.5, 0.5)
 """Bin edges of the printed distance histogram, metres."""
@@ -112,6 +113,29 @@ def format_summary(s: Summary) -> str:
     return "\n".join(lines)
 
 
+@dataclass
+class _Sample:
+    """What the sample picture shows of one sample, read from the file."""
+
+    cfg: GenerateConfig
+    depth: np.ndarray
+    """(H, W) depth image, metres, NaN = no return."""
+    scene: np.ndarray
+    """The cans (n, 4) or, for a mixed scene, the solids (m, 8)."""
+    poses: np.ndarray
+    """(A, P, 3) trajectory poses, metres and radians."""
+    last: dict[str, np.ndarray]
+    """Per checker, (A,) index of each trajectory's last free pose."""
+    distance: dict[str, np.ndarray]
+    """Per checker, (A,) distance to each trajectory's last free pose, metres."""
+    threshold: float
+    """The collision-free threshold, metres."""
+
+    @property
+    def mixed(self) -> bool:
+        return self.cfg.scene.family == "mixed"
+
+
 def draw_sample(path: Path, index: int, out: Path, noise: str = "none") -> None:
     """The paper's training-sample figure for sample ``index``: the depth image with each
     trajectory's collision-free poses (perception labels) projected into it in green, beside a
@@ -121,81 +145,84 @@ def draw_sample(path: Path, index: int, out: Path, noise: str = "none") -> None:
     import matplotlib
 
     plt = pyplot()
-    from matplotlib.patches import Circle
-
-    with open_dataset(path) as f:
-        n = f[DEPTH].shape[0]
-        if not 0 <= index < n:
-            raise DepthnavError(f"--index {index} is out of range; {path} holds samples 0..{n - 1}")
-        cfg = stored_config(f)
-        depth = f[DEPTH][index]
-        mixed = cfg.scene.family == "mixed"
-        scene = unpad_solids(f[SOLIDS][index]) if mixed else f[OBSTACLES][index]
-        poses = f[POSES][:]
-        last = {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS}
-        threshold = float(f["labels"].attrs["collision_free_threshold"])
-        distance = {c: f[label_key(c, "distance")][index] for c in CHECKERS}
-    cam = cfg.camera
+    sample = _read_sample(path, index)
+    cam = sample.cfg.camera
     setting = resolve_noise(noise, "--noise")
-    noisy = SensorNoise(setting, cam, "inspect/noise").image(depth, index) if noise != "none" else None
+    noisy = SensorNoise(setting, cam, "inspect/noise").image(sample.depth, index) if noise != "none" else None
     ratios = [1.2, 1.2, 1] if noisy is not None else [1.2, 1]
     fig, axes = plt.subplots(1, len(ratios), figsize=(6 * len(ratios), 5), gridspec_kw={"width_ratios": ratios})
-    ax_img, ax_top = axes[0], axes[-1]
-    shown = np.ma.masked_invalid(depth)
     cmap = matplotlib.colormaps["viridis"].copy()
     cmap.set_bad("black")
     if noisy is not None:
         axes[1].imshow(np.ma.masked_invalid(noisy), cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
         axes[1].set_title(f"the same image with {noise_label(noise)} sensor noise")
-    im = ax_img.imshow(shown, cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
-    fig.colorbar(im, ax=ax_img, label="depth (m), black = no return", fraction=0.04)
-    for a in range(poses.shape[0]):
-        free = poses[a, 1:last["perception"][a] + 1, :2]
-        uv = project_floor_points(free, cam)
-        inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
-        ax_img.plot(uv[inside, 0], uv[inside, 1], ".", color="lime", markersize=1.5)
-    ax_img.set_title(f"sample {index}: depth with perception-free poses (green)")
-    ax_img.set_xlim(-0.5, cam.width - 0.5)
-    ax_img.set_ylim(cam.height - 0.5, -0.5)
-
-    if mixed:
-        for patch in solid_patches(scene):
-            ax_top.add_patch(patch)
-    else:
-        for x, y, r, _ in scene:
-            ax_top.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
-    radius = cfg.robot.radius
-    ax_top.add_patch(Circle((0, 0), radius, fill=False, color="black"))
-    half_fov = np.arctan(cam.width / 2 / cam.fx)
-    for side in (-1, 1):
-        ax_top.plot([0, side * 6 * np.sin(half_fov)], [cam.mount_x, cam.mount_x + 6 * np.cos(half_fov)],
-                    "--", color="gray", linewidth=0.8)
-    for a in range(poses.shape[0]):
-        ax_top.plot(poses[a, :, 1], poses[a, :, 0], color="lightgray", linewidth=0.6)
-        p = poses[a, :last["perception"][a] + 1]
-        ok = distance["perception"][a] >= threshold
-        ax_top.plot(p[:, 1], p[:, 0], color="green" if ok else "orange", linewidth=0.9)
-        w = poses[a, max(last["world"][a], 0)]
-        ax_top.plot(w[1], w[0], "x", color="tab:red", markersize=3)
-    ax_top.set_xlim(3.5, -3.5)  # y to the left, as seen from behind the robot
-    ax_top.set_ylim(-0.5, 6)
-    ax_top.set_aspect("equal")
-    ax_top.set_xlabel("y (m, left)")
-    ax_top.set_ylabel("x (m, ahead)")
-    ax_top.set_title("top-down: perception-free stretch (green >= %.1f m, orange shorter),\n"
-                     "world checker's last free pose (red x), field of view (dashed)" % threshold,
-                     fontsize=9)
+    _draw_depth(fig, axes[0], sample, index, cmap)
+    _draw_top_down(axes[-1], sample)
     fig.tight_layout()
     save_figure(fig, out, dpi=110)
 
 
-def solid_outline(solid: np.ndarray) -> np.ndarray:
-    """(4, 2) corners (x, y) of a box solid's footprint, metres: its half-lengths half_a, half_b
-    along its own axes, turned by yaw about its centre."""
-    _, x, y, _, _, a, b, yaw = solid
-    c, s = np.cos(yaw), np.sin(yaw)
-    local = np.array([[a, b], [-a, b], [-a, -b], [a, -b]])
-    return np.array([x, y]) + local @ np.array([[c, s], [-s, c]])
+def _read_sample(path: Path, index: int) -> _Sample:
+    """Sample ``index`` of the dataset at ``path``, or a one-line error when it is out of range."""
+    with open_dataset(path) as f:
+        n = f[DEPTH].shape[0]
+        if not 0 <= index < n:
+            raise DepthnavError(f"--index {index} is out of range; {path} holds samples 0..{n - 1}")
+        cfg = stored_config(f)
+        scene = unpad_solids(f[SOLIDS][index]) if cfg.scene.family == "mixed" else f[OBSTACLES][index]
+        return _Sample(cfg, f[DEPTH][index], scene, f[POSES][:],
+                       {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS},
+                       {c: f[label_key(c, "distance")][index] for c in CHECKERS},
+                       float(f["labels"].attrs["collision_free_threshold"]))
+
+
+def _draw_depth(fig: Any, ax: Any, sample: _Sample, index: int, cmap: Any) -> None:
+    """The depth image with each trajectory's perception-free poses projected into it in green."""
+    cam = sample.cfg.camera
+    im = ax.imshow(np.ma.masked_invalid(sample.depth), cmap=cmap, vmin=cam.min_range, vmax=cam.max_range)
+    fig.colorbar(im, ax=ax, label="depth (m), black = no return", fraction=0.04)
+    poses, last = sample.poses, sample.last["perception"]
+    for a in range(poses.shape[0]):
+        uv = project_floor_points(poses[a, 1:last[a] + 1, :2], cam)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+        ax.plot(uv[inside, 0], uv[inside, 1], ".", color="lime", markersize=1.5)
+    ax.set_title(f"sample {index}: depth with perception-free poses (green)")
+    ax.set_xlim(-0.5, cam.width - 0.5)
+    ax.set_ylim(cam.height - 0.5, -0.5)
+
+
+def _draw_top_down(ax: Any, sample: _Sample) -> None:
+    """The scene from above (x ahead, y to the left), the robot, the field of view, every
+    trajectory and both checkers' free stretches."""
+    from matplotlib.patches import Circle
+
+    cam, poses = sample.cfg.camera, sample.poses
+    if sample.mixed:
+        for patch in solid_patches(sample.scene):
+            ax.add_patch(patch)
+    else:
+        for x, y, r, _ in sample.scene:
+            ax.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
+    ax.add_patch(Circle((0, 0), sample.cfg.robot.radius, fill=False, color="black"))
+    half_fov = np.arctan(cam.width / 2 / cam.fx)
+    for side in (-1, 1):
+        ax.plot([0, side * 6 * np.sin(half_fov)], [cam.mount_x, cam.mount_x + 6 * np.cos(half_fov)],
+                "--", color="gray", linewidth=0.8)
+    for a in range(poses.shape[0]):
+        ax.plot(poses[a, :, 1], poses[a, :, 0], color="lightgray", linewidth=0.6)
+        p = poses[a, :sample.last["perception"][a] + 1]
+        ok = sample.distance["perception"][a] >= sample.threshold
+        ax.plot(p[:, 1], p[:, 0], color="green" if ok else "orange", linewidth=0.9)
+        w = poses[a, max(sample.last["world"][a], 0)]
+        ax.plot(w[1], w[0], "x", color="tab:red", markersize=3)
+    ax.set_xlim(3.5, -3.5)  # y to the left, as seen from behind the robot
+    ax.set_ylim(-0.5, 6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y (m, left)")
+    ax.set_ylabel("x (m, ahead)")
+    ax.set_title("top-down: perception-free stretch (green >= %.1f m, orange shorter),\n"
+                 "world checker's last free pose (red x), field of view (dashed)" % sample.threshold,
+                 fontsize=9)
 
 
 def solid_patches(solids: np.ndarray) -> list[Any]:
@@ -203,14 +230,12 @@ def solid_patches(solids: np.ndarray) -> list[Any]:
     circles for cylinders, turned rectangles for boxes."""
     from matplotlib.patches import Circle, Polygon
 
-    from depthnav.objects import CYLINDER, HALF_A, KIND, X, Y
-
     patches = []
     for solid in solids:
         if solid[KIND] == CYLINDER:
             patches.append(Circle((solid[Y], solid[X]), solid[HALF_A], color="tab:brown", alpha=SOLID_ALPHA))
         else:
-            patches.append(Polygon(solid_outline(solid)[:, ::-1], closed=True, color="tab:brown",
+            patches.append(Polygon(box_corners(solid)[:, ::-1], closed=True, color="tab:brown",
                                    alpha=SOLID_ALPHA))
     return patches
 

@@ -8,52 +8,37 @@ gives the same file as an uninterrupted one.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import multiprocessing as mp
-import os
-import shutil
-import signal
 import sys
 import time
-from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, NoReturn
+from typing import NoReturn
 
 import numpy as np
 import yaml
 from tqdm import tqdm
 
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
-from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config, to_dict
+from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, DatasetWriter,
-                              config_yaml, label_key, open_dataset, pad_solids, per_sample_keys,
-                              deflate_chunk, write_virtual)
+from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, config_yaml,
+                              deflate_chunk, label_key, open_dataset, pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
+from depthnav.engines import Engine, Probe, Task, check_worker_count, config_digest, open_engine
+from depthnav.generate.assemble import Assembler, n_blocks
 from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.objects import SolidChecker
 from depthnav.paths import OutputLock, prepare_output
-from depthnav.provenance import provenance
 from depthnav.scene import sample_obstacles, sample_solids
 from depthnav.sensor import scene_renderer
 from depthnav.noise import SensorNoise
 from depthnav import rng as streams
 from depthnav.stats import PixelStats
-from depthnav.trajectory import departure_angles, pose_times, trajectory_poses
+from depthnav.trajectory import departure_angles, trajectory_poses
 
 
-
-def noise_provenance(cfg: GenerateConfig) -> dict[str, object]:
-    """The noise a file's images carry, for its provenance: nothing for clean files."""
-    if cfg.noise == "none":
-        return {}
-    return {"noise": {"setting": cfg.noise, "parameters": to_dict(resolve_noise(cfg.noise, "noise"))}}
-
-MAX_WORKERS = 4 * (os.cpu_count() or 1)
-"""More worker processes than this only oversubscribe the cores."""
 
 STAGES = ("scene", "render", "perception_check", "world_check", "labels", "noise", "encode", "stats")
 
@@ -61,10 +46,6 @@ STAGES = ("scene", "render", "perception_check", "world_check", "labels", "noise
 def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
     """The generator of sample ``index``: depends on (seed, split, index) only."""
     return streams.generator(f"scene/{cfg.split}", cfg.seed, index)
-
-
-def n_blocks(cfg: GenerateConfig) -> int:
-    return -(-cfg.samples // cfg.block_size)
 
 
 def sample_scene(cfg: GenerateConfig, index: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -154,28 +135,25 @@ class GenerateResult:
     """Seconds per stage summed over every worker, plus 'assemble' in the main process."""
 
 
-_WORKER: SampleGenerator | None = None
-_PARTIAL: PartialRun | None = None
+class BlockWorker:
+    """One process's worker: makes a block and writes it as a part file of the partial run."""
+
+    def __init__(self, generator: SampleGenerator, partial: PartialRun) -> None:
+        self.generator, self.partial = generator, partial
+
+    def __call__(self, block: int) -> tuple[int, int, dict[str, float]]:
+        """(block, samples, seconds by stage) of block ``block``, written."""
+        generator = self.generator
+        before = dict(generator.timings)
+        arrays = generator.block(block)
+        self.partial.write_block(block, arrays)
+        return block, len(arrays["depth_offsets"]) - 1, {k: generator.timings[k] - before[k] for k in STAGES}
 
 
-def _init_worker(config_yaml: str, root: str, poses: np.ndarray) -> None:
-    global _WORKER, _PARTIAL
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the main process, which stops the pool
-    _WORKER = SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses)
-    _PARTIAL = PartialRun(Path(root))
-
-
-def run_block(generator: SampleGenerator, partial: PartialRun, block: int) -> tuple[int, int, dict[str, float]]:
-    """Make block ``block`` and write it as a part file: (block, samples, seconds by stage)."""
-    before = dict(generator.timings)
-    arrays = generator.block(block)
-    partial.write_block(block, arrays)
-    return block, len(arrays["depth_offsets"]) - 1, {k: generator.timings[k] - before[k] for k in STAGES}
-
-
-def _run_block(block: int) -> tuple[int, int, dict[str, float]]:
-    assert _WORKER is not None and _PARTIAL is not None
-    return run_block(_WORKER, _PARTIAL, block)
+def block_worker(config_yaml: str, root: str, poses: np.ndarray) -> BlockWorker:
+    """The task factory every engine's worker calls once: its renderer, checkers and part writer."""
+    return BlockWorker(SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses),
+                       PartialRun(Path(root)))
 
 
 def _manifest(cfg: GenerateConfig) -> dict[str, object]:
@@ -253,9 +231,8 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     ``shard_size`` (a multiple of block_size) the samples go to files of that many in
     ``OUT.shards/`` and ``out`` holds virtual datasets over them, read like any dataset file.
     With ``dask`` (local, local:N or tcp://HOST:PORT) the blocks are tasks on that cluster
-    (:mod:`depthnav.generate.engine_dask`) instead of ``workers`` local processes."""
-    if not 1 <= workers <= MAX_WORKERS:
-        raise DepthnavError(f"--workers must be in 1..{MAX_WORKERS}; got {workers}")
+    (:mod:`depthnav.engines`) instead of ``workers`` local processes."""
+    check_worker_count(workers)
     cfg.validate()
     resolve_noise(cfg.noise, "noise")
     out = Path(out)
@@ -272,17 +249,14 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         scene_renderer("gl", cfg.robot, cfg.camera, cfg.scene).close()
     poses = local.poses if local is not None else trajectory_poses(cfg.trajectory, cfg.robot)
     _check_labels(cfg, poses)
-    with ExitStack() as engine, OutputLock(out):
-        client = None
-        if dask is not None:  # reached (or refused) before anything is written
-            from depthnav.generate.engine_dask import check_workers, dask_client
-
-            client = engine.enter_context(dask_client(dask))
+    # the engine is reached (or refused) before anything is written
+    with open_engine(workers, dask) as engine, OutputLock(out):
         partial = _prepare(cfg, out, resume, overwrite)
-        if client is not None:
-            check_workers(client, dump_yaml(cfg), partial.root)
+        engine.check(Probe(config_digest, (GenerateConfig, dump_yaml(cfg)), writes=partial.root))
+        task = Task(block_worker, (dump_yaml(cfg), str(partial.root), poses),
+                    local=BlockWorker(local, partial) if local is not None else None)
         try:
-            return _fill(cfg, out, partial, local, poses, workers, progress, shard_size, client)
+            return _fill(cfg, out, partial, engine, task, progress, shard_size)
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is None:
@@ -304,10 +278,9 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, exc: Keybo
         raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}", signal_name(exc)) from None
 
 
-def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGenerator | None,
-          poses: np.ndarray, workers: int, progress: bool, shard_size: int = 0,
-          client: Any = None) -> GenerateResult:
-    """Generate the blocks not yet on disk and assemble the file."""
+def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, task: Task, progress: bool,
+          shard_size: int = 0) -> GenerateResult:
+    """Generate the blocks not yet on disk (as they finish, on any engine) and assemble the file."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
     pending = [b for b in range(total_blocks) if b not in done]
@@ -316,27 +289,15 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, local: SampleGene
     reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
     bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
-    assembler = _Assembler(cfg, partial, poses, shard_dir(out), shard_size)
+    poses = task.payload[2]
+    assembler = Assembler(cfg, partial, poses, shard_dir(out), shard_size)
     try:
         assembler.ready(done)
-        with ExitStack() as engines:
-            finished: Iterable[tuple[int, int, dict[str, float]]] = ()
-            if local is not None:
-                finished = (run_block(local, partial, block) for block in pending)
-            elif pending and client is not None:  # blocks as tasks on a dask cluster
-                from depthnav.generate.engine_dask import run_blocks
-
-                finished = run_blocks(client, dump_yaml(cfg), partial.root, poses, pending)
-            elif pending:
-                ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
-                pool = engines.enter_context(ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
-                                                      initargs=(dump_yaml(cfg), str(partial.root), poses)))
-                finished = pool.imap_unordered(_run_block, pending)
-            for block, count, spent in finished:
-                for k in STAGES:
-                    timings[k] += spent[k]
-                bar.update(count)
-                assembler.ready([block])  # the main process writes while workers work
+        for block, count, spent in engine.map(task, pending, ordered=False):
+            for k in STAGES:
+                timings[k] += spent[k]
+            bar.update(count)
+            assembler.ready([block])  # the main process writes while workers work
         assembler.finish(out)
     finally:
         bar.close()  # before any error line
@@ -355,114 +316,3 @@ def run(config: Path | None, overrides: list[str], out: Path, workers: int, resu
     return (f"wrote {result.samples} samples to {result.out} in {result.seconds:.1f} s "
             f"({rate:.0f} samples/s; {result.blocks_reused} blocks reused from an interrupted run)\n"
             f"summary: depthnav inspect {result.out}")
-
-
-class _Assembler:
-    """Writes finished blocks into ``OUT.partial/assembled.h5`` in block order as they become
-    available, merging their statistics in that order, and moves the file to ``out`` at the end.
-
-    The part files stay the source of truth: a resumed run assembles again from scratch.
-    """
-
-    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray, shards: Path | None = None,
-                 shard_size: int = 0) -> None:
-        """Args:
-            poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
-            shards: with ``shard_size``, the shard directory's final name (``OUT.shards``): the
-                samples go to shard files of ``shard_size`` samples there, and the file at
-                ``out`` holds virtual datasets over them.
-        """
-        self.cfg, self.partial = cfg, partial
-        self.tmp = partial.root / "assembled.h5"
-        self.provenance = provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg))
-        self.family = (departure_angles(cfg.trajectory), poses, pose_times(cfg.trajectory))
-        self.shard_size, self.shards = shard_size, shards
-        self.shard, self.shard_stats = -1, PixelStats.empty((cfg.camera.height, cfg.camera.width))
-        self.writer: DatasetWriter | None = None
-        if shard_size:
-            shutil.rmtree(partial.root / shards.name, ignore_errors=True)  # assembled again from the parts
-            (partial.root / shards.name).mkdir()
-        else:
-            self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, *self.family, self.provenance)
-        self.stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
-        self.available: set[int] = set()
-        self.next_block = 0
-        self.seconds = 0.0
-        self.closed = False
-
-    def ready(self, blocks: Iterable[int]) -> None:
-        """Note finished blocks and write every block that is now next in order."""
-        t0 = time.perf_counter()
-        self.available.update(blocks)
-        while self.next_block in self.available:
-            self._write(self.next_block)
-            self.available.discard(self.next_block)
-            self.next_block += 1
-        self.seconds += time.perf_counter() - t0
-
-    def _write(self, block: int) -> None:
-        part = self.partial.read_block(block)
-        offsets, data = part["depth_offsets"], part["depth_chunks"]
-        chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
-        start = block * self.cfg.block_size
-        block_stats = PixelStats(int(part["stats_n_images"]), part["stats_count"], part["stats_mean"],
-                                 part["stats_m2"])
-        if self.shard_size:
-            self._open_shard(start // self.shard_size)
-            start -= self.shard * self.shard_size
-            self.shard_stats = self.shard_stats.merge(block_stats)
-        assert self.writer is not None
-        self.writer.write_block(start, chunks, part)
-        self.stats = self.stats.merge(block_stats)
-
-    def _open_shard(self, shard: int) -> None:
-        """Finish the open shard file and start shard ``shard`` (consecutive samples)."""
-        if shard == self.shard:
-            return
-        self._finish_shard()
-        cfg, size = self.cfg, self.shard_size
-        first = shard * size
-        part_cfg = dataclasses.replace(cfg, samples=min(size, cfg.samples - first))
-        path = self.partial.root / self.shards.name / f"shard-{shard:05d}.h5"
-        self.writer = DatasetWriter(path, part_cfg, cfg.scene.n_cans, *self.family,
-                                    {**self.provenance, "shard": shard, "first_sample": first})
-        self.writer.file.attrs["shard_first_sample"] = first
-        self.shard, self.shard_stats = shard, PixelStats.empty((cfg.camera.height, cfg.camera.width))
-
-    def _finish_shard(self) -> None:
-        if self.writer is not None and self.shard >= 0:
-            self.writer.finish(self.shard_stats)
-            self.writer = None
-
-    def finish(self, out: Path) -> None:
-        """Store the statistics, close the file and move it to ``out``; drop the partial run."""
-        assert self.next_block == n_blocks(self.cfg), "every block must be written first"
-        t0 = time.perf_counter()
-        if self.shard_size:
-            self._finish_shard()
-            self.closed = True
-            names = sorted(p.name for p in (self.partial.root / self.shards.name).iterdir())
-            write_virtual(self.tmp, self.cfg, [Path(self.shards.name) / n for n in names], self.stats,
-                          {**self.provenance, "shard_size": self.shard_size})
-            if self.shards.exists():
-                shutil.rmtree(self.shards)  # the replaced run's shards (--overwrite)
-            os.replace(self.partial.root / self.shards.name, self.shards)
-        else:
-            assert self.writer is not None
-            self.writer.finish(self.stats)
-            self.closed = True
-            if self.shards is not None and self.shards.exists():
-                shutil.rmtree(self.shards)  # a sharded run this one replaces
-        os.replace(self.tmp, out)
-        self.partial.remove()
-        self.seconds += time.perf_counter() - t0
-
-    def close(self) -> None:
-        """Close an unfinished file (after a failure: its own error must not hide the first)."""
-        if not self.closed:
-            self.closed = True
-            try:
-                if self.writer is not None:
-                    self.writer.close()
-            except OSError:
-                pass

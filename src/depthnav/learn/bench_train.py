@@ -29,7 +29,7 @@ from depthnav.generate.stage import generate
 from depthnav.learn.checkpoint import build_model
 from depthnav.learn.data import MIB, DepthDataset, images_nbytes, make_loader, read_meta, targets_for
 from depthnav.learn.model import DepthNavNet, loss_fn
-from depthnav.learn.train import cached_features, peak_rss_mib, pick_device
+from depthnav.learn.loop import cached_features, peak_rss_mib, pick_device
 from depthnav.noise import SensorNoise
 from depthnav.rng import epoch_seed
 

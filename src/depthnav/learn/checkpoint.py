@@ -19,9 +19,10 @@ import torch
 import yaml
 
 from depthnav.config import GenerateConfig, TrainConfig, from_dict
-from depthnav.errors import DepthnavError, opening
+from depthnav.errors import DepthnavError
 from depthnav.learn.model import DepthNavNet
 from depthnav.learn.preprocess import Preprocess
+from depthnav.paths import require_input_file, saved_torch_kind
 
 FORMAT = "depthnav.checkpoint"
 VERSION = 2
@@ -37,13 +38,9 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """Load and check a depthnav checkpoint, or raise a one-line DepthnavError."""
-    path = Path(path)
-    opening(path)
-    if path.is_dir():
-        raise DepthnavError(f"checkpoint {path} is a directory; give a checkpoint file such as {path / 'best.pt'}")
-    if not path.is_file():
-        raise DepthnavError(f"checkpoint {path} does not exist; train one with `depthnav train`")
-    if _is_exported_model(path):
+    path = require_input_file(path, "checkpoint", "train one with `depthnav train`",
+                              f"give a checkpoint file such as {Path(path) / 'best.pt'}")
+    if saved_torch_kind(path) == "model":
         raise DepthnavError(f"{path} is an exported model, not a checkpoint; give the run's best.pt or last.pt")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
@@ -56,19 +53,6 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise DepthnavError(f"checkpoint {path} has format version {ckpt.get('version')}, this depthnav "
                             f"reads {VERSION}; retrain with this version")
     return ckpt
-
-
-def _is_exported_model(path: Path) -> bool:
-    """Whether ``path`` is a file written by `depthnav export` (a zip holding depthnav.json, or ONNX)."""
-    import zipfile
-
-    if path.suffix == ".onnx":
-        return True
-    try:
-        with zipfile.ZipFile(path) as z:
-            return any(name.endswith("depthnav.json") for name in z.namelist())
-    except (zipfile.BadZipFile, OSError):
-        return False
 
 
 def checkpoint_config(ckpt: dict[str, Any]) -> TrainConfig:

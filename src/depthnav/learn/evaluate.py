@@ -13,16 +13,16 @@ from typing import Any
 import numpy as np
 import torch
 
+from depthnav.config import GenerateConfig, to_dict, world_differences
+from depthnav.config.noise import NoiseConfig, noise_label, resolve_noise
 from depthnav.errors import DepthnavError
-from depthnav.paths import require_new_file
-from depthnav.config import to_dict, world_differences
-from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
-from depthnav.learn.data import DepthDataset, make_loader, read_meta
+from depthnav.learn.data import DatasetMeta, DepthDataset, make_loader, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
 from depthnav.learn.timing import median_seconds
 from depthnav.noise import SensorNoise
+from depthnav.paths import require_new_file
 from depthnav.trajectory import departure_angles
 
 TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
@@ -52,38 +52,14 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
     setting of ``noises`` (default: clean only) evaluates on noisy copies of the images, image i
     keyed by (``noise_seed``, i), so every checkpoint sees the same noisy images; the labels stay
     the clean scene's."""
-    if not checkpoints:
-        raise DepthnavError("give at least one --checkpoint")
-    noises = noises or ["none"]
-    settings = {spec: resolve_noise(spec, "--noise") for spec in noises}
-    if len(settings) != len(noises):
-        raise DepthnavError("a --noise setting is given twice; give each once")
-    seen = [str(Path(c).resolve()) for c in checkpoints]
-    if len(set(seen)) != len(seen):
-        raise DepthnavError("a --checkpoint is given twice; give each checkpoint once")
+    settings = _check_request(checkpoints, noises or ["none"])
     report = EvalReport(str(data))
     for i, path in enumerate(checkpoints):
         ckpt = load_checkpoint(path)
         cfg = checkpoint_config(ckpt)
         meta = read_meta(data, cfg.labels)
         world = checkpoint_world(ckpt)
-        differ = world_differences(world, meta.world)
-        if differ:
-            message = (f"{data} was generated for another world than {path} was trained for "
-                       f"({'; '.join(differ[:4])})")
-            shapes_differ = (list(meta.image_size) != [world.camera.height, world.camera.width]
-                             or len(meta.angles) != world.trajectory.n_angles)
-            if not force or shapes_differ:
-                raise DepthnavError(message + "; evaluate on data generated with the model's settings"
-                                    + ("" if shapes_differ else ", or pass --force"))
-            print(f"warning: {message}; evaluated anyway (--force)", file=sys.stderr)
-            report.forced.append(message)
-        trained_on = ckpt["dataset"]
-        if (trained_on["seed"], trained_on["split"], trained_on["n_samples"]) == (meta.seed, meta.split, meta.n_samples):
-            line = (f"{data} is the file {path} was trained on (seed {meta.seed}, split {meta.split}); these "
-                    "metrics are not held-out")
-            print(f"warning: {line}", file=sys.stderr)
-            report.forced.append(line)
+        report.forced += _check_world(path, data, ckpt, meta, world, force)
         angles = departure_angles(world.trajectory)
         threshold, tie = world.labels.collision_free_threshold, float(ckpt["tie_tolerance"])
         if i == 0:
@@ -93,17 +69,9 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
         model = model_from_checkpoint(ckpt)
         for spec, noise in settings.items():
             sensor = SensorNoise(noise, meta.world.camera, "evaluate/noise", noise_seed) if noise.active else None
-            loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples), noise=sensor), batch_size,
-                                 shuffle=False)
-            outputs = []
-            with torch.no_grad():
-                for depth, _ in loader:
-                    outputs.append(scores(model(depth), cfg.head).numpy())
-            metrics = head_metrics(cfg.head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
-            first = next(iter(loader))[0][:1]
-            metrics["latency_ms_batch1"] = 1000.0 * median_seconds(model, first, 20)
+            metrics = _metrics(model, cfg.head, data, meta, sensor, batch_size, angles, threshold, tie)
             name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
-            if noises != ["none"]:
+            if list(settings) != ["none"]:
                 name += f" [{noise_label(spec)}]"
             report.columns[name] = metrics
             report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
@@ -112,6 +80,60 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
                                  "trained_with": ckpt.get("augment", {}).get("setting", "none")}
             report.noise[spec] = to_dict(noise)
     return report
+
+
+def _check_request(checkpoints: list[Path], noises: list[str]) -> dict[str, NoiseConfig]:
+    """The resolved noise settings, after refusing no checkpoint and repeated ones."""
+    if not checkpoints:
+        raise DepthnavError("give at least one --checkpoint")
+    settings = {spec: resolve_noise(spec, "--noise") for spec in noises}
+    if len(settings) != len(noises):
+        raise DepthnavError("a --noise setting is given twice; give each once")
+    seen = [str(Path(c).resolve()) for c in checkpoints]
+    if len(set(seen)) != len(seen):
+        raise DepthnavError("a --checkpoint is given twice; give each checkpoint once")
+    return settings
+
+
+def _check_world(path: Path, data: Path, ckpt: dict[str, Any], meta: DatasetMeta, world: GenerateConfig,
+                 force: bool) -> list[str]:
+    """The warnings to record for evaluating the checkpoint at ``path`` on ``data``: a world
+    mismatch accepted with ``force`` (refused without it, or when the shapes differ), and data
+    that is the checkpoint's own training file; each is printed as a warning too."""
+    forced = []
+    differ = world_differences(world, meta.world)
+    if differ:
+        message = (f"{data} was generated for another world than {path} was trained for "
+                   f"({'; '.join(differ[:4])})")
+        shapes_differ = (list(meta.image_size) != [world.camera.height, world.camera.width]
+                         or len(meta.angles) != world.trajectory.n_angles)
+        if not force or shapes_differ:
+            raise DepthnavError(message + "; evaluate on data generated with the model's settings"
+                                + ("" if shapes_differ else ", or pass --force"))
+        print(f"warning: {message}; evaluated anyway (--force)", file=sys.stderr)
+        forced.append(message)
+    trained_on = ckpt["dataset"]
+    if (trained_on["seed"], trained_on["split"], trained_on["n_samples"]) == (meta.seed, meta.split, meta.n_samples):
+        line = (f"{data} is the file {path} was trained on (seed {meta.seed}, split {meta.split}); these "
+                "metrics are not held-out")
+        print(f"warning: {line}", file=sys.stderr)
+        forced.append(line)
+    return forced
+
+
+def _metrics(model: torch.nn.Module, head: str, data: Path, meta: DatasetMeta, sensor: SensorNoise | None,
+             batch_size: int, angles: np.ndarray, threshold: float, tie: float) -> dict[str, Any]:
+    """The head's metrics of ``model`` on every image of ``data`` (noisy through ``sensor`` when
+    given), and its batch-1 latency in milliseconds."""
+    loader = make_loader(DepthDataset(data, np.zeros(meta.n_samples), noise=sensor), batch_size, shuffle=False)
+    outputs = []
+    with torch.no_grad():
+        for depth, _ in loader:
+            outputs.append(scores(model(depth), head).numpy())
+    metrics = head_metrics(head, np.concatenate(outputs), meta.distance, angles, threshold, tie)
+    first = next(iter(loader))[0][:1]
+    metrics["latency_ms_batch1"] = 1000.0 * median_seconds(model, first, 20)
+    return metrics
 
 
 def format_table(report: EvalReport) -> str:
@@ -138,8 +160,8 @@ def write_json(report: EvalReport, path: Path) -> None:
         raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --json path") from None
 
 
-def run_evaluate(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool,
-                 noise: str = "none", noise_seed: int = 0) -> str:
+def run(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool,
+        noise: str = "none", noise_seed: int = 0) -> str:
     """`depthnav evaluate`: the table to print (and the JSON written when asked); ``noise`` is a
     comma-separated list of noise settings."""
     if json_out is not None:

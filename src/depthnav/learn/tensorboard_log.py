@@ -12,7 +12,6 @@ from typing import Any
 
 import h5py
 import numpy as np
-from torch.utils.tensorboard import SummaryWriter
 
 from depthnav.camera import angle_columns
 from depthnav.config import CameraConfig, TrainConfig, to_dict
@@ -43,6 +42,8 @@ def draw_angles(depth: np.ndarray, truth: np.ndarray, predicted: np.ndarray, cam
 
 class RunLogger:
     def __init__(self, log_dir: Path, cfg: TrainConfig, steps_per_epoch: int, start_epoch: int) -> None:
+        from torch.utils.tensorboard import SummaryWriter  # tensorboard: heavy, and only for training
+
         self.cfg, self.steps = cfg, steps_per_epoch
         self.writer = SummaryWriter(str(log_dir), purge_step=start_epoch * steps_per_epoch or None)
         if start_epoch == 0:

@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 
 from depthnav.errors import DepthnavError
+from depthnav.paths import require_input_file
 
 IMAGENET_FILE = "alexnet-owt-7be5be79.pth"
 IMAGENET_URL = "https://download.pytorch.org/models/" + IMAGENET_FILE
@@ -40,13 +41,8 @@ def load_alexnet_weights(spec: str) -> dict[str, torch.Tensor] | None:
                     f"({reason}); fetch {IMAGENET_URL} into {path.parent} (or set TORCH_HOME), or "
                     "pass --weights none (random init) or --weights FILE") from None
     else:
-        path = Path(spec)
-        if path.is_dir():
-            raise DepthnavError(f"weights file {path} is a directory; pass an AlexNet state-dict file, "
-                                "--weights imagenet or --weights none")
-        if not path.is_file():
-            raise DepthnavError(f"weights file {path} does not exist; pass an AlexNet state-dict "
-                                "file, --weights imagenet or --weights none")
+        path = require_input_file(Path(spec), "weights file", "pass an AlexNet state-dict file, "
+                                  "--weights imagenet or --weights none")
     return _read_state_dict(path)
 
 

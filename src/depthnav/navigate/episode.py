@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from depthnav.config import GenerateConfig, NavigateConfig
-from depthnav.navigate.planners import LocalPlanner, wrap
-from depthnav.navigate.route import Route
-from depthnav.navigate.world import World
+from depthnav.navigate.local import Plan, Planner, wrap
+from depthnav.navigate.routing.route import Route
+from depthnav.navigate.geometry import World
 from depthnav.objects import SolidChecker
 
 OUTCOMES = ("SUCCEEDED", "COLLISION", "STUCK", "TIMED_OUT")
@@ -52,104 +52,149 @@ class EpisodeResult:
     """Each replanning's planning time (inference + generation + checking, rendering apart), s."""
 
 
-def run_episode(cfg: NavigateConfig, world: GenerateConfig, planner: LocalPlanner, renderer: Any,
-                scene: World, route: Route, record: bool = False) -> EpisodeResult:
-    """Drive from the scene's start towards its goal until an outcome.
+class _Drive:
+    """The state of one episode as it runs: the robot's pose, speed and turn rate, its plan and
+    the clocks of its replannings."""
 
-    Args:
-        world: the models' generation config (the robot's footprint and the pose step).
-        renderer: renders the scene's own model (``render(None, pose)``).
-        scene: the episode's world (solids, start, goal).
-        route: what the planner aims at along the way.
-    """
-    dt = world.trajectory.pose_dt
-    bumper = SolidChecker(world.robot.radius, 0.0, world.robot.height)
-    goal = np.asarray(scene.goal, dtype=float)
-    knowledge = planner.knowledge
-    cartesian = knowledge.kind == "costmap"
-    planner.stop_at_target = not scene.direct
-    pose = np.array(scene.start, dtype=float)
-    v = w = 0.0
-    t = 0.0
-    plan = None
-    index = 0
-    since_plan = since_check = 0.0
-    stuck = StuckDetector(cfg.stuck_time, cfg.stuck_distance)
-    stuck.add(0.0, pose)
-    result = EpisodeResult("TIMED_OUT", 0.0, 0.0, 0, 0, 0.0, {"inference": 0.0, "generation": 0.0, "checking": 0.0})
-    path = [pose.copy()]
+    def __init__(self, cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planner, renderer: Any,
+                 scene: World, route: Route, record: bool) -> None:
+        self.cfg, self.planner, self.renderer, self.scene, self.route, self.record = (
+            cfg, planner, renderer, scene, route, record)
+        self.robot, self.dt = embodiment.robot, embodiment.trajectory.pose_dt
+        self.pose = np.array(scene.start, dtype=float)
+        self.v = self.w = self.t = 0.0
+        self.plan: Plan | None = None
+        self.index = 0
+        self.since_plan = self.since_check = 0.0
+        self.result = EpisodeResult("TIMED_OUT", 0.0, 0.0, 0, 0, 0.0,
+                                    {"inference": 0.0, "generation": 0.0, "checking": 0.0})
+        self.path = [self.pose.copy()]
 
-    def replan() -> None:
-        nonlocal plan, index, since_plan, since_check, t, v, w
-        target = route.target(pose[:2])
-        if planner.stop_at_target and cfg.planner.rotate_threshold > 0:
-            # The rotation shim: a carrot far off the heading is faced by turning in place first
-            # (the departure angles only reach max_angle either side of the heading).
-            off = float(wrap(math.atan2(target[0][1] - pose[1], target[0][0] - pose[0]) - pose[2]))
-            if abs(off) > cfg.planner.rotate_threshold:
-                pose[2] += off
-                t += abs(off) / world.robot.max_turn_rate
-                v = w = 0.0
-                result.rotations += 1
+    def look(self) -> np.ndarray:
+        """Render the depth image at the robot's pose and hand it to the planner's knowledge."""
+        depth = self.renderer.render(None, tuple(self.pose))
+        self.planner.knowledge.observe(depth, tuple(self.pose))
+        return depth
+
+    def face(self, target: np.ndarray) -> None:
+        """The rotation shim: a carrot far off the heading is faced by turning in place first
+        (the departure angles only reach max_angle either side of the heading)."""
+        off = float(wrap(math.atan2(target[1] - self.pose[1], target[0] - self.pose[0]) - self.pose[2]))
+        if abs(off) > self.cfg.planner.route.rotate_threshold:
+            self.pose[2] += off
+            self.t += abs(off) / self.robot.max_turn_rate
+            self.v = self.w = 0.0
+            self.result.rotations += 1
+
+    def replan(self) -> None:
+        """Aim at the route's target, look, and plan from the current state."""
+        planner, result = self.planner, self.result
+        target = self.route.target(self.pose[:2])
+        if planner.stop_at_target and self.cfg.planner.route.rotate_threshold > 0:
+            self.face(target[0])
         started = time.perf_counter()
-        depth = renderer.render(None, tuple(pose))
-        knowledge.observe(depth, tuple(pose))
+        depth = self.look()
         planner.set_target(*target)
-        plan = planner.plan(depth, tuple(pose), v, w)
+        self.plan = planner.plan(depth, tuple(self.pose), self.v, self.w)
         result.planning_seconds += time.perf_counter() - started
         result.replannings += 1
         result.trajectories_checked += planner.last_checked  # the checks of a failed replanning count too
         for key, value in planner.last_timings.items():
             result.timings[key] += value
         result.plan_seconds.append(sum(planner.last_timings.values()))
-        if plan is not None and record:
-            result.candidates.append(plan.candidates)
-        index, since_plan, since_check = 0, 0.0, 0.0
+        if self.plan is not None and self.record:
+            result.candidates.append(self.plan.candidates)
+        self.index, self.since_plan, self.since_check = 0, 0.0, 0.0
 
-    replan()
-    while t < cfg.timeout:
-        if plan is None or index >= len(plan.poses) - 1:
-            if plan is None and cfg.recovery:
-                pose[2] += cfg.recovery_turn  # rotate in place, plan a new global path, look again
-                t += cfg.recovery_turn / world.robot.max_turn_rate
-                route.replan(pose[:2])
-                result.global_replans += 1
-            elif plan is None:
-                t += dt  # no safe candidate: stand still and look again
-            if plan is None:
-                v = w = 0.0
-            replan()
-            if plan is None:
-                if stuck.add(t, pose):
-                    return _finish(result, "STUCK", t, path, record, route)
+    def without_plan(self) -> None:
+        """No safe candidate: recover (rotate, new global path) when enabled, else stand still;
+        then look and plan again."""
+        cfg = self.cfg
+        if cfg.recovery:
+            self.pose[2] += cfg.recovery_turn  # rotate in place, plan a new global path, look again
+            self.t += cfg.recovery_turn / self.robot.max_turn_rate
+            self.route.replan(self.pose[:2])
+            self.result.global_replans += 1
+        else:
+            self.t += self.dt
+        self.v = self.w = 0.0
+        self.replan()
+
+    def step(self) -> None:
+        """Move one pose along the plan."""
+        assert self.plan is not None
+        self.index += 1
+        new_pose = self.plan.poses[self.index]
+        self.result.path_length += float(np.hypot(*(new_pose[:2] - self.pose[:2])))
+        self.pose = new_pose.copy()
+        self.v, self.w = (float(x) for x in self.plan.velocities[self.index])
+        self.t += self.dt
+        self.since_plan += self.dt
+        self.since_check += self.dt
+        self.path.append(self.pose.copy())
+
+    def maybe_replan(self) -> None:
+        """Cost-map planners replan every cartesian_period; perception-space planners at
+        perception_fraction of the plan, or when a look every check_period shows it blocked."""
+        cfg, plan = self.cfg.planner, self.plan
+        assert plan is not None
+        if self.planner.knowledge.kind == "costmap":
+            if self.since_plan >= cfg.cartesian_period - 1e-9:
+                self.replan()
+        elif self.index >= cfg.perception_fraction * (len(plan.poses) - 1):
+            self.replan()
+        elif self.since_check >= cfg.check_period - 1e-9:
+            self.since_check = 0.0
+            self.look()
+            ahead = plan.poses[self.index:][None]
+            if self.planner.knowledge.first_collision(ahead)[0] < len(plan.poses) - self.index:
+                self.replan()
+
+    def finish(self, outcome: str) -> EpisodeResult:
+        result = self.result
+        result.outcome, result.time = outcome, self.t
+        if self.record:
+            result.path = np.stack(self.path)
+            result.route = self.route.path
+        return result
+
+
+def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planner, renderer: Any,
+                scene: World, route: Route, record: bool = False) -> EpisodeResult:
+    """Drive from the scene's start towards its goal until an outcome.
+
+    Args:
+        embodiment: the models' generation config (the robot's footprint and the pose step).
+        renderer: renders the scene's own model (``render(None, pose)``).
+        scene: the episode's world (solids, start, goal).
+        route: what the planner aims at along the way.
+    """
+    bumper = SolidChecker(embodiment.robot.radius, 0.0, embodiment.robot.height)
+    goal = np.asarray(scene.goal, dtype=float)
+    planner.stop_at_target = not scene.direct
+    drive = _Drive(cfg, embodiment, planner, renderer, scene, route, record)
+    stuck = StuckDetector(cfg.stuck_time, cfg.stuck_distance)
+    stuck.add(0.0, drive.pose)
+    drive.replan()
+    while drive.t < cfg.timeout:
+        if drive.plan is None or drive.index >= len(drive.plan.poses) - 1:
+            if drive.plan is None:
+                drive.without_plan()
+            else:
+                drive.replan()
+            if drive.plan is None:
+                if stuck.add(drive.t, drive.pose):
+                    return drive.finish("STUCK")
                 continue
-        index += 1
-        new_pose = plan.poses[index]
-        result.path_length += float(np.hypot(*(new_pose[:2] - pose[:2])))
-        pose = new_pose.copy()
-        v, w = (float(x) for x in plan.velocities[index])
-        t += dt
-        since_plan += dt
-        since_check += dt
-        path.append(pose.copy())
-        if bumper.check(pose[None], scene.solids)[0]:
-            return _finish(result, "COLLISION", t, path, record, route)
-        if np.hypot(*(goal - pose[:2])) <= cfg.goal_tolerance:
-            return _finish(result, "SUCCEEDED", t, path, record, route)
-        if stuck.add(t, pose):
-            return _finish(result, "STUCK", t, path, record, route)
-        if cartesian:
-            if since_plan >= cfg.planner.cartesian_period - 1e-9:
-                replan()
-        elif index >= cfg.planner.perception_fraction * (len(plan.poses) - 1):
-            replan()
-        elif since_check >= cfg.planner.check_period - 1e-9:
-            since_check = 0.0
-            depth = renderer.render(None, tuple(pose))
-            knowledge.observe(depth, tuple(pose))
-            if knowledge.first_collision(plan.poses[index:][None])[0] < len(plan.poses) - index:
-                replan()
-    return _finish(result, "TIMED_OUT", t, path, record, route)
+        drive.step()
+        if bumper.check(drive.pose[None], scene.solids)[0]:
+            return drive.finish("COLLISION")
+        if np.hypot(*(goal - drive.pose[:2])) <= cfg.goal_tolerance:
+            return drive.finish("SUCCEEDED")
+        if stuck.add(drive.t, drive.pose):
+            return drive.finish("STUCK")
+        drive.maybe_replan()
+    return drive.finish("TIMED_OUT")
 
 
 class StuckDetector:
@@ -170,12 +215,3 @@ class StuckDetector:
         if self.times[self.start] > t - self.window + 1e-9:
             return False
         return float(np.hypot(*(self.points[-1] - self.points[self.start]))) < self.distance
-
-
-def _finish(result: EpisodeResult, outcome: str, t: float, path: list[np.ndarray], record: bool,
-            route: Route) -> EpisodeResult:
-    result.outcome, result.time = outcome, t
-    if record:
-        result.path = np.stack(path)
-        result.route = route.path
-    return result

@@ -7,31 +7,10 @@ import numpy as np
 
 from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
-from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, PlannerConfig, RobotConfig
+from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, RobotConfig
+from depthnav.config.planner import CostmapConfig
 from depthnav.labels import first_collision
-
-
-def to_world(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """Poses (..., 3) in the frame of ``pose`` -> world frame."""
-    x, y, th = pose
-    c, s = np.cos(th), np.sin(th)
-    out = np.empty_like(poses)
-    out[..., 0] = x + c * poses[..., 0] - s * poses[..., 1]
-    out[..., 1] = y + s * poses[..., 0] + c * poses[..., 1]
-    out[..., 2] = poses[..., 2] + th
-    return out
-
-
-def to_local(poses: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """World poses (..., 3) -> the frame of ``pose``."""
-    x, y, th = pose
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = poses[..., 0] - x, poses[..., 1] - y
-    out = np.empty_like(poses)
-    out[..., 0] = c * dx + s * dy
-    out[..., 1] = -s * dx + c * dy
-    out[..., 2] = poses[..., 2] - th
-    return out
+from depthnav.navigate.geometry import to_local, to_world
 
 
 class PerceptionKnowledge:
@@ -63,19 +42,19 @@ class PerceptionKnowledge:
 
 class CostMapKnowledge:
     """An occupancy grid over the world: obstacle points (inside the robot's height band, from
-    planner.costmap_min_height up, within planner.costmap_obstacle_range) seen in any depth image
+    planner.costmap.min_height up, within planner.costmap.obstacle_range) seen in any depth image
     so far, inflated by the checked radius. Nothing is ever cleared."""
 
     kind = "costmap"
 
     def __init__(self, robot: RobotConfig, camera: CameraConfig, bounds: tuple[float, float, float, float],
-                 planner: PlannerConfig) -> None:
+                 costmap: CostmapConfig) -> None:
         """``bounds``: (x_min, x_max, y_min, y_max) of the world's floor, metres; the map reaches
         1 m beyond it on every side."""
         self.robot, self.camera = robot, camera
-        self.res = planner.costmap_resolution
-        self.obstacle_range = planner.costmap_obstacle_range
-        self.min_height = max(robot.floor_tolerance, planner.costmap_min_height)
+        self.res = costmap.resolution
+        self.obstacle_range = costmap.obstacle_range
+        self.min_height = max(robot.floor_tolerance, costmap.min_height)
         x_min, x_max, y_min, y_max = bounds
         self.x0, self.y0 = x_min - 1.0, y_min - 1.0
         self.nx = int(np.ceil((x_max - x_min + 2.0) / self.res))
@@ -126,10 +105,13 @@ class CostMapKnowledge:
         return first_collision(self.collides(world_poses))
 
 
-def make_knowledge(kind: str, world: GenerateConfig, bounds: tuple[float, float, float, float],
-                   planner: PlannerConfig) -> PerceptionKnowledge | CostMapKnowledge:
+KNOWLEDGE = ("perception", "costmap")
+
+
+def make_knowledge(kind: str, embodiment: GenerateConfig, bounds: tuple[float, float, float, float],
+                   costmap: CostmapConfig) -> PerceptionKnowledge | CostMapKnowledge:
     """``perception`` (PiPS on the latest image) or ``costmap`` knowledge (over ``bounds``, the
-    scene's floor) for ``world``'s robot and camera."""
+    world's floor) for the embodiment's robot and camera."""
     if kind == "perception":
-        return PerceptionKnowledge(world.robot, world.camera, world.labels)
-    return CostMapKnowledge(world.robot, world.camera, bounds, planner)
+        return PerceptionKnowledge(embodiment.robot, embodiment.camera, embodiment.labels)
+    return CostMapKnowledge(embodiment.robot, embodiment.camera, bounds, costmap)

@@ -1,9 +1,9 @@
-"""Which model files drive which planners, and the world they carry.
+"""Which model files drive which planners, and the embodiment they carry.
 
-The robot, camera, trajectory family and labels of a navigation run come from its model files
-(the generation config each carries), one model per planner head; two models trained for
-different worlds are refused. Without a model (exhaustive and DWA only) the paper's defaults
-are used. A ``--set`` of a world key (robot.*, camera.*, trajectory.*, labels.*) is free without
+The embodiment of a navigation run (the robot, camera, trajectory family and labels: the
+generation config every model file carries) comes from its model files, one model per planner
+head; two models trained for different embodiments are refused. Without a model (exhaustive and DWA only) the paper's defaults
+are used. A ``--set`` of an embodiment key (robot.*, camera.*, trajectory.*, labels.*) is free without
 a model; with one it is refused unless forced, and a forced override is printed as a warning and
 recorded in the results' provenance.
 """
@@ -15,43 +15,43 @@ from pathlib import Path
 
 from depthnav.config import (WORLD_SECTIONS, GenerateConfig, NavigateConfig, from_dict, merge_overrides,
                              parse_override, to_dict, world_differences)
+from depthnav.deploy.modelfile import load_model
 from depthnav.errors import DepthnavError
-from depthnav.navigate.planners import NEEDS_HEAD, PLANNERS
+from depthnav.navigate.local import NEEDS_HEAD, PLANNERS
 
 
 SHAPE_KEYS = ("camera.width", "camera.height", "trajectory.n_angles")
-"""World keys a model's tensors depend on: not even --force can change them."""
+"""Embodiment keys a model's tensors depend on: not even --force can change them."""
 
 
 @dataclass
 class ModelSetup:
-    """The models of a run and the world they were trained for."""
+    """The models of a run and the embodiment they were trained for."""
 
-    world: GenerateConfig
+    embodiment: GenerateConfig
     models: dict[str, Path] = field(default_factory=dict)
     """Head -> model file."""
     forced: list[str] = field(default_factory=list)
-    """World overrides applied with --force against the models' settings."""
+    """Embodiment overrides applied with --force against the models' settings."""
 
 
 def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
-    """(navigation overrides, world overrides): world keys start with a WORLD_SECTIONS name."""
-    nav, world = [], []
+    """(navigation overrides, embodiment overrides): embodiment keys start with a WORLD_SECTIONS
+    name (robot, camera, trajectory, labels)."""
+    nav, embodiment = [], []
     for text in overrides:
         path, _ = parse_override(text)
-        (world if path[0] in WORLD_SECTIONS else nav).append(text)
-    return nav, world
+        (embodiment if path[0] in WORLD_SECTIONS else nav).append(text)
+    return nav, embodiment
 
 
-def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -> tuple[ModelSetup, list[str]]:
-    """The run's models and world, and the warning lines to print.
+def resolve_models(paths: list[Path], embodiment_overrides: list[str], force: bool) -> tuple[ModelSetup, list[str]]:
+    """The run's models and embodiment, and the warning lines to print.
 
     Raises:
         DepthnavError: a regression model, two models for one head, two models for different
             worlds, or a world override of a model's setting without ``force``.
     """
-    from depthnav.deploy.modelfile import load_model
-
     setup = ModelSetup(GenerateConfig())
     first: tuple[Path, GenerateConfig] | None = None
     for path in paths:
@@ -63,23 +63,23 @@ def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -
         if head in setup.models:
             raise DepthnavError(f"two --model files have head {head} ({setup.models[head]} and {path}); "
                                 "give one per head")
-        world = model.world
+        embodiment = model.world
         if first is None:
-            first = (Path(path), world)
+            first = (Path(path), embodiment)
         else:
-            differ = world_differences(first[1], world)
+            differ = world_differences(first[1], embodiment)
             if differ:
                 raise DepthnavError(f"{first[0]} and {path} were trained for different worlds "
                                     f"({'; '.join(differ[:4])}); give models trained on the same robot, "
                                     "camera and trajectories")
         setup.models[head] = Path(path)
     if first is not None:
-        setup.world = first[1]
+        setup.embodiment = first[1]
     warnings: list[str] = []
-    if world_overrides:
-        data = to_dict(setup.world)
+    if embodiment_overrides:
+        data = to_dict(setup.embodiment)
         if first is not None:
-            keys = ", ".join(o.split("=", 1)[0] for o in world_overrides)
+            keys = ", ".join(o.split("=", 1)[0] for o in embodiment_overrides)
             fixed = [k for k in keys.split(", ") if k in SHAPE_KEYS]
             if fixed:
                 raise DepthnavError(f"{', '.join(fixed)} cannot be overridden: the model's input or output "
@@ -87,7 +87,7 @@ def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -
             if not force:
                 raise DepthnavError(f"{keys} comes from the model ({first[0]}); drop the --set, or pass "
                                     "--force to override the model's setting")
-            for text in world_overrides:
+            for text in embodiment_overrides:
                 path, value = parse_override(text)
                 node = data
                 for part in path[:-1]:
@@ -96,18 +96,18 @@ def resolve_models(paths: list[Path], world_overrides: list[str], force: bool) -
                 setup.forced.append(f"{'.'.join(path)}={value!r} (model: {old!r})")
             warnings.append("warning: overriding the model's " + "; ".join(setup.forced)
                             + " (--force); recorded in provenance.json")
-        world = from_dict(GenerateConfig, merge_overrides(data, world_overrides))
-        world.validate()
-        setup.world = world
+        embodiment = from_dict(GenerateConfig, merge_overrides(data, embodiment_overrides))
+        embodiment.validate()
+        setup.embodiment = embodiment
     return setup, warnings
 
 
-def check_planner_steps(cfg: NavigateConfig, world: GenerateConfig) -> None:
+def check_planner_steps(cfg: NavigateConfig, embodiment: GenerateConfig) -> None:
     """The planners integrate at planner.integration_dt, which must divide the pose step."""
-    steps = world.trajectory.pose_dt / cfg.planner.integration_dt
+    steps = embodiment.trajectory.pose_dt / cfg.planner.integration_dt
     if abs(steps - round(steps)) > 1e-9:
         raise DepthnavError(f"planner.integration_dt ({cfg.planner.integration_dt}) must divide the model's "
-                            f"trajectory.pose_dt ({world.trajectory.pose_dt})")
+                            f"trajectory.pose_dt ({embodiment.trajectory.pose_dt})")
 
 
 def resolve_planners(names: str, models: dict[str, Path]) -> tuple[list[str], list[str]]:

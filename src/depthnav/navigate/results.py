@@ -1,6 +1,6 @@
 """The files of a navigation run directory: its settings and its episode rows.
 
-``config.yaml`` (navigation), ``world.yaml`` (robot, camera, trajectories from the models) and
+``config.yaml`` (navigation), ``embodiment.yaml`` (robot, camera, trajectories from the models) and
 ``run.yaml`` (planners, k sweep, model files) say what the run is; ``episodes.csv.partial``
 grows by one row per finished episode, in episode order, and becomes ``episodes.csv`` when the
 run is complete. ``--resume`` reuses the complete rows of an interrupted run with the same
@@ -34,14 +34,14 @@ FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_pe
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
 
 
-def settings(cfg: NavigateConfig, world: GenerateConfig, planners: list[str], ks: list[int] | None,
+def settings(cfg: NavigateConfig, embodiment: GenerateConfig, planners: list[str], ks: list[int] | None,
              models: dict[str, Path]) -> dict[str, str]:
     """File name -> text of the files that define a run."""
     run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())},
            "model_sha256": {h: _sha256(p) for h, p in sorted(models.items())}}
     if Path(cfg.world).is_file():  # a world file: its contents define the run too
         run["world_sha256"] = _sha256(Path(cfg.world))
-    return {"config.yaml": dump_yaml(cfg), "world.yaml": dump_yaml(world),
+    return {"config.yaml": dump_yaml(cfg), "embodiment.yaml": dump_yaml(embodiment),
             "run.yaml": yaml.safe_dump(run, sort_keys=True)}
 
 

@@ -32,8 +32,9 @@ from depthnav import objects
 from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, read_yaml
 from depthnav.errors import DepthnavError
-from depthnav.navigate.global_planner import OccupancyGrid, shortest_path
-from depthnav.navigate.world import Layout, boundary_walls
+from depthnav.navigate.grid import OccupancyGrid
+from depthnav.navigate.routing.astar import shortest_path
+from depthnav.navigate.geometry import Layout, boundary_walls
 
 TOP_KEYS = ("name", "bounds", "wall_thickness", "wall_height", "walls", "objects", "episodes")
 

@@ -12,9 +12,12 @@ import numpy as np
 
 from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig
+from depthnav.config.planner import RouteConfig
 from depthnav.errors import DepthnavError
-from depthnav.navigate.global_planner import Carrot, OccupancyGrid, path_length, shortest_path
-from depthnav.navigate.world import World
+from depthnav.navigate.grid import OccupancyGrid, segments_free
+from depthnav.navigate.routing.astar import path_length, shortest_path
+from depthnav.navigate.routing.carrot import Carrot
+from depthnav.navigate.geometry import World
 
 _SHORTEST: dict[tuple, float] = {}
 
@@ -23,15 +26,6 @@ def _grid(world: World, solids: np.ndarray, robot: RobotConfig, resolution: floa
           clearance: float = 0.0) -> OccupancyGrid:
     return OccupancyGrid.from_solids(solids, world.bounds, resolution, checked_radius(robot) + clearance,
                                      (robot.floor_tolerance, robot.height))
-
-
-def visible(grid: OccupancyGrid, a: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """(M,) whether the straight segment from ``a`` (2,) to each of ``ends`` (M, 2) stays in the
-    grid's free cells (sampled every half cell)."""
-    ends = np.asarray(ends, dtype=float).reshape(-1, 2)
-    longest = float(np.linalg.norm(ends - a, axis=1).max(initial=0.0))
-    t = np.linspace(0.0, 1.0, max(int(np.ceil(2 * longest / grid.resolution)) + 1, 2))
-    return grid.free(a + t[None, :, None] * (ends - a)[:, None, :]).all(axis=1)
 
 
 def known_path(world: World, robot: RobotConfig, resolution: float, clearance: float = 0.0,
@@ -82,8 +76,9 @@ class Route:
     SAMPLES = 16
     """Points along the look-ahead stretch tried for the line of sight."""
 
-    def __init__(self, world: World, robot: RobotConfig, resolution: float, lookahead: float,
-                 clearance: float = 0.0) -> None:
+    def __init__(self, world: World, robot: RobotConfig, cfg: RouteConfig) -> None:
+        """``cfg``: the grid's resolution, the carrot's lookahead and the path's wall clearance."""
+        resolution, lookahead, clearance = cfg.resolution, cfg.lookahead, cfg.clearance
         self.world, self.robot, self.resolution, self.lookahead = world, robot, resolution, lookahead
         self.clearance = clearance
         self.grid = None if world.direct else known_grid(world, robot, resolution)
@@ -99,10 +94,10 @@ class Route:
         xy = np.asarray(xy, dtype=float)
         carrot, origin, direction = self.carrot.update(xy)
         assert self.grid is not None
-        if self.grid.is_free(xy) and not visible(self.grid, xy, carrot[None])[0]:
+        if self.grid.is_free(xy) and not segments_free(self.grid, xy, carrot[None])[0]:
             s = self.carrot.progress + np.linspace(self.lookahead, 0.0, self.SAMPLES)
             points = self.carrot.point_at(s)
-            seen = np.flatnonzero(visible(self.grid, xy, points))
+            seen = np.flatnonzero(segments_free(self.grid, xy, points))
             if len(seen):
                 carrot = points[seen[0]]
         return carrot, origin, direction

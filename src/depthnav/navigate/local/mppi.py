@@ -5,8 +5,8 @@ Every replanning samples ``mppi_samples`` control sequences (v, w) as Gaussian p
 the last solution, rolls them out through the unicycle model within the robot's limits, scores
 them with critic costs and the collision check of the planner's knowledge, and averages them
 with softmax weights exp(-cost / temperature). The average, rolled out and checked once more, is
-the plan. Same interface as :class:`depthnav.navigate.planners.LocalPlanner`, so
-:func:`depthnav.navigate.episode.run_episode` drives it unchanged.
+the plan. Its critics are the shared ones of :mod:`.critics` (goal distance, goal heading, path
+distance, obstacle; ``planner.score``), its own settings ``planner.mppi``.
 """
 
 from __future__ import annotations
@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from depthnav.config import GenerateConfig, NavigateConfig, RobotConfig
-from depthnav.navigate.planners import LocalPlanner, Plan, wrap
+from depthnav.config import GenerateConfig, RobotConfig
+from depthnav.config.planner import PlannerConfig
+from depthnav.navigate.local.base import Plan, TargetFollower, free_length
+from depthnav.navigate.local.critics import CriticSet, Scored
 
 COLLISION_COST = 1000.0
 """Cost of a sample per unit of its blocked share (the share of its poses from the first
@@ -26,6 +28,9 @@ a sample that loses even its last pose weighs at most exp(-34 / temperature) of 
 
 PICTURE_CANDIDATES = 50
 """At most this many of the sampled rollouts travel in ``Plan.candidates`` (for pictures)."""
+
+MPPI_CRITICS = ("goal_distance", "goal_heading", "path_distance", "obstacle")
+"""The critics MPPI adds up, in that order."""
 
 
 def clip_controls(controls: np.ndarray, v0: float, w0: float, robot: RobotConfig, dt: float) -> np.ndarray:
@@ -61,35 +66,28 @@ def rollout(pose: tuple[float, float, float], controls: np.ndarray, dt: float) -
     return out
 
 
-def free_length(poses: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """(S,) metres driven along poses (S, P, 3) before each one's first colliding pose ``first`` (S,)."""
-    step = np.linalg.norm(np.diff(poses[..., :2], axis=1), axis=-1)
-    run = np.concatenate([np.zeros((len(poses), 1)), np.cumsum(step, axis=1)], axis=1)
-    last = np.asarray(first) - 1
-    return np.where(last >= 0, run[np.arange(len(poses)), np.maximum(last, 0)], 0.0)
+class MPPIPlanner(TargetFollower):
+    """MPPI on ``knowledge`` (perception or cost map) with ``planner.mppi``'s settings and the
+    shared critics' weights.
 
-
-class MPPIPlanner:
-    """MPPI on ``knowledge`` (perception or cost map) with the planner config's weights.
-
-    ``world`` is the generation config the models carry: the robot's limits and the pose step
-    come from it. ``seed`` seeds the sampling, so episodes are deterministic."""
+    ``embodiment`` is the generation config the models carry: the robot's limits and the pose
+    step come from it. ``seed`` seeds the sampling, so episodes are deterministic."""
 
     name = "mppi"
-    set_target = LocalPlanner.set_target
 
-    def __init__(self, cfg: NavigateConfig, world: GenerateConfig, knowledge: Any, seed: int = 0) -> None:
-        self.cfg, self.knowledge = cfg, knowledge
-        self.robot, self.dt = world.robot, world.trajectory.pose_dt
-        self.steps = max(1, round(cfg.planner.mppi_horizon / self.dt))
+    def __init__(self, cfg: PlannerConfig, embodiment: GenerateConfig, knowledge: Any, goal: tuple[float, float],
+                 seed: int = 0) -> None:
+        super().__init__(knowledge, goal)
+        self.cfg, self.mppi = cfg, cfg.mppi
+        self.critic_set = CriticSet(MPPI_CRITICS, cfg.score)
+        self.robot, self.dt = embodiment.robot, embodiment.trajectory.pose_dt
+        self.steps = max(1, round(self.mppi.horizon / self.dt))
         """Control steps of pose_dt seconds in the horizon."""
         self.rng = np.random.default_rng(seed)
         self.solution: np.ndarray | None = None
         """(T, 2) the last plan's control sequence, None before the first plan or after a failed one."""
         self.solution_poses: np.ndarray | None = None
         """(T + 1, 3) the last solution's rollout, world frame."""
-        goal = np.asarray(cfg.forest.goal, dtype=float)
-        self.set_target(goal, np.zeros(2), goal)
 
     # -- sampling ---------------------------------------------------------------------------
     def warm_start(self, pose: tuple[float, float, float], v: float, w: float) -> np.ndarray:
@@ -108,31 +106,22 @@ class MPPIPlanner:
     def noise(self) -> np.ndarray:
         """(S, T, 2) perturbations, m/s and rad/s; the first sample's are zero (the unperturbed
         last solution is one of the samples)."""
-        p = self.cfg.planner
-        noise = self.rng.standard_normal((p.mppi_samples, self.steps, 2)) * np.array([p.mppi_noise_v, p.mppi_noise_w])
+        m = self.mppi
+        noise = self.rng.standard_normal((m.samples, self.steps, 2)) * np.array([m.noise_v, m.noise_w])
         noise[0] = 0.0
         return noise
 
     def critics(self, poses: np.ndarray, blocked: np.ndarray) -> np.ndarray:
-        """(S,) weighted critic costs of rollouts (S, T + 1, 3) with blocked shares (S,):
-        goal_distance x the end point's distance to the target (m), goal_heading x the end
-        heading's error towards the target (rad), path_distance x the mean distance of the poses
-        from the path line (m), obstacle x the blocked share."""
-        p = self.cfg.planner
-        end = poses[:, -1]
-        to_goal = self.goal[None, :] - end[:, :2]
-        goal_distance = np.linalg.norm(to_goal, axis=1)
-        goal_heading = np.abs(wrap(end[:, 2] - np.arctan2(to_goal[:, 1], to_goal[:, 0])))
-        rel = poses[..., :2] - self.path_origin
-        path_distance = np.abs(rel[..., 0] * self.path_dir[1] - rel[..., 1] * self.path_dir[0]).mean(axis=1)
-        return (p.goal_distance * goal_distance + p.goal_heading * goal_heading + p.path_distance * path_distance
-                + p.obstacle * blocked)
+        """(S,) weighted critic costs of rollouts (S, T + 1, 3) with blocked shares (S,): goal
+        distance and goal heading at the end pose, path distance averaged over the poses, the
+        blocked share (:mod:`.critics`)."""
+        return self.critic_set.total(Scored(poses, blocked, self.target))
 
     def _survives(self, poses: np.ndarray, first: np.ndarray) -> np.ndarray:
         """(S,) bool: the rollout (S, T + 1, 3) is collision-free over the whole horizon, or its
         free part before the first colliding pose ``first`` (S,) is at least min_free_distance
         long (a slow sequence that never collides is safe however short)."""
-        return (first >= poses.shape[1]) | (free_length(poses, first) >= self.cfg.planner.min_free_distance)
+        return (first >= poses.shape[1]) | (free_length(poses, first) >= self.cfg.score.min_free_distance)
 
     # -- planning ---------------------------------------------------------------------------
     def plan(self, depth: np.ndarray, pose: tuple[float, float, float], v: float, w: float) -> Plan | None:
@@ -140,9 +129,8 @@ class MPPIPlanner:
         ``w`` rad/s: the weighted mean of this replanning's samples, truncated at its first
         collision; the lowest-cost sample when the mean does not survive (see _survives); None
         when no sample survives. ``depth`` is unused: the caller gave it to the knowledge."""
-        p = self.cfg.planner
-        self.last_timings = timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
-        self.last_checked = p.mppi_samples + 1
+        timings = self._reset_timings()
+        self.last_checked = self.mppi.samples + 1
         t0 = time.perf_counter()
         base = self.warm_start(pose, v, w)
         noise = self.noise()
@@ -159,7 +147,7 @@ class MPPIPlanner:
         critic = self.critics(poses, blocked)
         spread = max(float(critic.max() - critic.min()), 1e-12)
         cost = (critic - critic.min()) / spread + COLLISION_COST * blocked
-        weights = np.exp(-(cost - cost.min()) / p.mppi_temperature)
+        weights = np.exp(-(cost - cost.min()) / self.mppi.temperature)
         weights /= weights.sum()
         mean = clip_controls(np.tensordot(weights, controls, axes=1)[None], v, w, self.robot, self.dt)
         mean_poses = rollout(pose, mean, self.dt)
@@ -181,4 +169,4 @@ class MPPIPlanner:
         self.solution, self.solution_poses = chosen, chosen_poses
         velocities = np.concatenate([[[float(v), float(w)]], chosen])  # (v, w) on arrival at each pose
         pictures = np.unique(np.linspace(0, len(poses) - 1, min(PICTURE_CANDIDATES, len(poses))).astype(int))
-        return Plan(chosen_poses[:keep].copy(), velocities[:keep], poses[pictures], p.mppi_samples + 1)
+        return Plan(chosen_poses[:keep].copy(), velocities[:keep], poses[pictures], self.mppi.samples + 1)

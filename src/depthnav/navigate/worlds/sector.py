@@ -25,8 +25,8 @@ from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, SectorConfig
 from depthnav import rng as streams
 from depthnav.errors import DepthnavError
-from depthnav.navigate.global_planner import OccupancyGrid
-from depthnav.navigate.world import Layout, boundary_walls
+from depthnav.navigate.grid import OccupancyGrid
+from depthnav.navigate.geometry import Layout, boundary_walls
 
 LAYOUT_ATTEMPTS = 20
 """Layouts drawn before giving up on one whose sector centres all reach each other."""

@@ -26,8 +26,10 @@ from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.deploy.modelfile import LoadedModel, in_memory_model, world_metadata
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import untrained_model
-from depthnav.navigate.planners import PLANNERS
-from depthnav.navigate.runner import KNOWLEDGE, EpisodeRunner, EpisodeSpec
+from depthnav.navigate.local import PLANNERS
+from depthnav.navigate.runner import EpisodeRunner
+from depthnav.navigate.knowledge import KNOWLEDGE
+from depthnav.navigate.specs import EpisodeSpec
 
 LOADS = ("quiet", "loaded")
 PARTS = ("inference", "generation", "checking")
@@ -129,7 +131,7 @@ def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> N
 
 def _episodes(cfg: NavigateConfig, runner: EpisodeRunner, name: str, kind: str, scenes: int) -> list:
     """The results of planner ``name`` with ``kind`` knowledge over the first ``scenes`` scenes."""
-    return [runner.run(EpisodeSpec(0, name, kind, "sparse", cfg.barrels[0], scene, cfg.planner.k))[1]
+    return [runner.run(EpisodeSpec(0, name, kind, "sparse", cfg.barrels[0], scene, cfg.planner.learned.k))[1]
             for scene in range(scenes)]
 
 

@@ -1,0 +1,158 @@
+"""How the command line ends when something goes wrong: every error one line, never a traceback.
+
+:func:`user_errors` wraps each command: a DepthnavError becomes ``error: ...`` and exit 2; Ctrl-C
+and SIGTERM the stage's own line about what was kept (exit 130 and 143); an OS error one line
+naming the file; a missing optional package (PyTorch for the learning stages, on the light
+install) one line naming the extra that brings it. :func:`run_app` runs the typer app so that its
+usage errors (a wrong option or value type) are one line too.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import os
+import signal
+import sys
+import threading
+from typing import Any, Callable
+
+import typer
+
+from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind,
+                             last_opened, os_error_line, signal_name)
+
+EXTRAS = {"torch": ("PyTorch", "learn"), "torchvision": ("PyTorch", "learn"),
+          "tensorboard": ("TensorBoard", "learn")}
+"""Optional packages a command may need: the top-level module -> (what to name, the extra)."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _redeliver(unraisable: Any) -> None:
+    """A signal whose exception Python had to swallow (it arrived inside a weakref callback or a
+    __del__, so it "is ignored") is raised again at the next safe point instead of being lost
+    with a traceback; anything else is reported as Python would."""
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt) and _REDELIVERED[0] < 3:
+        # Sent again from another thread a moment later, so it lands in ordinary code, not in the
+        # clean-up that swallowed it; at most three times, so it can never loop.
+        _REDELIVERED[0] += 1
+        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        timer = threading.Timer(0.05, os.kill, (os.getpid(), sig))
+        timer.daemon = True
+        timer.start()
+        return
+    if isinstance(exc, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+_REDELIVERED = [0]
+
+
+def _quiet_cleanup() -> None:
+    """After an interrupt, objects the signal caught half-built (a progress bar, say) are freed as
+    the process ends; their __del__ errors are noise, not news, so they are not printed."""
+    sys.unraisablehook = lambda _: None
+
+
+def missing_package_line(exc: ModuleNotFoundError, command: str) -> str | None:
+    """The one line for a command that needs an optional package that is not installed (``exc``
+    names it), or None when the missing module is none of :data:`EXTRAS`."""
+    top = (exc.name or "").split(".")[0]
+    if top not in EXTRAS:
+        return None
+    what, extra = EXTRAS[top]
+    return f"depthnav {command} needs {what} ({top} is not installed): pip install 'depthnav[{extra}]'"
+
+
+def _interrupted(name: str, code: int, line: str) -> typer.Exit:
+    """Print the interrupt's line and return the exit to raise (130 Ctrl-C, 143 SIGTERM)."""
+    hold_interrupts()
+    _quiet_cleanup()
+    typer.echo(f"interrupted ({name}): {line}", err=True)
+    return typer.Exit(code)
+
+
+def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn DepthnavError into one line on stderr and exit 2; Ctrl-C and SIGTERM into the stage's
+    own line about what was kept (exit 130 and 143); an unexpected OS error (a full disk, a file
+    that cannot be read) into one line naming the file; a missing PyTorch into one line naming
+    the extra to install. The command's name comes from the function's (``bench_train``: "bench
+    train")."""
+    command = fn.__name__.replace("_", " ")
+    stopped = "stopped; no output was left half-written"
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        signal.signal(signal.SIGTERM, _terminate)
+        sys.unraisablehook = _redeliver
+        try:
+            value = fn(*args, **kwargs)
+            hold_interrupts()  # done and printed: a late Ctrl-C must not make a finished run look failed
+            return value
+        except Interrupted as exc:
+            raise _interrupted(exc.signal_name, 143 if exc.signal_name == "SIGTERM" else 130, str(exc)) from None
+        except DepthnavError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from None
+        except KeyboardInterrupt as exc:
+            raise _interrupted(signal_name(exc), 143 if isinstance(exc, Terminated) else 130, stopped) from None
+        except Exception as exc:
+            behind = interrupt_behind(exc)
+            if behind is not None:  # the interrupt surfaced as another error from a clean-up it hit
+                raise _interrupted(signal_name(behind), 143 if isinstance(behind, Terminated) else 130,
+                                   stopped) from None
+            line = _error_line(exc, command)
+            if line is None:
+                raise
+            typer.echo(f"error: {line}", err=True)
+            raise typer.Exit(2) from None
+
+    return wrapper
+
+
+def _error_line(exc: Exception, command: str) -> str | None:
+    """The one line for an unexpected error that is still the user's to fix (an OS error, too
+    little memory, a missing optional package), or None for a bug, which keeps its traceback."""
+    if isinstance(exc, ModuleNotFoundError):
+        return missing_package_line(exc, command)
+    if isinstance(exc, OSError):
+        return os_error_line(exc, last_opened())
+    if isinstance(exc, MemoryError):
+        return ("not enough memory for this run; lower its sizes (samples, batch size, angles, poses, "
+                "candidates)")
+    return None
+
+
+def _usage_errors() -> tuple[type[Exception], ...]:
+    """typer's usage-error classes: typer 0.2x vendors its own click; an installed click (dask
+    brings one) is another class of the same name."""
+    found = []
+    for module in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            found.append(importlib.import_module(module).UsageError)
+        except ImportError:
+            pass
+    return tuple(found)
+
+
+def run_app(app: typer.Typer) -> None:
+    """Run ``app`` as the console entry point and exit with its code: typer's usage errors (a
+    wrong option or value type) become one line naming the problem and where to look, like every
+    other error (exit 2)."""
+    try:
+        code = app(standalone_mode=False)
+    except _usage_errors() as exc:
+        message = exc.format_message()
+        if message:
+            names, ctx = [], exc.ctx
+            while ctx is not None and ctx.parent is not None:  # the root's name is the program's
+                names.insert(0, ctx.info_name or "")
+                ctx = ctx.parent
+            typer.echo(f"error: {message} (see {' '.join(['depthnav', *names, '--help'])})", err=True)
+        raise SystemExit(2) from None
+    raise SystemExit(code if isinstance(code, int) else 0)

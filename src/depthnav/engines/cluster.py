@@ -1,0 +1,139 @@
+"""The dask.distributed engine: each item is one task on a cluster.
+
+``--dask local[:N]`` starts a local cluster of N worker processes (default: one per core);
+``--dask tcp://HOST:PORT`` uses a running scheduler. Before any work every worker reports its
+depthnav version, commit and its reading of the stage's config (the stage's :class:`Probe`); a
+worker that differs from the client, or cannot write or read the paths the stage names, stops the
+run with one line naming it. A worker that dies mid-task loses nothing the stage keeps: the
+scheduler runs the task again on another worker. Each worker thread keeps its own worker (a GL
+context belongs to the thread that made it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import threading
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator
+
+import yaml
+
+import depthnav
+from depthnav.config import dump_yaml, from_dict
+from depthnav.engines.base import Probe, Task
+from depthnav.errors import DepthnavError
+from depthnav.provenance import git_commit
+
+CLUSTER_EXTRA = "pip install 'depthnav[cluster]'"
+CONNECT_TIMEOUT_S = 5
+_CACHE: dict[tuple[str, int], Any] = {}
+"""Per worker thread: the worker of each task seen (its renderer and models are kept)."""
+
+
+@contextmanager
+def dask_client(spec: str) -> Iterator[Any]:
+    """A dask client for ``local``, ``local:N`` or ``tcp://HOST:PORT``; closed (with the local
+    cluster it started) on leaving."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise DepthnavError(f"--dask needs dask.distributed: {CLUSTER_EXTRA}") from None
+    cluster = None
+    if spec == "local" or spec.startswith("local:"):
+        count = spec.partition(":")[2]
+        if count and not (count.isdigit() and 1 <= int(count) <= 64):
+            raise DepthnavError(f"--dask {spec}: the worker count after 'local:' must be 1..64")
+        workers = int(count) if count else max(os.cpu_count() or 1, 1)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    elif spec.startswith("tcp://"):
+        try:
+            client = Client(spec, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            why = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+            raise DepthnavError(f"cannot reach the dask scheduler at {spec} within {CONNECT_TIMEOUT_S} s ({why}); "
+                                "start it with `dask scheduler` or check the address") from None
+    else:
+        raise DepthnavError(f"--dask {spec!r} must be local, local:N or tcp://HOST:PORT")
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def config_digest(cls: type, config_yaml: str) -> str:
+    """A digest of config class ``cls`` read from ``config_yaml`` and written back, as this
+    process reads it (a probe function for stages whose task payload is a config)."""
+    read = dump_yaml(from_dict(cls, yaml.safe_load(config_yaml)))
+    return hashlib.sha256(read.encode()).hexdigest()[:16]
+
+
+def _identity(function: Callable[..., str], args: tuple[Any, ...]) -> dict[str, str]:
+    return {"version": depthnav.__version__, "commit": str(git_commit()), "config": function(*args)}
+
+
+def _worker_report(function: Callable[..., str], args: tuple[Any, ...], writes: str, reads: list[str]) -> dict[str, Any]:
+    sees = (not writes or (os.path.isdir(writes) and os.access(writes, os.W_OK))) and all(os.access(p, os.R_OK)
+                                                                                         for p in reads)
+    return {**_identity(function, args), "sees": sees}
+
+
+def _dask_call(item: Any, factory: Callable[..., Callable[[Any], Any]], payload: tuple[Any, ...], worker_key: str) -> Any:
+    """One item, run on a worker thread by the worker its task's factory built there."""
+    slot = (worker_key, threading.get_ident())
+    worker = _CACHE.get(slot)
+    if worker is None:
+        worker = _CACHE[slot] = factory(*payload)
+    return worker(item)
+
+
+class DaskEngine:
+    """Items as tasks on the cluster behind ``client`` (each retried twice on a lost worker)."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self.futures: list[Any] = []
+
+    def check(self, probe: Probe) -> None:
+        """Refuse, in one line, workers that differ from this client, cannot write
+        ``probe.writes`` or cannot read ``probe.reads``."""
+        client = self.client
+        reports = client.run(_worker_report, probe.function, probe.args, str(probe.writes or ""),
+                             [str(p) for p in probe.reads])
+        if not reports:
+            raise DepthnavError(f"the dask scheduler {client.scheduler.address} has no workers; start some with "
+                                f"`dask worker {client.scheduler.address}`")
+        mine = _identity(probe.function, probe.args)
+        for worker, report in sorted(reports.items()):
+            for key, what in (("version", "depthnav version"), ("commit", "depthnav commit"),
+                              ("config", "reading of the config")):
+                if report[key] != mine[key]:
+                    raise DepthnavError(f"dask worker {worker} has another {what} ({report[key]}) than this client "
+                                        f"({mine[key]}); install the same depthnav on every worker")
+            if not report["sees"]:
+                what = f"write {probe.writes}" if probe.writes is not None else f"read {', '.join(map(str, probe.reads))}"
+                raise DepthnavError(f"dask worker {worker} cannot {what}; put it on storage every worker "
+                                    "and the client share")
+
+    def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]:
+        if not items:
+            return iter(())
+        [payload] = self.client.scatter([task.payload], broadcast=True)
+        futures = self.client.map(_dask_call, items, factory=task.factory, payload=payload, worker_key=task.key,
+                                  pure=False, retries=2)
+        self.futures.extend(futures)
+        return self._results(futures, ordered)
+
+    def _results(self, futures: list[Any], ordered: bool) -> Iterator[Any]:
+        from dask.distributed import as_completed
+
+        for future in (futures if ordered else as_completed(futures)):
+            yield future.result()
+
+    def close(self) -> None:
+        if self.futures:
+            self.client.cancel(self.futures)
+            self.futures.clear()

@@ -1,0 +1,165 @@
+"""A training run's directory: ``last.pt`` and ``best.pt`` written as a pair, the checkpoint
+payload, the checks that a ``--resume`` continues the run's own settings and data, and the line
+that says what an interrupted run kept."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from depthnav.config import TrainConfig, dump_yaml, to_dict, world_differences
+from depthnav.config.noise import NoiseConfig
+from depthnav.errors import DepthnavError
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
+from depthnav.learn.data import DatasetMeta
+from depthnav.learn.model import DepthNavNet
+from depthnav.provenance import provenance
+
+LAST, BEST = "last.pt", "best.pt"
+"""The checkpoints in a run directory: the latest epoch's, and the best validation loss's."""
+
+RESUME_FREE = frozenset({"epochs", "lr", "device", "num_workers", "memory_budget_mb", "log_images",
+                         "eval_batch_size"})
+"""Settings a resumed run may change: they only change speed, logging or how long it runs."""
+
+
+def resume_checkpoint(out: Path, resume: bool) -> dict[str, Any] | None:
+    """The checkpoint to resume from, or None for a fresh run; a stale or missing ``best.pt`` is
+    restored from it and leftover ``.tmp`` files are removed."""
+    if not resume:
+        return None
+    if not (out / LAST).is_file():
+        raise DepthnavError(f"nothing to resume: {out / LAST} does not exist; run without --resume")
+    ckpt = load_checkpoint(out / LAST)
+    for stale in out.glob("*.tmp"):
+        stale.unlink(missing_ok=True)
+    restore_best(out, ckpt)
+    return ckpt
+
+
+def check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
+    """The checkpoint's config, with only the epoch count and learning rate taken from ``cfg``
+    (so a run can be extended, or continued at a lower rate after a NaN loss)."""
+    saved = checkpoint_config(ckpt)
+    for key in ("head", "arch", "labels"):
+        if getattr(saved, key) != getattr(cfg, key):
+            raise DepthnavError(f"the run was trained with --{key} {getattr(saved, key)}, not "
+                                f"{getattr(cfg, key)}; resume with the same --{key} or start a new --out")
+    mine, theirs = to_dict(cfg), to_dict(saved)
+    differ = [f"{k} {theirs[k]!r} in the run vs {mine[k]!r}" for k in mine
+              if k not in RESUME_FREE and mine[k] != theirs[k]]
+    if differ:
+        raise DepthnavError(f"--resume continues the run's own settings ({'; '.join(differ[:3])}); drop those "
+                            "changes, or start a new --out (only --epochs and --lr may change)")
+    done = int(ckpt["epoch"]) + 1
+    if cfg.epochs <= done:
+        raise DepthnavError(f"the run already has {done} epochs; nothing to resume with --epochs {cfg.epochs} "
+                            f"(pass --epochs greater than {done} to extend it)")
+    for key in RESUME_FREE:
+        setattr(saved, key, getattr(cfg, key))
+    return saved
+
+
+def check_resume_data(ckpt: dict[str, Any], meta: DatasetMeta) -> None:
+    """A resumed run must read the data it was trained on: the same world and the same file."""
+    saved = ckpt["dataset"]
+    differ = world_differences(checkpoint_world(ckpt), meta.world)
+    differ += [f"{key} {saved[key]!r} vs {value!r}" for key, value in
+               (("seed", meta.seed), ("split", meta.split), ("n_samples", meta.n_samples)) if saved[key] != value]
+    if differ:
+        raise DepthnavError(f"--data {meta.path} is not the file this run was trained on ({'; '.join(differ[:4])}); "
+                            f"resume with {saved['path']} or start a new --out")
+
+
+def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
+    """Write ``last.pt``, then, when this epoch is the best so far, ``best.pt`` as a copy of it.
+
+    Each file is replaced atomically, so at every instant ``best.pt`` is the best epoch up to
+    ``last.pt``'s, or one epoch behind when the run stopped between the two writes; ``last.pt``
+    records ``best_epoch``, which is how a resumed run notices and restores it."""
+    save_checkpoint(run_dir / LAST, payload)
+    if payload["best_epoch"] == payload["epoch"]:
+        _copy_atomically(run_dir / LAST, run_dir / BEST)
+
+
+def restore_best(run_dir: Path, last: dict[str, Any]) -> bool:
+    """Rewrite a ``best.pt`` that is missing or stale when ``last.pt`` is the best epoch;
+    True when it did."""
+    best = run_dir / BEST
+    if last.get("best_epoch") != last["epoch"]:
+        return False
+    if best.is_file():
+        try:
+            if int(load_checkpoint(best)["epoch"]) == int(last["epoch"]):
+                return False
+        except DepthnavError:
+            pass  # a damaged best.pt is rewritten
+    _copy_atomically(run_dir / LAST, best)
+    return True
+
+
+def _copy_atomically(src: Path, dst: Path) -> None:
+    tmp = dst.with_name(dst.name + ".tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def kept(run_dir: Path, out: Path) -> str:
+    """What an interrupted run leaves, and how to go on (only options that exist)."""
+    # The DataLoader's SIGCHLD handler raises when a worker dies (as the workers do when the
+    # whole group is signalled); it must not fire while the checkpoint is read back here.
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+    last = run_dir / LAST
+    epoch = None
+    if last.is_file():
+        try:
+            epoch = int(load_checkpoint(last)["epoch"])
+        except DepthnavError:
+            epoch = None
+    if run_dir != out:
+        kept = f"epoch {epoch} of the new run is in {run_dir}" if epoch is not None else "the new run had no checkpoint yet"
+        return f"{kept}; {out} is unchanged; rerun with --overwrite to start the new run again"
+    if epoch is None:
+        return f"no checkpoint yet in {out}; rerun with --overwrite to start again"
+    return f"{last} holds epoch {epoch}; rerun with --resume to continue"
+
+
+def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
+            best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
+            data: Path, noise: NoiseConfig, forced: list[str] | None = None) -> dict[str, Any]:
+    """The checkpoint of epoch ``epoch``: the model and optimiser state, the CPU RNG state, the
+    resolved config, the training file's generation config and stats, its prior, the epoch's
+    record and provenance (plain values and tensors, so it loads with weights_only=True)."""
+    return {
+        "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
+        "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
+        "generation": dump_yaml(meta.world),
+        "head": cfg.head, "arch": cfg.arch, "labels": cfg.labels,
+        "threshold": meta.threshold, "tie_tolerance": cfg.tie_tolerance,
+        "angles": torch.from_numpy(np.asarray(meta.angles, dtype=np.float64)),
+        "image_size": list(meta.image_size), "camera": meta.camera,
+        "stats": {"mean": torch.from_numpy(meta.mean), "std": torch.from_numpy(meta.std),
+                  "valid_fraction": torch.from_numpy(meta.valid_fraction)},
+        "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
+                    "split": meta.split, "n_samples": meta.n_samples},
+        "prior": prior, "metrics": _plain(record),
+        "augment": {"setting": cfg.augment, "noise": to_dict(noise)},
+        "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),
+    }
+
+
+def _plain(value: Any) -> Any:
+    """Metrics as plain Python values (checkpoints load with weights_only=True)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value

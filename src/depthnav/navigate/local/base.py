@@ -1,0 +1,114 @@
+"""What every local planner shares: the :class:`Plan` it returns, the :class:`Planner` protocol
+an episode drives, and the :class:`Target` it aims at (the goal, or the global path's carrot
+with the path segment it lies on). Poses are (x, y, heading), metres and radians, world frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass
+class Plan:
+    """The chosen trajectory, ready to follow: world poses and (v, w) every pose_dt."""
+
+    poses: np.ndarray
+    """(P, 3) world poses (x, y, heading), the first at the robot's pose."""
+    velocities: np.ndarray
+    """(P, 2) linear and angular speed at each pose, m/s and rad/s."""
+    candidates: np.ndarray
+    """(C, P0, 3) every candidate's world poses (for pictures)."""
+    checked: int
+    """How many trajectories were collision-checked."""
+
+
+def wrap(angle: np.ndarray | float) -> np.ndarray | float:
+    """Angles wrapped to [-pi, pi), radians."""
+    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
+
+
+def arc_lengths(poses: np.ndarray) -> np.ndarray:
+    """(S, P) metres driven along poses (S, P, 3) up to each pose (0 at the first)."""
+    step = np.linalg.norm(np.diff(poses[..., :2], axis=1), axis=-1)
+    return np.concatenate([np.zeros((len(poses), 1)), np.cumsum(step, axis=1)], axis=1)
+
+
+def free_length(poses: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """(S,) metres driven along poses (S, P, 3) before each one's first colliding pose ``first``
+    (S,) (P when free): 0 for a candidate blocked at its first pose."""
+    last = np.asarray(first) - 1
+    return np.where(last >= 0, arc_lengths(poses)[np.arange(len(poses)), np.maximum(last, 0)], 0.0)
+
+
+@dataclass
+class Target:
+    """What a planner aims at: ``point`` (2,), and the line through ``path_origin`` (2,) along
+    the unit ``path_dir`` (2,) (heading ``path_heading``, radians) that the path critics use."""
+
+    point: np.ndarray
+    path_origin: np.ndarray
+    path_dir: np.ndarray
+    path_heading: float
+
+    @classmethod
+    def towards(cls, point: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> Target:
+        """The target ``point`` on the path segment from ``path_origin`` along ``path_direction``
+        (any length), metres."""
+        d = np.asarray(path_direction, dtype=float)
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        return cls(np.asarray(point, dtype=float), np.asarray(path_origin, dtype=float), d,
+                   math.atan2(d[1], d[0]))
+
+
+class Planner(Protocol):
+    """A local planner, as an episode drives it (every family in :mod:`depthnav.navigate.local`)."""
+
+    name: str
+    knowledge: Any
+    """What it checks candidates against (:mod:`depthnav.navigate.knowledge`)."""
+    stop_at_target: bool
+    """True when the target is a carrot on a global path: a plan then ends where it comes
+    closest to the carrot, so the robot replans as the carrot moves on; False (the barrel
+    forest) follows the whole free part of the trajectory."""
+    last_checked: int
+    """Trajectories checked by the last :meth:`plan` call, found or not."""
+    last_timings: dict[str, float]
+    """Seconds of the last :meth:`plan` call by part: inference, generation, checking."""
+
+    def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None: ...
+
+    def plan(self, depth: np.ndarray, pose: tuple[float, float, float], v: float, w: float) -> Plan | None: ...
+
+
+class TargetFollower:
+    """The part every family shares: its knowledge, its target (the episode's goal until the
+    route sets another) and the counters an episode reads after each plan."""
+
+    name = ""
+    stop_at_target = False
+
+    def __init__(self, knowledge: Any, goal: tuple[float, float]) -> None:
+        self.knowledge = knowledge
+        self.last_checked = 0
+        self.last_timings: dict[str, float] = {}
+        goal_xy = np.asarray(goal, dtype=float)
+        self.set_target(goal_xy, np.zeros(2), goal_xy)
+
+    def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None:
+        """Aim at ``target`` (x, y), metres, world frame: the final goal or the global path's
+        carrot; the path critics measure against the line through ``path_origin`` along
+        ``path_direction`` (the global path's current segment)."""
+        self.target = Target.towards(target, path_origin, path_direction)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """(2,) the point aimed at now, metres."""
+        return self.target.point
+
+    def _reset_timings(self) -> dict[str, float]:
+        self.last_timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
+        return self.last_timings
