@@ -107,14 +107,14 @@ def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subp
     import numpy as np
 
     import depthnav.cli as cli_module
-    from depthnav import errors
+    from depthnav import cli_errors, errors
 
     torch = sys.modules.get("torch")
     saved_env = {key: os.environ.get(key) for key in (env or {})}
     saved_signals = {sig: signal.getsignal(sig) for sig in _SIGNALS}
     saved_mask = signal.pthread_sigmask(signal.SIG_BLOCK, [])
     saved_hook, saved_argv, saved_cwd = sys.unraisablehook, sys.argv, os.getcwd()
-    saved_state = (list(cli_module._REDELIVERED), list(errors._OPENED), random.getstate(), np.random.get_state())
+    saved_state = (list(cli_errors._REDELIVERED), list(errors._OPENED), random.getstate(), np.random.get_state())
     saved_torch = (torch.get_num_threads(), torch.random.get_rng_state()) if torch is not None else None
     code = 0
     with tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file:
@@ -160,7 +160,7 @@ def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subp
             for sig, handler in saved_signals.items():
                 signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
             signal.pthread_sigmask(signal.SIG_SETMASK, saved_mask)
-            cli_module._REDELIVERED[:], errors._OPENED[:] = saved_state[0], saved_state[1]
+            cli_errors._REDELIVERED[:], errors._OPENED[:] = saved_state[0], saved_state[1]
             random.setstate(saved_state[2])
             np.random.set_state(saved_state[3])
             if saved_torch is not None:

@@ -34,6 +34,13 @@ class World:
     the global path."""
     kinds: list[str] = field(default_factory=list)
     """The kind of every object (walls excluded), for the pictures and the counts."""
+    objects: list[np.ndarray] = field(default_factory=list)
+    """Each object's (k, 8) solids (walls excluded), in ``kinds``' order."""
+    wall_size: tuple[float, float] = (0.1, 1.0)
+    """(thickness, height) of the boundary walls, the first four rows of ``walls``, metres."""
+    key: tuple[int, int] | None = None
+    """The (barrel count, scene) indices of the episode's random streams (planner sampling,
+    sensor noise) when they are not those of its spec: a replayed episode keeps its own."""
 
 
 @dataclass

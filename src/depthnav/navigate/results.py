@@ -1,7 +1,8 @@
 """The files of a navigation run directory: its settings and its episode rows.
 
 ``config.yaml`` (navigation), ``embodiment.yaml`` (robot, camera, trajectories from the models) and
-``run.yaml`` (planners, k sweep, model files) say what the run is; ``episodes.csv.partial``
+``run.yaml`` (planners, k sweep, model files) and ``episodes.yaml`` (every world driven, in the
+world-file format) say what the run is; ``episodes.csv.partial``
 grows by one row per finished episode, in episode order, and becomes ``episodes.csv`` when the
 run is complete. ``--resume`` reuses the complete rows of an interrupted run with the same
 settings.
@@ -32,6 +33,8 @@ INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "
 FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", "planning_ms_per_replanning",
                 "inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
+EPISODES = "episodes.yaml"
+"""The worlds the run drove, in the world-file format (``--world RUN/episodes.yaml`` replays them)."""
 
 
 def settings(cfg: NavigateConfig, embodiment: GenerateConfig, planners: list[str], ks: list[int] | None,

@@ -32,6 +32,7 @@ from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
 from depthnav.navigate.models import ModelSetup, check_planner_steps
 from depthnav.navigate.routing.route import Route, shortest_length
+from depthnav.navigate.worlds.world_file import episodes_yaml
 from depthnav.navigate.specs import EpisodeSpec, check_scenes, episode_specs, n_world_episodes, spec_world
 from depthnav.noise import NoisyRenderer, SensorNoise
 from depthnav.paths import prepare_output
@@ -76,13 +77,14 @@ class EpisodeRunner:
         scene = spec_world(cfg, embodiment, spec)
         kind = "perception" if spec.knowledge == "none" else spec.knowledge
         knowledge = make_knowledge(kind, embodiment, scene.bounds, cfg.planner.costmap)
-        seed = streams.integer_seed("navigate/planner", cfg.seed, spec.barrels, spec.scene)
+        key = scene.key or (spec.barrels, spec.scene)  # a replayed episode keeps its streams
+        seed = streams.integer_seed("navigate/planner", cfg.seed, *key)
         planner = make_planner(spec.planner, cfg.planner, embodiment, knowledge, scene.goal,
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed, spec.k)
         route = Route(scene, embodiment.robot, cfg.planner.route)
         renderer = self.renderer(scene)
         if self.noise is not None:  # the same scene gives every planner the same noise stream
-            renderer = NoisyRenderer(renderer, self.noise, spec.barrels, spec.scene)
+            renderer = NoisyRenderer(renderer, self.noise, *key)
         result = run_episode(cfg, embodiment, planner, renderer, scene, route, record)
         result.threads = _inference_threads() if self.models else 0
         result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
@@ -93,6 +95,18 @@ def _inference_threads() -> int:
     """The intra-op threads torch uses in this process (0 when torch is not loaded)."""
     torch = sys.modules.get("torch")
     return int(torch.get_num_threads()) if torch is not None else 0
+
+
+def driven_worlds(cfg: NavigateConfig, embodiment: GenerateConfig, specs: list[EpisodeSpec]) -> str:
+    """``episodes.yaml``: every distinct world of ``specs`` in the order they are first driven
+    (the order a replay of the file runs them in), with their streams' keys."""
+    seen: dict[tuple[str, int, int], tuple[World, tuple[int, int]]] = {}
+    for spec in specs:
+        if (spec.density, spec.barrels, spec.scene) not in seen:
+            world = spec_world(cfg, embodiment, spec)
+            seen[(spec.density, spec.barrels, spec.scene)] = (world, world.key or (spec.barrels, spec.scene))
+    worlds, keys = zip(*seen.values())
+    return episodes_yaml(list(worlds), list(keys), f"{results.world_label(cfg)} (seed {cfg.seed})")
 
 
 def episode_runner(config_yaml: str, embodiment_yaml: str, models: dict[str, str]) -> EpisodeRunner:
@@ -133,6 +147,8 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
              specs: list[EpisodeSpec], out: Path, overwrite: bool, progress: bool, resume: bool,
              engine: Engine) -> tuple[list[dict[str, Any]], Path]:
     files = results.settings(cfg, setup.embodiment, planners, ks, setup.models)
+    if specs:
+        files[results.EPISODES] = driven_worlds(cfg, setup.embodiment, specs)
     if resume:
         work, rows = out, results.resumable_rows(out, files)
     else:

@@ -83,11 +83,10 @@ def episode_world(cfg: NavigateConfig, robot: RobotConfig, density: str, barrels
         a, g = sector_pair(len(layout.centres), cfg.seed, scene)
         start, goal = layout.centres[a], layout.centres[g]
         world = World(cfg.world, layout.bounds, layout.solids, layout.walls, (float(start[0]), float(start[1]), 0.0),
-                      (float(goal[0]), float(goal[1])), kinds=list(layout.kinds))
+                      (float(goal[0]), float(goal[1])), kinds=list(layout.kinds), objects=list(layout.objects),
+                      wall_size=(cfg.sector.wall_thickness, cfg.sector.wall_height))
         return _face_route(world, cfg, robot)
-    fw = file_world(cfg, robot)
-    (sx, sy, sh), goal = fw.episodes[scene]
-    return World(fw.name, fw.bounds, fw.solids, fw.walls, (sx, sy, sh), goal, kinds=list(fw.kinds))
+    return file_world(cfg, robot).episode_world(scene)
 
 
 def _face_route(world: World, cfg: NavigateConfig, robot: RobotConfig) -> World:

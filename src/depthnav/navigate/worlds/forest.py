@@ -50,4 +50,5 @@ def forest_world(cfg: ForestConfig, barrels: np.ndarray) -> World:
     cans = [objects.cylinder(x, y, r, h) for x, y, r, h in np.asarray(barrels, dtype=float).reshape(-1, 4)]
     solids = np.concatenate(cans + [walls]) if cans else walls
     return World("forest", bounds, solids, walls, (0.0, 0.0, 0.0), (float(cfg.goal[0]), float(cfg.goal[1])),
-                 direct=True, kinds=["can"] * len(cans))
+                 direct=True, kinds=["can"] * len(cans), objects=cans,
+                 wall_size=(cfg.wall_thickness, cfg.wall_height))
