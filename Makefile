@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check clean
+.PHONY: install system-packages demo test bench bench-check robustness clean
 
 install: system-packages $(VENV)/.installed
 
@@ -71,6 +71,31 @@ bench-check: install
 	done; \
 	if [ $$status -ne 0 ]; then echo "bench-check: missed a target or failed:$${failed#;}" >&2; fi; \
 	exit $$status
+
+# The README's robustness table: two compact collision-free models (clean and --augment kinect) on
+# 8,000 cans samples, evaluated on 1,000 held-out images under each noise, and navigated 50 forest
+# scenes per barrel count with a clean and a kinect sensor. About 40 minutes on 2 cores.
+ROBUST := data/robustness
+ROBUST_NAV := --planners learned_to_goal --barrels 5,7 --scenes 50 --renderer raycast --workers 2 \
+  --set planner.costmap.min_height=0.05 --overwrite
+
+robustness: install
+	mkdir -p $(ROBUST)
+	test -f $(ROBUST)/train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 8000 --seed 0 \
+	  --out $(ROBUST)/train.h5 --workers 2
+	test -f $(ROBUST)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 1000 --seed 0 \
+	  --split test --out $(ROBUST)/test.h5 --workers 2
+	for aug in none kinect; do \
+	  $(DEPTHNAV) train --config configs/train.yaml --arch compact --head collision_free --epochs 12 --seed 0 \
+	    --augment $$aug --data $(ROBUST)/train.h5 --val $(ROBUST)/test.h5 --out $(ROBUST)/run_$$aug --overwrite && \
+	  $(DEPTHNAV) export --checkpoint $(ROBUST)/run_$$aug/best.pt --out $(ROBUST)/model_$$aug.pt --overwrite || exit 1; \
+	done
+	$(DEPTHNAV) evaluate --checkpoint $(ROBUST)/run_none/best.pt --checkpoint $(ROBUST)/run_kinect/best.pt \
+	  --data $(ROBUST)/test.h5 --noise none,kinect,kinect_heavy --json $(ROBUST)/eval.json
+	for aug in none kinect; do for sensor in none kinect; do \
+	  $(DEPTHNAV) navigate --model $(ROBUST)/model_$$aug.pt $(ROBUST_NAV) --set sensor_noise=$$sensor \
+	    --out $(ROBUST)/nav_$${aug}_$$sensor || exit 1; \
+	done; done
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

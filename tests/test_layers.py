@@ -149,3 +149,16 @@ def test_the_layers_are_ordered():
     assert all(m in modules(SRC) for m in chain)
     assert [layer(m) for m in chain] == sorted((layer(m) for m in chain), reverse=True)
     assert len({layer(m) for m in chain}) == len(chain)
+
+
+def test_modules_and_functions_stay_small():
+    """No module over 400 lines and no function over 60 (the house limits)."""
+    large = []
+    for name, path in modules(SRC).items():
+        text = path.read_text()
+        if text.count("\n") > 400:
+            large.append(f"{name}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 60:
+                large.append(f"{name}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert large == []
