@@ -79,21 +79,22 @@ def test_a_real_scheduler_survives_a_killed_worker(tmp_path, pool_file, monkeypa
         assert procs[1].wait(timeout=10) == -signal.SIGKILL
         assert_same_arrays(out, pool_file)
         # The workers' version, commit and config are checked; the output must be visible to them.
-        from depthnav.config import dump_yaml
-        from depthnav.generate.engine_dask import check_workers, dask_client
+        from depthnav.config import GenerateConfig, dump_yaml
+        from depthnav.engines import DaskEngine, Probe, config_digest, dask_client
+        from depthnav.engines import cluster
 
         with dask_client(address) as client:
             cfg = dump_yaml(tiny_config(samples=120))
-            assert check_workers(client, cfg, tmp_path) == 1
+            engine = DaskEngine(client)
+            probe = Probe(config_digest, (GenerateConfig, cfg), writes=tmp_path)
+            assert engine.check(probe) == 1
             with pytest.raises(DepthnavError, match=r"dask worker tcp://.* cannot write /nonexistent/run"):
-                check_workers(client, cfg, Path("/nonexistent/run"))
-            from depthnav.generate import engine_dask
-
-            real = engine_dask.identity
-            monkeypatch.setattr(engine_dask, "identity", lambda text: {**real(text), "version": "9.9"})
+                engine.check(Probe(config_digest, (GenerateConfig, cfg), writes=Path("/nonexistent/run")))
+            real = cluster._identity
+            monkeypatch.setattr(cluster, "_identity", lambda f, a: {**real(f, a), "version": "9.9"})
             with pytest.raises(DepthnavError, match=r"dask worker tcp://\S+ has another depthnav version \(0\.1\.0\) "
                                                     r"than this client \(9\.9\)"):
-                check_workers(client, cfg, tmp_path)  # only this (client) process sees the patch
+                engine.check(probe)  # only this (client) process sees the patch
     finally:
         for proc in procs:
             if proc.poll() is None:

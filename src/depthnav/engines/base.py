@@ -50,8 +50,9 @@ class Engine(Protocol):
 
     def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]: ...
 
-    def check(self, probe: Probe) -> None:
-        """Refuse, in one line, workers that would not run the task as this process would."""
+    def check(self, probe: Probe) -> int:
+        """Refuse, in one line, workers that would not run the task as this process would;
+        returns how many workers there are."""
         ...
 
     def close(self) -> None: ...

@@ -97,9 +97,9 @@ class DaskEngine:
         self.client = client
         self.futures: list[Any] = []
 
-    def check(self, probe: Probe) -> None:
+    def check(self, probe: Probe) -> int:
         """Refuse, in one line, workers that differ from this client, cannot write
-        ``probe.writes`` or cannot read ``probe.reads``."""
+        ``probe.writes`` or cannot read ``probe.reads``; returns the number of workers."""
         client = self.client
         reports = client.run(_worker_report, probe.function, probe.args, str(probe.writes or ""),
                              [str(p) for p in probe.reads])
@@ -117,6 +117,7 @@ class DaskEngine:
                 what = f"write {probe.writes}" if probe.writes is not None else f"read {', '.join(map(str, probe.reads))}"
                 raise DepthnavError(f"dask worker {worker} cannot {what}; put it on storage every worker "
                                     "and the client share")
+        return len(reports)
 
     def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]:
         if not items:

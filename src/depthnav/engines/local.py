@@ -37,8 +37,9 @@ class InProcess:
             worker = self.workers[task.key] = task.factory(*task.payload)
         return map(worker, items)
 
-    def check(self, probe: Probe) -> None:
-        """Nothing to check: the workers are this process."""
+    def check(self, probe: Probe) -> int:
+        """Nothing to check: the worker is this process."""
+        return 1
 
     def close(self) -> None:
         self.workers.clear()
@@ -60,8 +61,9 @@ class SpawnPool:
         self.pools.append(pool)
         return pool.imap(_call, items) if ordered else pool.imap_unordered(_call, items)
 
-    def check(self, probe: Probe) -> None:
+    def check(self, probe: Probe) -> int:
         """Nothing to check: the workers run this installation."""
+        return self.workers
 
     def close(self) -> None:
         for pool in self.pools:
