@@ -80,10 +80,10 @@ class NavBench:
         return out
 
 
-def _fresh_model(world: GenerateConfig, head: str, arch: str) -> LoadedModel:
+def _fresh_model(embodiment: GenerateConfig, head: str, arch: str) -> LoadedModel:
     torch.manual_seed(0)
-    model = in_memory_model(DeployedModel(untrained_model(arch, head, world)).eval(),
-                            world_metadata(world, head, arch))
+    model = in_memory_model(DeployedModel(untrained_model(arch, head, embodiment)).eval(),
+                            world_metadata(embodiment, head, arch))
     model.warm_up()
     return model
 
@@ -105,10 +105,10 @@ def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> N
     require_arch(arch)
     require_count("barrels", barrels, minimum=0)
     require_count("scenes", scenes)
-    cfg, world = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
+    cfg, embodiment = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
     torch.set_num_threads(cfg.threads)
-    models = {head: _fresh_model(world, head, arch) for head in ("collision_free", "best_angle")}
-    runner = EpisodeRunner(cfg, world, {})
+    models = {head: _fresh_model(embodiment, head, arch) for head in ("collision_free", "best_angle")}
+    runner = EpisodeRunner(cfg, embodiment, {})
     runner.models = models  # the in-memory networks stand where the runner holds loaded model files
     bench = NavBench(arch, barrels, scenes)
     for name in PLANNERS:

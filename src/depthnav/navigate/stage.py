@@ -9,7 +9,7 @@ from pathlib import Path
 
 from depthnav.config import NavigateConfig, load_config
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
-from depthnav.navigate import report, results
+from depthnav.navigate import plots, report, results
 from depthnav.navigate.models import ModelSetup, resolve_models, resolve_planners, split_overrides
 from depthnav.navigate.runner import EpisodeRunner, run_navigation, scene_mjcf
 from depthnav.navigate.specs import EpisodeSpec, episode_specs, n_world_episodes, spec_world
@@ -42,7 +42,7 @@ def _extras(cfg: NavigateConfig, setup: ModelSetup, specs: list[EpisodeSpec], wo
         png = work / f"episode_{episode}.png"
         where = (f"{spec.barrels} barrels, scene {spec.scene}" if cfg.world == "forest"
                  else f"{results.world_label(cfg)}, pair {spec.scene}")
-        report.episode_plot(spec_world(cfg, setup.embodiment, spec), cfg.goal_tolerance, result,
+        plots.episode_plot(spec_world(cfg, setup.embodiment, spec), cfg.goal_tolerance, result,
                             f"episode {episode}: {spec.planner} ({spec.knowledge}), {where}", png, result.route)
         text += f"\nepisode {episode} drawn to {out / png.name}"
     if save_mjcf is not None:
