@@ -253,7 +253,7 @@ def compact_runs(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path, t
     return CompactRuns(tmp_path_factory.mktemp("compact_runs"), tiny_dataset, tiny_val)
 
 
-def forest_episode(cfg, world, planner, barrels, renderer: str = "gl", record: bool = True):
+def forest_episode(cfg, embodiment, planner, barrels, renderer: str = "gl", record: bool = True):
     """Run one episode of ``planner`` in the walled barrel forest around ``barrels`` (n, 4)."""
     from depthnav.navigate.episode import run_episode
     from depthnav.navigate.routing.route import Route
@@ -262,9 +262,9 @@ def forest_episode(cfg, world, planner, barrels, renderer: str = "gl", record: b
     from depthnav.sensor import make_renderer
 
     scene = forest_world(cfg.forest, barrels)
-    drawn = make_renderer(renderer, world.robot, world.camera, 0, scene_mjcf(scene, world))
-    route = Route(scene, world.robot, cfg.planner.route)
+    drawn = make_renderer(renderer, embodiment.robot, embodiment.camera, 0, scene_mjcf(scene, embodiment))
+    route = Route(scene, embodiment.robot, cfg.planner.route)
     try:
-        return run_episode(cfg, world, planner, drawn, scene, route, record)
+        return run_episode(cfg, embodiment, planner, drawn, scene, route, record)
     finally:
         drawn.close()

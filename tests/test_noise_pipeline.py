@@ -23,7 +23,7 @@ from depthnav.noise import NoisyRenderer, SensorNoise
 def test_augmented_batches_are_fresh_each_epoch_the_same_in_memory_and_keep_the_labels(tiny_dataset):
     meta = read_meta(tiny_dataset, "perception")
     targets = targets_for(meta, "collision_free", 0.05)
-    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, "train/augment", seed=3)
+    noise = SensorNoise(PRESETS["kinect"], meta.embodiment.camera, "train/augment", seed=3)
     from_file, in_memory = DepthDataset(tiny_dataset, targets, False, noise), DepthDataset(tiny_dataset, targets, True, noise)
     clean = DepthDataset(tiny_dataset, targets)
     batch = [4, 0, 9]
@@ -104,8 +104,8 @@ def test_inspect_and_predict_show_and_use_noisy_copies(tmp_path, tiny_val, compa
     assert proc.returncode == 0, proc.stderr
     assert "predicted on a noisy copy of the input (kinect, noise seed 2)" in proc.stdout and png.is_file()
     prediction, depth, loaded = predict(model, f"{tiny_val}:3", noise="kinect", noise_seed=2)
-    camera = loaded.world.camera
-    clean = read_depth(f"{tiny_val}:3", (camera.height, camera.width), loaded.world)
+    camera = loaded.embodiment.camera
+    clean = read_depth(f"{tiny_val}:3", (camera.height, camera.width), loaded.embodiment)
     expected = SensorNoise(PRESETS["kinect"], camera, "predict/noise", 2).image(clean, 0)
     assert np.array_equal(depth, expected, equal_nan=True)
     assert np.allclose(prediction.confidence, loaded.run(expected[None])[0])
@@ -120,9 +120,9 @@ def test_the_robot_sees_and_checks_noisy_images_under_sensor_noise(tmp_path):
     from depthnav.config import GenerateConfig
     from depthnav.sensor import RaycastDepthRenderer
 
-    world = GenerateConfig()
-    renderer = RaycastDepthRenderer(world.robot, world.camera, 2)
-    noise = SensorNoise(PRESETS["kinect"], world.camera, "navigate/noise", 0)
+    embodiment = GenerateConfig()
+    renderer = RaycastDepthRenderer(embodiment.robot, embodiment.camera, 2)
+    noise = SensorNoise(PRESETS["kinect"], embodiment.camera, "navigate/noise", 0)
     noisy = NoisyRenderer(renderer, noise, 0, 42)
     cans = np.array([[2.0, 0.3, 0.229, 0.737], [3.0, -0.5, 0.229, 0.737]])
     seen = [noisy.render(cans) for _ in range(2)]
@@ -133,8 +133,8 @@ def test_the_robot_sees_and_checks_noisy_images_under_sensor_noise(tmp_path):
     for setting in ("none", "kinect"):
         cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[5]", "renderer=raycast",
                                                  f"sensor_noise={setting}", "knowledge=[perception]"])
-        rows[setting], _ = run_navigation(cfg, ModelSetup(world, {}), ["exhaustive"], tmp_path / setting, workers=1,
-                                          progress=False)
+        rows[setting], _ = run_navigation(cfg, ModelSetup(embodiment, {}), ["exhaustive"], tmp_path / setting,
+                                          workers=1, progress=False)
         with open(tmp_path / setting / "episodes.csv") as fh:
             assert {r["sensor_noise"] for r in csv.DictReader(fh)} == {setting}
     # The same scenes, different images: the planner's checks and so its paths changed.

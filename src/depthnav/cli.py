@@ -140,8 +140,8 @@ def export(
     data: Optional[Path] = typer.Option(None, help="Held-out dataset for the parity check (default: "
                                         "the run's validation file)."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out."),
-    force: bool = typer.Option(False, help="Check parity on --data generated for another world than the "
-                               "checkpoint's (warns)."),
+    force: bool = typer.Option(False, help="Check parity on --data generated for another embodiment (robot, "
+                               "camera, trajectories, labels) than the checkpoint's (warns)."),
 ) -> None:
     """Write a self-contained model that takes raw metric depth, and verify it in a fresh process."""
     from depthnav.deploy.export import run

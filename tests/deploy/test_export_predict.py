@@ -36,7 +36,7 @@ def test_every_head_exports_in_every_format_with_parity(tmp_path, runs, tiny_val
     assert model.meta["head"] == head and model.meta["image_size"] == [120, 140]
     assert len(model.meta["angles"]) == 51 and model.meta["threshold"] == 4.0
     assert {"camera", "labels", "schema_version", "training_metrics", "config", "provenance"} <= model.meta.keys()
-    assert model.world == load_config(GenerateConfig, TINY, ["samples=30"])  # the training data's world
+    assert model.embodiment == load_config(GenerateConfig, TINY, ["samples=30"])  # the training data's embodiment
     with h5py.File(tiny_val, "r") as f:
         depth = f["depth"][5:12]  # held-out images beyond the 8 the exporter verified with
     y = model.run(depth)

@@ -17,9 +17,9 @@ from depthnav.navigate.report import wilson
 from depthnav.trajectory import departure_angles
 from depthnav.sensor import make_renderer
 
-WORLD = GenerateConfig()
+EMBODIMENT = GenerateConfig()
 TERMS = ("goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle")
-TOUCH = 0.229 + WORLD.robot.radius  # barrel and bumper touch at this centre distance (no safety expansion)
+TOUCH = 0.229 + EMBODIMENT.robot.radius  # barrel and bumper touch at this centre distance (no safety expansion)
 
 
 def test_wilson_interval_matches_scipy():
@@ -40,8 +40,8 @@ def _planner(weights: dict[str, float]) -> SamplingPlanner:
     cfg = NavigateConfig()
     for term in TERMS:
         setattr(cfg.planner.score, term, weights.get(term, 0.0))
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
-    return make_planner("exhaustive", cfg.planner, WORLD, knowledge, (6.0, 2.0))
+    knowledge = make_knowledge("perception", EMBODIMENT, cfg.forest.bounds, cfg.planner.costmap)
+    return make_planner("exhaustive", cfg.planner, EMBODIMENT, knowledge, (6.0, 2.0))
 
 
 def _score(planner: SamplingPlanner, ends: np.ndarray, free: np.ndarray) -> np.ndarray:
@@ -91,11 +91,11 @@ class StraightAhead:
     """A stand-in best_angle model that always rates the straight-ahead angle highest."""
 
     def __init__(self) -> None:
-        self.angles = departure_angles(WORLD.trajectory)
+        self.angles = departure_angles(EMBODIMENT.trajectory)
         self.calls = 0
 
     def run(self, depth: np.ndarray) -> np.ndarray:
-        assert depth.shape == (1, WORLD.camera.height, WORLD.camera.width)
+        assert depth.shape == (1, EMBODIMENT.camera.height, EMBODIMENT.camera.width)
         self.calls += 1
         return -np.abs(self.angles)[None]
 
@@ -108,29 +108,29 @@ def test_naive_planner_drives_straight_into_a_barrel(offset, outcome):
     cfg = NavigateConfig()
     barrels = np.array([[3.0, offset, 0.229, 0.737]])
     model = StraightAhead()
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
-    planner = make_planner("naive", cfg.planner, WORLD, knowledge, cfg.forest.goal, model)
-    result = forest_episode(cfg, WORLD, planner, barrels, "raycast")
+    knowledge = make_knowledge("perception", EMBODIMENT, cfg.forest.bounds, cfg.planner.costmap)
+    planner = make_planner("naive", cfg.planner, EMBODIMENT, knowledge, cfg.forest.goal, model)
+    result = forest_episode(cfg, EMBODIMENT, planner, barrels, "raycast")
     assert result.outcome == outcome and model.calls == result.replannings > 0
     assert result.trajectories_checked == 0
     path = result.path
     assert np.abs(path[:, 1]).max() < 1e-6 and np.all(np.diff(path[:, 0]) >= 0)  # straight ahead
     gap = np.hypot(path[:, 0] - 3.0, path[:, 1] - offset)
-    assert result.time == pytest.approx((len(path) - 1) * WORLD.trajectory.pose_dt)
+    assert result.time == pytest.approx((len(path) - 1) * EMBODIMENT.trajectory.pose_dt)
     if outcome == "COLLISION":
         last_step = np.hypot(*(path[-1, :2] - path[-2, :2]))
         assert np.all(gap[:-1] >= TOUCH) and TOUCH - last_step < gap[-1] < TOUCH  # stopped at first touch
     else:
-        assert TOUCH < gap.min() < TOUCH + WORLD.robot.safety_expansion
+        assert TOUCH < gap.min() < TOUCH + EMBODIMENT.robot.safety_expansion
 
 
 def test_timeout_ends_an_episode_that_is_still_moving():
     cfg = NavigateConfig(timeout=2.0)
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
-    planner = make_planner("exhaustive", cfg.planner, WORLD, knowledge, cfg.forest.goal)
-    result = forest_episode(cfg, WORLD, planner, np.zeros((0, 4)), "raycast")
+    knowledge = make_knowledge("perception", EMBODIMENT, cfg.forest.bounds, cfg.planner.costmap)
+    planner = make_planner("exhaustive", cfg.planner, EMBODIMENT, knowledge, cfg.forest.goal)
+    result = forest_episode(cfg, EMBODIMENT, planner, np.zeros((0, 4)), "raycast")
     assert result.outcome == "TIMED_OUT"
-    assert cfg.timeout <= result.time < cfg.timeout + WORLD.trajectory.pose_dt + 1e-9
+    assert cfg.timeout <= result.time < cfg.timeout + EMBODIMENT.trajectory.pose_dt + 1e-9
     assert result.path_length > 0.2 and result.path[-1, 0] < 2.0  # under way, far from the goal
 
 
@@ -162,11 +162,11 @@ def test_the_fallback_is_reached_when_every_learned_candidate_is_rejected(fallba
     cfg.planner.score.min_free_distance = 2.0
     cfg.planner.learned.fallback = fallback
     scene = forest_world(cfg.forest, np.array([[2.2, 0.0, 0.229, 0.737]]))
-    renderer = make_renderer("raycast", WORLD.robot, WORLD.camera, 0, scene_mjcf(scene, WORLD))
+    renderer = make_renderer("raycast", EMBODIMENT.robot, EMBODIMENT.camera, 0, scene_mjcf(scene, EMBODIMENT))
     depth = renderer.render(None, (0.0, 0.0, 0.0))
-    knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
+    knowledge = make_knowledge("perception", EMBODIMENT, cfg.forest.bounds, cfg.planner.costmap)
     knowledge.observe(depth, (0.0, 0.0, 0.0))
-    planner = make_planner("learned_gaussian", cfg.planner, WORLD, knowledge, cfg.forest.goal, StraightAhead())
+    planner = make_planner("learned_gaussian", cfg.planner, EMBODIMENT, knowledge, cfg.forest.goal, StraightAhead())
     plan = planner.plan(depth, (0.0, 0.0, 0.0), 0.0, 0.0)
     if fallback == "none":
         assert plan is None

@@ -11,7 +11,7 @@ from depthnav.navigate.knowledge import CostMapKnowledge
 from depthnav.navigate.local import wrap
 from depthnav.navigate.local.mppi import MPPIPlanner, clip_controls, rollout
 
-WORLD = GenerateConfig()
+EMBODIMENT = GenerateConfig()
 SAMPLES = 300  # fewer than the default 1000, for speed
 
 
@@ -19,8 +19,8 @@ def setup(seed: int = 0, samples: int = SAMPLES) -> tuple[NavigateConfig, CostMa
     cfg = NavigateConfig()
     cfg.planner.mppi.samples = samples
     f = cfg.forest
-    knowledge = CostMapKnowledge(WORLD.robot, WORLD.camera, (*f.world_x, *f.world_y), cfg.planner.costmap)
-    return cfg, knowledge, MPPIPlanner(cfg.planner, WORLD, knowledge, f.goal, seed)
+    knowledge = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, (*f.world_x, *f.world_y), cfg.planner.costmap)
+    return cfg, knowledge, MPPIPlanner(cfg.planner, EMBODIMENT, knowledge, f.goal, seed)
 
 
 def fill(knowledge: CostMapKnowledge, centre: tuple[float, float], outer: float, inner: float = -1.0) -> None:
@@ -53,7 +53,7 @@ def drive(planner: MPPIPlanner, replans: int, steps: int) -> tuple[np.ndarray, l
 
 def test_the_plan_avoids_an_obstacle_on_the_line_to_the_target():
     cfg, knowledge, planner = setup()
-    fill(knowledge, (2.0, 0.0), WORLD.robot.radius + WORLD.robot.safety_expansion + 0.229)
+    fill(knowledge, (2.0, 0.0), EMBODIMENT.robot.radius + EMBODIMENT.robot.safety_expansion + 0.229)
     target = aim(planner, (4.0, 0.0))
     plan = planner.plan(np.zeros((1, 1)), (0.0, 0.0, 0.0), 0.0, 0.0)
     assert plan is not None
@@ -64,9 +64,9 @@ def test_the_plan_avoids_an_obstacle_on_the_line_to_the_target():
     assert set(planner.last_timings) == {"inference", "generation", "checking"} and planner.last_timings["inference"] == 0.0
     assert plan.candidates.ndim == 3 and len(plan.candidates) <= 50
     assert np.array_equal(plan.poses[0], (0.0, 0.0, 0.0))
-    steps = round(cfg.planner.mppi.horizon / WORLD.trajectory.pose_dt)
+    steps = round(cfg.planner.mppi.horizon / EMBODIMENT.trajectory.pose_dt)
     assert len(plan.poses) <= steps + 1 and plan.velocities.shape == (len(plan.poses), 2)
-    pose, plans = drive(planner, 8, round(cfg.planner.cartesian_period / WORLD.trajectory.pose_dt))
+    pose, plans = drive(planner, 8, round(cfg.planner.cartesian_period / EMBODIMENT.trajectory.pose_dt))
     assert not any(knowledge.collides(p.poses[None]).any() for p in plans)
     assert np.linalg.norm(pose[:2] - target) < np.linalg.norm(target)
 
@@ -74,7 +74,7 @@ def test_the_plan_avoids_an_obstacle_on_the_line_to_the_target():
 def test_in_free_space_the_plan_heads_at_the_target():
     cfg, _, planner = setup()
     target = aim(planner, (3.0, 3.0))
-    pose, plans = drive(planner, 6, round(cfg.planner.cartesian_period / WORLD.trajectory.pose_dt))
+    pose, plans = drive(planner, 6, round(cfg.planner.cartesian_period / EMBODIMENT.trajectory.pose_dt))
     end = plans[-1].poses[-1]
     error = float(wrap(end[2] - math.atan2(target[1] - end[1], target[0] - end[0])))
     assert abs(error) < 0.2
@@ -84,7 +84,7 @@ def test_in_free_space_the_plan_heads_at_the_target():
 def test_the_robot_limits_hold():
     _, _, planner = setup()
     aim(planner, (0.0, 3.0))  # a sharp turn from rest
-    r, dt = WORLD.robot, WORLD.trajectory.pose_dt
+    r, dt = EMBODIMENT.robot, EMBODIMENT.trajectory.pose_dt
     pose, v, w = np.zeros(3), 0.3, -0.5
     for _ in range(3):
         plan = planner.plan(np.zeros((1, 1)), tuple(pose), v, w)
@@ -100,7 +100,7 @@ def test_the_robot_limits_hold():
 
 
 def test_clipping_and_rollout():
-    r, dt = WORLD.robot, WORLD.trajectory.pose_dt
+    r, dt = EMBODIMENT.robot, EMBODIMENT.trajectory.pose_dt
     wild = np.array([[[5.0, 10.0], [-3.0, -10.0], [0.3, 0.0]]])
     clipped = clip_controls(wild, 0.0, 0.0, r, dt)[0]
     assert np.allclose(clipped[:, 0], [r.max_accel * dt, 0.0, min(0.3, r.max_accel * dt)])

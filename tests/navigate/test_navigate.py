@@ -15,7 +15,7 @@ from depthnav.navigate.worlds.forest import sample_forest, scene_rng
 from depthnav.sensor import GLDepthRenderer
 
 CFG = NavigateConfig()
-WORLD = GenerateConfig()
+EMBODIMENT = GenerateConfig()
 
 
 @pytest.fixture(scope="module")
@@ -27,21 +27,22 @@ def models(compact_runs):
 def test_forests_keep_the_spacing_and_the_spawn_zone():
     for dense in (False, True):
         for scene in range(20):
-            b = sample_forest(CFG.forest, WORLD.robot, 7, scene_rng(0, "dense" if dense else "sparse", 7, scene), dense)
+            rng = scene_rng(0, "dense" if dense else "sparse", 7, scene)
+            b = sample_forest(CFG.forest, EMBODIMENT.robot, 7, rng, dense)
             d = np.hypot(b[:, None, 0] - b[None, :, 0], b[:, None, 1] - b[None, :, 1])
             assert d[~np.eye(7, dtype=bool)].min() >= 1.0
             xr = CFG.forest.dense_spawn_x if dense else CFG.forest.spawn_x
             assert b[:, 0].min() >= xr[0] and b[:, 0].max() <= xr[1]
-    a = sample_forest(CFG.forest, WORLD.robot, 5, scene_rng(3, "sparse", 5, 1))
-    assert np.array_equal(a, sample_forest(CFG.forest, WORLD.robot, 5, scene_rng(3, "sparse", 5, 1)))
+    a = sample_forest(CFG.forest, EMBODIMENT.robot, 5, scene_rng(3, "sparse", 5, 1))
+    assert np.array_equal(a, sample_forest(CFG.forest, EMBODIMENT.robot, 5, scene_rng(3, "sparse", 5, 1)))
     with pytest.raises(DepthnavError, match="cannot place"):
-        sample_forest(CFG.forest, WORLD.robot, 60, scene_rng(0, "dense", 60, 0), True)
+        sample_forest(CFG.forest, EMBODIMENT.robot, 60, scene_rng(0, "dense", 60, 0), True)
 
 
 def test_costmap_remembers_what_it_saw():
-    renderer = GLDepthRenderer(WORLD.robot, WORLD.camera, 1)
+    renderer = GLDepthRenderer(EMBODIMENT.robot, EMBODIMENT.camera, 1)
     barrel = np.array([[3.0, 0.0, 0.229, 0.737]])
-    costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner)
+    costmap = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, CFG.planner)
     costmap.observe(renderer.render(barrel, (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
     near = np.array([[[2.6, 0.0, 0.0], [3.0, 1.5, 0.0], [1.0, 0.0, 0.0]]])
     assert costmap.collides(near).tolist() == [[True, False, False]]
@@ -49,7 +50,7 @@ def test_costmap_remembers_what_it_saw():
     away = (0.0, 0.0, np.pi / 2)
     depth = renderer.render(barrel, away)
     costmap.observe(depth, away)
-    pips = PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels)
+    pips = PerceptionKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, EMBODIMENT.labels)
     pips.observe(depth, away)
     assert costmap.collides(near)[0, 0] and not pips.collides(near)[0, 0]
 
@@ -62,18 +63,18 @@ def test_costmap_marks_only_points_in_its_height_band_and_range():
 
     from depthnav.camera import pixel_rays
 
-    rays = pixel_rays(WORLD.camera)
-    depth = np.full((WORLD.camera.height, WORLD.camera.width), np.nan)
-    v, u = WORLD.camera.height - 20, WORLD.camera.width // 2  # a pixel looking down at the floor
-    s = (WORLD.camera.mount_z - 0.04) / -rays[v, u, 2]  # its ray reaches 4 cm above the floor here
+    rays = pixel_rays(EMBODIMENT.camera)
+    depth = np.full((EMBODIMENT.camera.height, EMBODIMENT.camera.width), np.nan)
+    v, u = EMBODIMENT.camera.height - 20, EMBODIMENT.camera.width // 2  # a pixel looking down at the floor
+    s = (EMBODIMENT.camera.mount_z - 0.04) / -rays[v, u, 2]  # its ray reaches 4 cm above the floor here
     depth[v, u] = s
     depth[60, 70] = 4.0  # straight ahead, at the robot's height band, 4 m away
-    point = WORLD.camera.mount_x + s * rays[v, u, 0]
-    probes = np.array([[[point, 0.0, 0.0], [WORLD.camera.mount_x + 4.0, 0.0, 0.0]]])
+    point = EMBODIMENT.camera.mount_x + s * rays[v, u, 0]
+    probes = np.array([[[point, 0.0, 0.0], [EMBODIMENT.camera.mount_x + 4.0, 0.0, 0.0]]])
     for planner, marked in ((CFG.planner, [True, True]),
                             (dataclasses.replace(CFG.planner, costmap_min_height=0.05), [False, True]),
                             (dataclasses.replace(CFG.planner, costmap_obstacle_range=3.0), [True, False])):
-        costmap = CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, planner)
+        costmap = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, planner)
         costmap.observe(depth, (0.0, 0.0, 0.0))
         assert costmap.collides(probes)[0].tolist() == marked
 
@@ -91,8 +92,9 @@ def test_stuck_detector():
 def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
     from depthnav.navigate.knowledge import make_knowledge
 
-    k = make_knowledge(knowledge, WORLD, CFG.forest.bounds, CFG.planner.costmap)
-    result = forest_episode(CFG, WORLD, make_planner(name, CFG.planner, WORLD, k, CFG.forest.goal), np.zeros((0, 4)))
+    k = make_knowledge(knowledge, EMBODIMENT, CFG.forest.bounds, CFG.planner.costmap)
+    planner = make_planner(name, CFG.planner, EMBODIMENT, k, CFG.forest.goal)
+    result = forest_episode(CFG, EMBODIMENT, planner, np.zeros((0, 4)))
     assert result.outcome == "SUCCEEDED"
     assert 7.6 < result.path_length < 9.0 and result.time < 30
     assert result.trajectories_checked == 200 * result.replannings
@@ -101,10 +103,10 @@ def test_planners_reach_the_goal_through_an_empty_forest(name, knowledge):
 
 def test_exhaustive_search_avoids_a_barrel_dead_ahead():
     barrels = np.array([[3.0, 0.0, 0.229, 0.737]])
-    for knowledge in (PerceptionKnowledge(WORLD.robot, WORLD.camera, WORLD.labels),
-                      CostMapKnowledge(WORLD.robot, WORLD.camera, CFG.forest.bounds, CFG.planner.costmap)):
-        planner = make_planner("exhaustive", CFG.planner, WORLD, knowledge, CFG.forest.goal)
-        result = forest_episode(CFG, WORLD, planner, barrels)
+    for knowledge in (PerceptionKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, EMBODIMENT.labels),
+                      CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, CFG.planner.costmap)):
+        planner = make_planner("exhaustive", CFG.planner, EMBODIMENT, knowledge, CFG.forest.goal)
+        result = forest_episode(CFG, EMBODIMENT, planner, barrels)
         assert result.outcome == "SUCCEEDED", knowledge.kind
         clearance = np.hypot(result.path[:, 0] - 3.0, result.path[:, 1]).min()
         assert clearance > 0.229 + 0.178 + 0.02  # it went round, with the safety margin
@@ -112,7 +114,7 @@ def test_exhaustive_search_avoids_a_barrel_dead_ahead():
 
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]"])
-    heads = ModelSetup(WORLD, {"collision_free": models["collision_free"], "best_angle": models["best_angle"]})
+    heads = ModelSetup(EMBODIMENT, {"collision_free": models["collision_free"], "best_angle": models["best_angle"]})
     planners = ["exhaustive", "learned_gaussian", "naive"]
     one, _ = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
     two, _ = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
@@ -217,7 +219,7 @@ def test_every_planner_reaches_the_goal_in_an_empty_sector_world(tmp_path, model
     cfg = load_config(NavigateConfig, None, ["world=sector_sparse", "sector.sectors_x=2", "sector.sectors_y=1",
                                              "sector.sparse_objects=0", "sector.pairs=1", "renderer=raycast",
                                              "planner.exhaustive.angles=50", "planner.mppi.samples=300"])
-    heads = ModelSetup(WORLD, {"collision_free": models["collision_free"]})
+    heads = ModelSetup(EMBODIMENT, {"collision_free": models["collision_free"]})
     planners = ["exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian"]
     rows, _ = run_navigation(cfg, heads, planners, tmp_path / "sector", workers=2, progress=False)
     assert len(rows) == len(planners) * 2

@@ -5,9 +5,9 @@ in code. The names are re-exported here, so ``from depthnav.config import Genera
 whichever module holds them.
 """
 
-from depthnav.config.generate import (WORLD_SECTIONS, CameraConfig, GenerateConfig, LabelConfig,
-                                      RobotConfig, SceneConfig, TrajectoryConfig, validate_world,
-                                      world_differences, world_of)
+from depthnav.config.generate import (EMBODIMENT_SECTIONS, CameraConfig, GenerateConfig, LabelConfig,
+                                      RobotConfig, SceneConfig, TrajectoryConfig, embodiment_differences,
+                                      embodiment_of, validate_embodiment)
 from depthnav.config.loader import (Point, Range, collect_overrides, dump_yaml, from_dict,
                                     load_config, merge_overrides, parse_override, read_yaml, to_dict)
 from depthnav.config.navigate import ForestConfig, NavigateConfig, SectorConfig
@@ -15,8 +15,8 @@ from depthnav.config.planner import PlannerConfig
 from depthnav.config.train import PreprocessConfig, TrainConfig
 
 __all__ = [
-    "WORLD_SECTIONS", "CameraConfig", "GenerateConfig", "LabelConfig", "RobotConfig", "SceneConfig",
-    "TrajectoryConfig", "validate_world", "world_differences", "world_of", "Point", "Range",
+    "EMBODIMENT_SECTIONS", "CameraConfig", "GenerateConfig", "LabelConfig", "RobotConfig", "SceneConfig",
+    "TrajectoryConfig", "embodiment_differences", "embodiment_of", "validate_embodiment", "Point", "Range",
     "collect_overrides", "dump_yaml", "from_dict", "load_config", "merge_overrides", "parse_override",
     "read_yaml", "to_dict", "ForestConfig", "NavigateConfig", "PlannerConfig", "SectorConfig", "PreprocessConfig",
     "TrainConfig",

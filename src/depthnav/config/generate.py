@@ -2,8 +2,8 @@
 
 Defaults are the paper's and the reference facts (TurtleBot 2, simulated Kinect decimated to
 140x120, three trash cans 1-5 m ahead); ``configs/generate.yaml`` spells them out. The robot,
-camera, trajectory and label sections (:data:`WORLD_SECTIONS`) travel with every dataset,
-checkpoint and exported model: they are the world a model was trained for.
+camera, trajectory and label sections (:data:`EMBODIMENT_SECTIONS`) travel with every dataset,
+checkpoint and exported model: they are the embodiment a model was trained for.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ OBJECT_KINDS = ("can", "cylinder", "pole", "box", "table", "low", "wall")
 """The object kinds of the obstacle library (:mod:`depthnav.objects` builds and samples each):
 the names ``scene.kinds`` and world files may use."""
 
-WORLD_SECTIONS = ("robot", "camera", "trajectory", "labels")
+EMBODIMENT_SECTIONS = ("robot", "camera", "trajectory", "labels")
 """The generation config's sections a trained model depends on (the scene does not: a model
 trained on three cans is used among any number of barrels)."""
 
@@ -304,11 +304,11 @@ class GenerateConfig:
         self.scene.validate("scene.")
         self.trajectory.validate("trajectory.")
         self.labels.validate("labels.")
-        validate_world(self)
+        validate_embodiment(self)
 
 
-def validate_world(cfg: Any) -> None:
-    """Checks across the world sections of ``cfg`` (a GenerateConfig): the PiPS check needs the
+def validate_embodiment(cfg: Any) -> None:
+    """Checks across the embodiment sections of ``cfg`` (a GenerateConfig): the PiPS check needs the
     camera inside the checked solid's height band."""
     robot, camera = cfg.robot, cfg.camera
     if not robot.floor_tolerance < camera.mount_z < robot.height:
@@ -317,19 +317,19 @@ def validate_world(cfg: Any) -> None:
                           f"{robot.height}); lower the camera or raise robot.height")
 
 
-def world_of(cfg: GenerateConfig) -> dict[str, Any]:
-    """The world sections of a generation config as plain dicts."""
+def embodiment_of(cfg: GenerateConfig) -> dict[str, Any]:
+    """The embodiment sections of a generation config as plain dicts."""
     full = to_dict(cfg)
-    return {section: full[section] for section in WORLD_SECTIONS}
+    return {section: full[section] for section in EMBODIMENT_SECTIONS}
 
 
-def world_differences(a: GenerateConfig, b: GenerateConfig) -> list[str]:
-    """Dotted keys of the world sections where ``a`` and ``b`` differ, as ``key a vs b``."""
+def embodiment_differences(a: GenerateConfig, b: GenerateConfig) -> list[str]:
+    """Dotted keys of the embodiment sections where ``a`` and ``b`` differ, as ``key a vs b``."""
     out = []
-    wa, wb = world_of(a), world_of(b)
-    for section in WORLD_SECTIONS:
-        for key, value in wa[section].items():
-            other = wb[section].get(key)
+    ea, eb = embodiment_of(a), embodiment_of(b)
+    for section in EMBODIMENT_SECTIONS:
+        for key, value in ea[section].items():
+            other = eb[section].get(key)
             same = (math.isclose(value, other, rel_tol=1e-9, abs_tol=1e-12)
                     if isinstance(value, float) and isinstance(other, (int, float)) else value == other)
             if not same:

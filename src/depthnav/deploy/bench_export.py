@@ -41,9 +41,9 @@ def run_benchmark(arch: str = "alexnet", repeats: int = 30, batch: int = 64) -> 
     require_arch(arch)
     require_count("repeats", repeats)
     torch.manual_seed(0)
-    world = GenerateConfig()
-    h, w = world.camera.height, world.camera.width
-    wrapper = DeployedModel(untrained_model(arch, "collision_free", world)).eval()
+    embodiment = GenerateConfig()
+    h, w = embodiment.camera.height, embodiment.camera.width
+    wrapper = DeployedModel(untrained_model(arch, "collision_free", embodiment)).eval()
     one = torch.rand(1, h, w) * 4.6 + 0.4
     many = torch.rand(batch, h, w) * 4.6 + 0.4
     variants: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"eager": wrapper}

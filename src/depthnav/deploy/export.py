@@ -32,13 +32,13 @@ import h5py
 import numpy as np
 import torch
 
-from depthnav.config import world_differences
+from depthnav.config import embodiment_differences
 from depthnav.dataset import DEPTH, stored_config
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.paths import OutputLock, prepare_output
-from depthnav.deploy.modelfile import META_FILE, world_metadata
-from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
+from depthnav.deploy.modelfile import META_FILE, embodiment_metadata
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, model_from_checkpoint
 from depthnav.provenance import provenance
 
 FORMATS = {"torchscript": ".pt", "export": ".pt2", "onnx": ".onnx"}
@@ -76,7 +76,7 @@ class ExportResult:
 def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
     """What travels inside the model file (the keys are listed in the README's "Model files")."""
     cfg = checkpoint_config(ckpt)
-    meta = world_metadata(checkpoint_world(ckpt), cfg.head, cfg.arch)
+    meta = embodiment_metadata(checkpoint_embodiment(ckpt), cfg.head, cfg.arch)
     h, w = meta["image_size"]
     meta.update({
         "file_format": fmt, "labels": cfg.labels, "schema_version": int(ckpt["dataset"]["schema_version"]),
@@ -92,7 +92,8 @@ def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
 def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8,
                         force: bool = False) -> tuple[torch.Tensor, str]:
     """(n, H, W) held-out depth images: from ``data``, else the run's validation file. Data of
-    another world than the checkpoint's is refused unless ``force`` (then warned)."""
+    another embodiment (robot, camera, trajectories, labels) than the checkpoint's is refused unless
+    ``force`` (then warned)."""
     if data is not None and not Path(data).exists():
         raise DepthnavError(f"--data {data} does not exist; give a held-out file from `depthnav generate --split test`")
     candidates = [Path(data)] if data is not None else [Path(p) for p in [ckpt.get("val_dataset", {}).get("path", "")] if p]
@@ -101,9 +102,9 @@ def verification_images(ckpt: dict[str, Any], data: Path | None, n: int = 8,
             with h5py.File(path, "r") as f:
                 if DEPTH in f and f[DEPTH].shape[1:] == tuple(ckpt["image_size"]):
                     if data is not None and "config" in f.attrs:
-                        differ = world_differences(checkpoint_world(ckpt), stored_config(f))
+                        differ = embodiment_differences(checkpoint_embodiment(ckpt), stored_config(f))
                         if differ:
-                            line = (f"--data {path} was generated for another world than the checkpoint "
+                            line = (f"--data {path} was generated for another embodiment than the checkpoint "
                                     f"({'; '.join(differ[:4])})")
                             if not force:
                                 raise DepthnavError(line + "; give held-out data of the model's own settings, "

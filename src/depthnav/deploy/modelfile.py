@@ -34,16 +34,16 @@ OUTPUTS = {"collision_free": "(B, A) probability that each angle is collision-fr
            "regression": "(B,) departure angle, radians"}
 
 
-def world_metadata(world: GenerateConfig, head: str, arch: str) -> dict[str, Any]:
-    """The metadata that follows from the training data's world and the network's head."""
-    cam = world.camera
+def embodiment_metadata(embodiment: GenerateConfig, head: str, arch: str) -> dict[str, Any]:
+    """The metadata that follows from the training data's embodiment and the network's head."""
+    cam = embodiment.camera
     return {"format": META_FORMAT, "version": META_VERSION, "head": head, "arch": arch,
-            "angles": departure_angles(world.trajectory).tolist(), "image_size": [cam.height, cam.width],
-            "camera": to_dict(cam), "threshold": float(world.labels.collision_free_threshold),
-            "generation": to_dict(world), "output": OUTPUTS[head]}
+            "angles": departure_angles(embodiment.trajectory).tolist(), "image_size": [cam.height, cam.width],
+            "camera": to_dict(cam), "threshold": float(embodiment.labels.collision_free_threshold),
+            "generation": to_dict(embodiment), "output": OUTPUTS[head]}
 
 
-def model_world(meta: dict[str, Any]) -> GenerateConfig:
+def model_embodiment(meta: dict[str, Any]) -> GenerateConfig:
     """The generation config a model file carries."""
     return from_dict(GenerateConfig, meta["generation"])
 
@@ -66,8 +66,8 @@ class LoadedModel:
         return str(self.meta["head"])
 
     @property
-    def world(self) -> GenerateConfig:
-        return model_world(self.meta)
+    def embodiment(self) -> GenerateConfig:
+        return model_embodiment(self.meta)
 
     def warm_up(self) -> None:
         """One call on a constant image: one-time kernel set-up is then not counted as latency."""
@@ -164,10 +164,10 @@ def _parse_meta(path: Path, text: str, not_ours: DepthnavError) -> dict[str, Any
         raise not_ours
     if meta.get("version") != META_VERSION or "generation" not in meta:
         raise DepthnavError(f"{path} has model format version {meta.get('version')}, this depthnav reads "
-                            f"{META_VERSION} (it carries the training world); export it again with "
+                            f"{META_VERSION} (it carries the training embodiment); export it again with "
                             "`depthnav export`")
     try:
-        model_world(meta)
+        model_embodiment(meta)
     except ConfigError as exc:
         raise DepthnavError(f"{path} carries a generation config this depthnav cannot read ({exc}); "
                             "export it again with `depthnav export`") from None

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from depthnav.config import GenerateConfig, world_differences
+from depthnav.config import GenerateConfig, embodiment_differences
 from depthnav.config.noise import noise_label, resolve_noise
 from depthnav.dataset import DEPTH, open_dataset, stored_config
 from depthnav.deploy.draw import draw_prediction
@@ -30,13 +30,13 @@ INPUTS = "give a .npy (metres), a 16-bit .png (millimetres) or FILE.h5:INDEX"
 """The remedy of a one-image input that cannot be read."""
 
 
-def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | None = None) -> np.ndarray:
+def read_depth(spec: str, image_size: tuple[int, int], embodiment: GenerateConfig | None = None) -> np.ndarray:
     """The (H, W) float32 depth image in metres named by ``spec`` (.npy, 16-bit .png, FILE.h5:I),
-    checked against the model's ``image_size`` (H, W); with ``world`` (the model's), a dataset
-    generated for another world is warned about."""
+    checked against the model's ``image_size`` (H, W); with ``embodiment`` (the model's), a
+    dataset generated for another embodiment (robot, camera, trajectories, labels) is warned about."""
     h, w = image_size
     if ".h5:" in spec or ".hdf5:" in spec:
-        depth = _read_dataset_image(spec, world)
+        depth = _read_dataset_image(spec, embodiment)
     else:
         depth = _read_image_file(spec)
     depth = np.asarray(depth, dtype=np.float32)
@@ -53,7 +53,7 @@ def read_depth(spec: str, image_size: tuple[int, int], world: GenerateConfig | N
     return depth
 
 
-def _read_dataset_image(spec: str, world: GenerateConfig | None) -> np.ndarray:
+def _read_dataset_image(spec: str, embodiment: GenerateConfig | None) -> np.ndarray:
     """The depth image of ``FILE.h5:INDEX``, metres."""
     file, _, index_text = spec.rpartition(":")
     try:
@@ -61,10 +61,10 @@ def _read_dataset_image(spec: str, world: GenerateConfig | None) -> np.ndarray:
     except ValueError:
         raise DepthnavError(f"{spec}: the index after ':' must be an integer") from None
     with open_dataset(Path(file)) as f:
-        if world is not None:
-            differ = world_differences(world, stored_config(f))
+        if embodiment is not None:
+            differ = embodiment_differences(embodiment, stored_config(f))
             if differ:
-                print(f"warning: {file} was generated for another world than the model "
+                print(f"warning: {file} was generated for another embodiment than the model "
                       f"({'; '.join(differ[:4])}); its prediction may mean little", file=sys.stderr)
         n = f[DEPTH].shape[0]
         if not 0 <= index < n:
@@ -116,8 +116,8 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
     applied to the input first (keyed by ``noise_seed``), to see what a real sensor would do."""
     setting = resolve_noise(noise, "--noise")
     model = prediction_model(model_path, top_k, goal, sigma, threads)
-    camera = model.world.camera
-    depth = read_depth(spec, (camera.height, camera.width), model.world)
+    camera = model.embodiment.camera
+    depth = read_depth(spec, (camera.height, camera.width), model.embodiment)
     if setting.active:
         depth = SensorNoise(setting, camera, "predict/noise", noise_seed).image(depth, 0)
     return predict_depth(model, depth, spec, top_k, goal, sigma), depth, model
@@ -145,8 +145,8 @@ def run(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
     if noise != "none":
         report += f"\npredicted on a noisy copy of the input ({noise_label(noise)}, noise seed {noise_seed})"
     if png is not None:
-        camera = model.world.camera
-        clean = read_depth(spec, (camera.height, camera.width), model.world) if noise != "none" else None
+        camera = model.embodiment.camera
+        clean = read_depth(spec, (camera.height, camera.width), model.embodiment) if noise != "none" else None
         draw_prediction(prediction, depth, camera, png, clean, noise_label(noise))
         report += f"\ndrawn to {png}"
     return report

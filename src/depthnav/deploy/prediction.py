@@ -59,7 +59,7 @@ def predict_depth(model: LoadedModel, depth: np.ndarray, spec: str, top_k: int =
     """Rank the angles of the (H, W) depth image ``depth`` (metres, NaN = no return, the model's
     size) named ``spec`` in messages; ``warn``: say so on stderr when the image is almost empty
     or the goal lies far outside the model's angles."""
-    camera = model.world.camera
+    camera = model.embodiment.camera
     with np.errstate(invalid="ignore"):
         valid = float(np.mean((depth >= camera.min_range) & (depth <= camera.max_range)))
     if valid < 0.01 and warn:

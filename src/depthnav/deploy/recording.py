@@ -227,7 +227,7 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
             require_new_file(path, option, suffixes, inputs)
     target = parse_goal(goal) if goal is not None else None
     model = prediction_model(model_path, top_k, target, sigma, threads)
-    camera = model.world.camera
+    camera = model.embodiment.camera
     given = parse_intrinsics(opts.intrinsics) if opts.intrinsics is not None else None
     frames, topic, where = read_frames(spec, opts.topic, camera, given)
     predictions = [predict_depth(model, f.depth, f"{spec}@{f.stamp_ns}", top_k, target, sigma, warn=False)

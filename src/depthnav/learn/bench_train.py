@@ -169,7 +169,7 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     xs, ys = real.__getitems__(list(range(min(batch_size, len(real)))))
     synthetic = itertools.repeat((xs, ys))
     _rate(model, synthetic, optimizer, model, device, 2, warm_up=1)  # kernels chosen, memory allocated
-    noise = SensorNoise(PRESETS["kinect"], meta.world.camera, "train/augment", cfg.seed)
+    noise = SensorNoise(PRESETS["kinect"], meta.embodiment.camera, "train/augment", cfg.seed)
     images = xs.numpy()
     noise.batch(images[:1], [(0, 0)])  # compiled once before timing
     real_rates, synthetic_rates, augment = [], [], []
@@ -197,7 +197,7 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
 def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 20,
                    device_name: str = "auto") -> TrainBench:
     """`depthnav bench train`: :func:`run_benchmark` on ``data``, or, when it is None, on a
-    dataset of the default world made (2 workers) in a temporary directory and removed after."""
+    dataset of the default generation config made (2 workers) in a temporary directory and removed after."""
     _check_args(arch, batch_size, steps)
     if data is not None:
         return run_benchmark(data, arch, batch_size, steps, device_name)

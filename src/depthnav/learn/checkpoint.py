@@ -60,7 +60,7 @@ def checkpoint_config(ckpt: dict[str, Any]) -> TrainConfig:
     return from_dict(TrainConfig, yaml.safe_load(ckpt["config"]))
 
 
-def checkpoint_world(ckpt: dict[str, Any]) -> GenerateConfig:
+def checkpoint_embodiment(ckpt: dict[str, Any]) -> GenerateConfig:
     """The generation config of the data the checkpoint was trained on."""
     return from_dict(GenerateConfig, yaml.safe_load(ckpt["generation"]))
 
@@ -75,14 +75,14 @@ def model_from_checkpoint(ckpt: dict[str, Any]) -> DepthNavNet:
     return model.eval()
 
 
-def untrained_model(arch: str, head: str, world: GenerateConfig) -> DepthNavNet:
-    """A freshly initialised network for ``world``'s camera and angle grid, normalising with
+def untrained_model(arch: str, head: str, embodiment: GenerateConfig) -> DepthNavNet:
+    """A freshly initialised network for ``embodiment``'s camera and angle grid, normalising with
     placeholder stats (mean 2.5 m, std 1 m, every pixel valid): for benchmarks, whose timings do
     not depend on the weights or the stats."""
-    h, w = world.camera.height, world.camera.width
+    h, w = embodiment.camera.height, embodiment.camera.width
     cfg = TrainConfig(arch=arch, head=head, weights="none")  # type: ignore[arg-type]
     return build_model(cfg, np.full((h, w), 2.5), np.ones((h, w)), np.ones((h, w)),
-                       world.trajectory.n_angles, None).eval()
+                       embodiment.trajectory.n_angles, None).eval()
 
 
 def build_model(cfg: TrainConfig, mean: np.ndarray, std: np.ndarray, valid_fraction: np.ndarray,

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from depthnav.config import GenerateConfig, world_differences
+from depthnav.config import GenerateConfig, embodiment_differences
 from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset, stored_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
@@ -45,7 +45,7 @@ class DatasetMeta:
     valid_fraction: np.ndarray
     distance: np.ndarray
     """(N, A) the chosen checker's free distance per angle, metres."""
-    world: GenerateConfig
+    embodiment: GenerateConfig
     """The file's resolved generation config (robot, camera, scene, trajectory, labels)."""
 
 
@@ -68,7 +68,7 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
             schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
             split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
             mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
-            distance=_finite(f[key][:], path, key), world=stored_config(f))
+            distance=_finite(f[key][:], path, key), embodiment=stored_config(f))
 
 
 def _finite(values: np.ndarray, path: Path, key: str) -> np.ndarray:
@@ -93,10 +93,10 @@ def check_compatible(train: DatasetMeta, val: DatasetMeta, force: bool = False) 
     if (train.seed, train.split) == (val.seed, val.split):
         raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
                             f"{val.split}); make the held-out file with --split test")
-    differ = world_differences(train.world, val.world)
+    differ = embodiment_differences(train.embodiment, val.embodiment)
     if not differ:
         return []
-    message = (f"{train.path} and {val.path} were generated for different worlds "
+    message = (f"{train.path} and {val.path} were generated for different embodiments "
                f"({'; '.join(differ[:4])})")
     if not force:
         raise DepthnavError(message + "; generate both with the same robot, camera, trajectory and labels, "

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from depthnav.config import GenerateConfig, to_dict, world_differences
+from depthnav.config import GenerateConfig, embodiment_differences, to_dict
 from depthnav.config.noise import NoiseConfig, noise_label, resolve_noise
 from depthnav.errors import DepthnavError
-from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, model_from_checkpoint
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, model_from_checkpoint
 from depthnav.learn.data import DatasetMeta, DepthDataset, make_loader, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
@@ -38,7 +38,7 @@ class EvalReport:
     """Column name -> metrics (the baseline first, then each checkpoint)."""
     info: dict[str, dict[str, Any]] = field(default_factory=dict)
     forced: list[str] = field(default_factory=list)
-    """World mismatches accepted with --force."""
+    """Embodiment mismatches accepted with --force."""
     noise: dict[str, Any] = field(default_factory=dict)
     """Noise setting -> its resolved parameters, for the settings evaluated (``none``: clean)."""
 
@@ -48,7 +48,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
     """Evaluate each checkpoint on ``data`` (CPU); the baseline comes from the first one's prior.
 
     The robot, camera, trajectory family and labels come from each checkpoint; data generated for
-    another world is refused unless ``force`` (then a warning is printed and recorded). Each
+    another embodiment is refused unless ``force`` (then a warning is printed and recorded). Each
     setting of ``noises`` (default: clean only) evaluates on noisy copies of the images, image i
     keyed by (``noise_seed``, i), so every checkpoint sees the same noisy images; the labels stay
     the clean scene's."""
@@ -58,17 +58,17 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
         ckpt = load_checkpoint(path)
         cfg = checkpoint_config(ckpt)
         meta = read_meta(data, cfg.labels)
-        world = checkpoint_world(ckpt)
-        report.forced += _check_world(path, data, ckpt, meta, world, force)
-        angles = departure_angles(world.trajectory)
-        threshold, tie = world.labels.collision_free_threshold, float(ckpt["tie_tolerance"])
+        embodiment = checkpoint_embodiment(ckpt)
+        report.forced += _check_embodiment(path, data, ckpt, meta, embodiment, force)
+        angles = departure_angles(embodiment.trajectory)
+        threshold, tie = embodiment.labels.collision_free_threshold, float(ckpt["tie_tolerance"])
         if i == 0:
             base = baseline_outputs(cfg.head, ckpt["prior"], meta.n_samples)
             report.columns["baseline (train prior)"] = head_metrics(cfg.head, base, meta.distance,
                                                                     angles, threshold, tie)
         model = model_from_checkpoint(ckpt)
         for spec, noise in settings.items():
-            sensor = SensorNoise(noise, meta.world.camera, "evaluate/noise", noise_seed) if noise.active else None
+            sensor = SensorNoise(noise, meta.embodiment.camera, "evaluate/noise", noise_seed) if noise.active else None
             metrics = _metrics(model, cfg.head, data, meta, sensor, batch_size, angles, threshold, tie)
             name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
             if list(settings) != ["none"]:
@@ -95,18 +95,18 @@ def _check_request(checkpoints: list[Path], noises: list[str]) -> dict[str, Nois
     return settings
 
 
-def _check_world(path: Path, data: Path, ckpt: dict[str, Any], meta: DatasetMeta, world: GenerateConfig,
-                 force: bool) -> list[str]:
-    """The warnings to record for evaluating the checkpoint at ``path`` on ``data``: a world
+def _check_embodiment(path: Path, data: Path, ckpt: dict[str, Any], meta: DatasetMeta,
+                      embodiment: GenerateConfig, force: bool) -> list[str]:
+    """The warnings to record for evaluating the checkpoint at ``path`` on ``data``: an embodiment
     mismatch accepted with ``force`` (refused without it, or when the shapes differ), and data
     that is the checkpoint's own training file; each is printed as a warning too."""
     forced = []
-    differ = world_differences(world, meta.world)
+    differ = embodiment_differences(embodiment, meta.embodiment)
     if differ:
-        message = (f"{data} was generated for another world than {path} was trained for "
+        message = (f"{data} was generated for another embodiment than {path} was trained for "
                    f"({'; '.join(differ[:4])})")
-        shapes_differ = (list(meta.image_size) != [world.camera.height, world.camera.width]
-                         or len(meta.angles) != world.trajectory.n_angles)
+        shapes_differ = (list(meta.image_size) != [embodiment.camera.height, embodiment.camera.width]
+                         or len(meta.angles) != embodiment.trajectory.n_angles)
         if not force or shapes_differ:
             raise DepthnavError(message + "; evaluate on data generated with the model's settings"
                                 + ("" if shapes_differ else ", or pass --force"))
@@ -154,7 +154,7 @@ def format_table(report: EvalReport) -> str:
 def write_json(report: EvalReport, path: Path) -> None:
     try:
         path.write_text(json.dumps({"data": report.data, "columns": report.columns, "info": report.info,
-                                    "noise": report.noise, "forced_world_mismatches": report.forced},
+                                    "noise": report.noise, "forced_embodiment_mismatches": report.forced},
                                    indent=2, default=float))
     except OSError as exc:
         raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --json path") from None

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from depthnav.config import TrainConfig, dump_yaml, to_dict, world_differences
+from depthnav.config import TrainConfig, dump_yaml, embodiment_differences, to_dict
 from depthnav.config.noise import NoiseConfig
 from depthnav.errors import DepthnavError
-from depthnav.learn.checkpoint import checkpoint_config, checkpoint_world, load_checkpoint, save_checkpoint
+from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, save_checkpoint
 from depthnav.learn.data import DatasetMeta
 from depthnav.learn.model import DepthNavNet
 from depthnav.provenance import provenance
@@ -67,9 +67,9 @@ def check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
 
 
 def check_resume_data(ckpt: dict[str, Any], meta: DatasetMeta) -> None:
-    """A resumed run must read the data it was trained on: the same world and the same file."""
+    """A resumed run must read the data it was trained on: the same embodiment and the same file."""
     saved = ckpt["dataset"]
-    differ = world_differences(checkpoint_world(ckpt), meta.world)
+    differ = embodiment_differences(checkpoint_embodiment(ckpt), meta.embodiment)
     differ += [f"{key} {saved[key]!r} vs {value!r}" for key, value in
                (("seed", meta.seed), ("split", meta.split), ("n_samples", meta.n_samples)) if saved[key] != value]
     if differ:
@@ -139,7 +139,7 @@ def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConf
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
         "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
-        "generation": dump_yaml(meta.world),
+        "generation": dump_yaml(meta.embodiment),
         "head": cfg.head, "arch": cfg.arch, "labels": cfg.labels,
         "threshold": meta.threshold, "tie_tolerance": cfg.tie_tolerance,
         "angles": torch.from_numpy(np.asarray(meta.angles, dtype=np.float64)),

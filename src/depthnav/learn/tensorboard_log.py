@@ -75,7 +75,7 @@ class RunLogger:
         pictures = []
         for i in range(n):
             truth, pred = self._per_angle(outputs[i], targets[i], angles)
-            pictures.append(draw_angles(self._images[i], truth, pred, val.world.camera, angles))
+            pictures.append(draw_angles(self._images[i], truth, pred, val.embodiment.camera, angles))
         w.add_images("images/val_true_top_pred_bottom", np.stack(pictures), step, dataformats="NCHW")
 
     def _per_angle(self, output: Any, target: Any, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

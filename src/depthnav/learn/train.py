@@ -65,7 +65,7 @@ class _Run:
     data: Path
     val: Path
     forced: list[str]
-    """World mismatches of ``val`` accepted with --force."""
+    """Embodiment mismatches of ``val`` accepted with --force."""
     ckpt: dict[str, Any] | None
     """The checkpoint resumed from (None for a fresh run)."""
 
@@ -96,7 +96,7 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
 
     ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
     ``OUT.new`` and replaces ``out`` only when the run is complete. ``force`` accepts a ``val``
-    generated for another world (warned, and recorded in the checkpoints' provenance). Under
+    generated for another embodiment (warned, and recorded in the checkpoints' provenance). Under
     torchrun every rank trains and rank 0 alone locks, writes and prints
     (:mod:`depthnav.learn.distributed`)."""
     out = Path(out)
@@ -166,7 +166,7 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
 
 def _check_inputs(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, force: bool,
                   ranks: Ranks) -> tuple[TrainConfig, DatasetMeta, DatasetMeta, list[str], dict[str, Any] | None]:
-    """The config to train (a resumed run's own), both files' metadata, the world mismatches
+    """The config to train (a resumed run's own), both files' metadata, the embodiment mismatches
     accepted with ``force`` (warned on rank 0) and the checkpoint resumed from."""
     cfg.validate()
     if cfg.batch_size < ranks.world:
@@ -215,7 +215,7 @@ def _load_data(run: _Run, progress: bool) -> _Data:
     dataset_bytes = images_nbytes(train_meta) + images_nbytes(val_meta)
     in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
     noise = resolve_noise(cfg.augment, "augment")
-    augment = SensorNoise(noise, train_meta.world.camera, "train/augment", cfg.seed) if noise.active else None
+    augment = SensorNoise(noise, train_meta.embodiment.camera, "train/augment", cfg.seed) if noise.active else None
     train_set: Dataset = DepthDataset(train_meta.path, train_targets, in_memory, augment)
     val_set: Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
     feature_seconds = 0.0

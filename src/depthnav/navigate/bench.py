@@ -23,7 +23,7 @@ import torch
 
 from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.config import GenerateConfig, NavigateConfig
-from depthnav.deploy.modelfile import LoadedModel, in_memory_model, world_metadata
+from depthnav.deploy.modelfile import LoadedModel, embodiment_metadata, in_memory_model
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.learn.checkpoint import untrained_model
 from depthnav.navigate.local import PLANNERS
@@ -83,7 +83,7 @@ class NavBench:
 def _fresh_model(embodiment: GenerateConfig, head: str, arch: str) -> LoadedModel:
     torch.manual_seed(0)
     model = in_memory_model(DeployedModel(untrained_model(arch, head, embodiment)).eval(),
-                            world_metadata(embodiment, head, arch))
+                            embodiment_metadata(embodiment, head, arch))
     model.warm_up()
     return model
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from depthnav.config import (WORLD_SECTIONS, GenerateConfig, NavigateConfig, from_dict, merge_overrides,
-                             parse_override, to_dict, world_differences)
+from depthnav.config import (EMBODIMENT_SECTIONS, GenerateConfig, NavigateConfig, embodiment_differences, from_dict,
+                             merge_overrides, parse_override, to_dict)
 from depthnav.deploy.modelfile import load_model
 from depthnav.errors import DepthnavError
 from depthnav.navigate.local import NEEDS_HEAD, PLANNERS
@@ -36,12 +36,12 @@ class ModelSetup:
 
 
 def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
-    """(navigation overrides, embodiment overrides): embodiment keys start with a WORLD_SECTIONS
+    """(navigation overrides, embodiment overrides): embodiment keys start with an EMBODIMENT_SECTIONS
     name (robot, camera, trajectory, labels)."""
     nav, embodiment = [], []
     for text in overrides:
         path, _ = parse_override(text)
-        (embodiment if path[0] in WORLD_SECTIONS else nav).append(text)
+        (embodiment if path[0] in EMBODIMENT_SECTIONS else nav).append(text)
     return nav, embodiment
 
 
@@ -50,7 +50,7 @@ def resolve_models(paths: list[Path], embodiment_overrides: list[str], force: bo
 
     Raises:
         DepthnavError: a regression model, two models for one head, two models for different
-            worlds, or a world override of a model's setting without ``force``.
+            embodiments, or an embodiment override of a model's setting without ``force``.
     """
     setup = ModelSetup(GenerateConfig())
     first: tuple[Path, GenerateConfig] | None = None
@@ -63,13 +63,13 @@ def resolve_models(paths: list[Path], embodiment_overrides: list[str], force: bo
         if head in setup.models:
             raise DepthnavError(f"two --model files have head {head} ({setup.models[head]} and {path}); "
                                 "give one per head")
-        embodiment = model.world
+        embodiment = model.embodiment
         if first is None:
             first = (Path(path), embodiment)
         else:
-            differ = world_differences(first[1], embodiment)
+            differ = embodiment_differences(first[1], embodiment)
             if differ:
-                raise DepthnavError(f"{first[0]} and {path} were trained for different worlds "
+                raise DepthnavError(f"{first[0]} and {path} were trained for different embodiments "
                                     f"({'; '.join(differ[:4])}); give models trained on the same robot, "
                                     "camera and trajectories")
         setup.models[head] = Path(path)

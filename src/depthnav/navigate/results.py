@@ -60,7 +60,7 @@ def write_settings(work: Path, files: dict[str, str], forced: list[str], seed: i
     """Write the defining files and ``provenance.json`` into a new run directory."""
     for name, text in files.items():
         (work / name).write_text(text)
-    (work / "provenance.json").write_text(json.dumps(provenance(seed=seed, forced_world_overrides=forced),
+    (work / "provenance.json").write_text(json.dumps(provenance(seed=seed, forced_embodiment_overrides=forced),
                                                      indent=2))
 
 
