@@ -42,7 +42,7 @@ def test_forests_keep_the_spacing_and_the_spawn_zone():
 def test_costmap_remembers_what_it_saw():
     renderer = GLDepthRenderer(EMBODIMENT.robot, EMBODIMENT.camera, 1)
     barrel = np.array([[3.0, 0.0, 0.229, 0.737]])
-    costmap = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, CFG.planner)
+    costmap = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, CFG.planner.costmap)
     costmap.observe(renderer.render(barrel, (0.0, 0.0, 0.0)), (0.0, 0.0, 0.0))
     near = np.array([[[2.6, 0.0, 0.0], [3.0, 1.5, 0.0], [1.0, 0.0, 0.0]]])
     assert costmap.collides(near).tolist() == [[True, False, False]]
@@ -57,8 +57,8 @@ def test_costmap_remembers_what_it_saw():
 
 def test_costmap_marks_only_points_in_its_height_band_and_range():
     """A floor return lifted 4 cm by sensor noise is an obstacle under the default band (from the
-    robot's 3 cm floor tolerance) and ignored from costmap_min_height 5 cm; a return beyond
-    costmap_obstacle_range is never marked."""
+    robot's 3 cm floor tolerance) and ignored from costmap.min_height 5 cm; a return beyond
+    costmap.obstacle_range is never marked."""
     import dataclasses
 
     from depthnav.camera import pixel_rays
@@ -71,9 +71,9 @@ def test_costmap_marks_only_points_in_its_height_band_and_range():
     depth[60, 70] = 4.0  # straight ahead, at the robot's height band, 4 m away
     point = EMBODIMENT.camera.mount_x + s * rays[v, u, 0]
     probes = np.array([[[point, 0.0, 0.0], [EMBODIMENT.camera.mount_x + 4.0, 0.0, 0.0]]])
-    for planner, marked in ((CFG.planner, [True, True]),
-                            (dataclasses.replace(CFG.planner, costmap_min_height=0.05), [False, True]),
-                            (dataclasses.replace(CFG.planner, costmap_obstacle_range=3.0), [True, False])):
+    for planner, marked in ((CFG.planner.costmap, [True, True]),
+                            (dataclasses.replace(CFG.planner.costmap, min_height=0.05), [False, True]),
+                            (dataclasses.replace(CFG.planner.costmap, obstacle_range=3.0), [True, False])):
         costmap = CostMapKnowledge(EMBODIMENT.robot, EMBODIMENT.camera, CFG.forest.bounds, planner)
         costmap.observe(depth, (0.0, 0.0, 0.0))
         assert costmap.collides(probes)[0].tolist() == marked
