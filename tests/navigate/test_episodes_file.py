@@ -68,10 +68,7 @@ def test_an_episode_key_drives_its_random_streams(tmp_path):
     ("direct: maybe", "direct must be true or false"),
 ])
 def test_bad_exact_solids_are_refused_in_one_line(tmp_path, body, message):
-    path = tmp_path / "w.yaml"
-    path.write_text(f"bounds: {{x: [0, 6], y: [0, 4]}}\n{body}\nepisodes: [{{start: [0.5, 2, 0], goal: [5.5, 2]}}]\n")
-    with pytest.raises(DepthnavError, match=message.replace("[", r"\[").replace("(", r"\(").replace(")", r"\)")):
-        load_world_file(path, GenerateConfig().robot, 0.05)
+    _refused(tmp_path, f"{body}\nepisodes: [{{start: [0.5, 2, 0], goal: [5.5, 2]}}]\n", message)
 
 
 @pytest.mark.parametrize("episode, message", [
@@ -80,7 +77,13 @@ def test_bad_exact_solids_are_refused_in_one_line(tmp_path, body, message):
     ("{start: [0.5, 2, 0], goal: [5.5, 2], objects: [{kind: can, x: 5.5, y: 2}]}", "goal (5.5, 2.0) is inside"),
 ])
 def test_bad_episodes_are_refused_in_one_line(tmp_path, episode, message):
+    _refused(tmp_path, f"episodes: [{episode}]\n", message)
+
+
+def _refused(tmp_path, body: str, message: str) -> None:
+    """A 6 x 4 m world file with ``body`` is refused with a message holding ``message``."""
     path = tmp_path / "w.yaml"
-    path.write_text(f"bounds: {{x: [0, 6], y: [0, 4]}}\nepisodes: [{episode}]\n")
-    with pytest.raises(DepthnavError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    path.write_text("bounds: {x: [0, 6], y: [0, 4]}\n" + body)
+    with pytest.raises(DepthnavError) as caught:
         load_world_file(path, GenerateConfig().robot, 0.05)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
