@@ -93,6 +93,19 @@ def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD)
 
 
+def _fresh_interpreter_warnings() -> None:
+    """Warning filters and display as in a fresh `python` (pytest's record them instead): a
+    warning a command lets through reaches its stderr, where the checks of its output see it."""
+    warnings.resetwarnings()
+    for category in (ResourceWarning, ImportWarning, PendingDeprecationWarning, DeprecationWarning):
+        warnings.simplefilter("ignore", category)
+    warnings.filterwarnings("default", category=DeprecationWarning, module="__main__")
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        (file or sys.stderr).write(warnings.formatwarning(message, category, filename, lineno, line))
+    warnings.showwarning = show
+
+
 def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     """Run `depthnav ARGS` in this process through the console entry point (``depthnav.cli.main``)
     and return what :func:`run_cli` would: the exit code and the text written to stdout and stderr.
@@ -102,8 +115,8 @@ def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subp
     traceback with exit code 1, as the interpreter would. Everything a run changes for the whole
     process is put back afterwards: the environment (``env`` is set for the run only), the working
     directory, the signal handlers and mask the CLI sets (SIGTERM, the SIGINT it holds after a run,
-    SIGCHLD), sys.unraisablehook, warning filters, torch's thread count, the global random states
-    and the CLI's error bookkeeping."""
+    SIGCHLD), sys.unraisablehook, warning filters (a fresh interpreter's during the run), torch's
+    thread count, the global random states and the CLI's error bookkeeping."""
     import numpy as np
 
     import depthnav.cli as cli_module
@@ -131,6 +144,7 @@ def cli(*args: str, env: dict[str, str] | None = None, cwd: Path = ROOT) -> subp
             os.chdir(cwd)
             sys.argv = ["depthnav", *args]
             with redirect_stdout(streams[0]), redirect_stderr(streams[1]), warnings.catch_warnings():
+                _fresh_interpreter_warnings()
                 try:
                     cli_module.main()
                 except SystemExit as exc:

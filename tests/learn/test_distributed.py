@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import ROOT
+from conftest import ROOT, cli
 from torch.utils.data import TensorDataset
 
 from depthnav.learn.checkpoint import load_checkpoint
@@ -51,8 +51,12 @@ def test_two_gloo_processes_end_with_the_weights_of_one(tmp_path, tiny_dataset, 
               "--arch", "alexnet", "--weights", "none", "--epochs", "1", "--batch-size", "8", "--set", "dropout=0",
               "--seed", "3", *(["--freeze-backbone"] if frozen else [])]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PATH": f"{BIN}:{os.environ.get('PATH', '')}"}
-    one = subprocess.run([str(BIN / "depthnav"), "train", *common, "--out", str(tmp_path / "one")], capture_output=True,
-                         text=True, env=env, timeout=600)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the one-process run in this process, with the one thread each rank has
+    try:
+        one = cli("train", *common, "--out", str(tmp_path / "one"))
+    finally:
+        torch.set_num_threads(threads)
     assert one.returncode == 0, one.stderr[-2000:]
     two = subprocess.run([str(BIN / "torchrun"), "--standalone", "--nproc-per-node", "2", "--no-python",
                           str(BIN / "depthnav"), "train", *common, "--out", str(tmp_path / "two")],

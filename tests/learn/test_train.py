@@ -49,9 +49,7 @@ def test_every_head_trains_checkpoints_and_logs(tmp_path, tiny_dataset, tiny_val
     assert float(loss_fn(logits, y, head)) == pytest.approx(record["val_loss"], rel=1e-5)
     measured = head_metrics(head, scores(logits, head).numpy(), val_meta.distance, val_meta.angles,
                             val_meta.threshold, cfg.tie_tolerance)
-    assert measured.keys() == record["metrics"].keys()
-    for name, value in measured.items():
-        assert value == pytest.approx(record["metrics"][name], rel=1e-5, abs=1e-6), name
+    _assert_close(measured, record["metrics"])
     # It trained: on the training images its loss is well below that of the same network as
     # initialised (the run's seed rebuilds the starting weights).
     train_meta = read_meta(tiny_dataset, "perception")
@@ -62,6 +60,22 @@ def test_every_head_trains_checkpoints_and_logs(tmp_path, tiny_dataset, tiny_val
     with torch.no_grad():
         before, after = float(loss_fn(start(x), y, head)), float(loss_fn(model(x), y, head))
     assert np.isfinite(after) and after < 0.9 * before, (before, after)
+
+
+def _assert_close(got, want, where="metrics"):
+    """Nested dicts and lists of numbers equal to float rounding (NaN equal to NaN)."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and got.keys() == want.keys(), where
+        for key in want:
+            _assert_close(got[key], want[key], f"{where}.{key}")
+    elif isinstance(want, (list, tuple)):
+        assert isinstance(got, (list, tuple)) and len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want)):
+            _assert_close(g, w, f"{where}[{i}]")
+    elif isinstance(want, (int, float)) and not isinstance(want, bool):
+        assert got == pytest.approx(want, rel=1e-5, abs=1e-6, nan_ok=True), where
+    else:
+        assert got == want, where
 
 
 def _weights(path):
