@@ -261,14 +261,17 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
             behind = interrupt_behind(exc)
             if behind is None:
                 raise
-            _interrupted(cfg, out, partial, behind)
+            _interrupted(cfg, out, partial, engine, behind)
         except KeyboardInterrupt as exc:
-            _interrupted(cfg, out, partial, exc)
+            _interrupted(cfg, out, partial, engine, exc)
 
 
-def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, exc: KeyboardInterrupt) -> NoReturn:
-    """Raise the one line that says what an interrupted run kept and how to go on."""
-    with interrupts_held():  # a second Ctrl-C must not cut this line short
+def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine,
+                 exc: KeyboardInterrupt) -> NoReturn:
+    """Stop the engine's workers and raise the one line that says what an interrupted run kept
+    and how to go on."""
+    with interrupts_held():  # a second Ctrl-C must not cut this line short, nor the workers' stop
+        engine.close()
         kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
         if out.exists():
             how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
