@@ -40,8 +40,12 @@ demo: install
 	$(DEPTHNAV) navigate --model $(DEMO_DIR)/model.pt --planners exhaustive,learned_to_goal,learned_gaussian \
 	  --barrels 3,5 --scenes 2 --out $(DEMO_DIR)/navigate --workers 2 --episode 0 --overwrite
 
+# Two worker processes (pytest-xdist), one per core; the torchrun tests share one worker, so their
+# ranks never compete with each other. Plain `pytest` runs the same suite in one process.
+TEST_WORKERS ?= 2
+
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 bench: install
 	$(DEPTHNAV) bench generate --samples 4000

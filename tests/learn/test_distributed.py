@@ -38,6 +38,7 @@ def test_ranks_share_exactly_the_one_process_batches():
     assert len(list(RankBatches(17, 8, 0, Ranks(0, 2)))) == 2  # a last batch of one sample: dropped at 2 ranks
 
 
+@pytest.mark.xdist_group("torchrun")
 @pytest.mark.skipif(shutil.which("torchrun", path=str(BIN)) is None, reason="torchrun comes with torch")
 @pytest.mark.parametrize("frozen", [False, True])
 def test_two_gloo_processes_end_with_the_weights_of_one(tmp_path, tiny_dataset, tiny_val, frozen):
@@ -72,6 +73,7 @@ def test_two_gloo_processes_end_with_the_weights_of_one(tmp_path, tiny_dataset, 
     assert sorted(p.name for p in (tmp_path / "two").iterdir()) == ["best.pt", "last.pt", "tb"]
 
 
+@pytest.mark.xdist_group("torchrun")
 @pytest.mark.skipif(shutil.which("torchrun", path=str(BIN)) is None, reason="torchrun comes with torch")
 def test_a_resumed_torchrun_run_ends_as_the_uninterrupted_one(tmp_path, tiny_dataset, tiny_val):
     """Two epochs at once against one epoch, then --resume to two, both on 2 gloo processes
