@@ -37,11 +37,15 @@ def arc_lengths(poses: np.ndarray) -> np.ndarray:
     return np.concatenate([np.zeros((len(poses), 1)), np.cumsum(step, axis=1)], axis=1)
 
 
+def free_along(run: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """(S,) metres driven before each candidate's first colliding pose ``first`` (S,) (P when
+    free), read off its arc lengths ``run`` (S, P): 0 for one blocked at its first pose."""
+    return run[np.arange(len(run)), np.maximum(np.asarray(first) - 1, 0)]
+
+
 def free_length(poses: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """(S,) metres driven along poses (S, P, 3) before each one's first colliding pose ``first``
-    (S,) (P when free): 0 for a candidate blocked at its first pose."""
-    last = np.asarray(first) - 1
-    return np.where(last >= 0, arc_lengths(poses)[np.arange(len(poses)), np.maximum(last, 0)], 0.0)
+    """(S,) metres driven along poses (S, P, 3) before each one's first colliding pose ``first``."""
+    return free_along(arc_lengths(poses), first)
 
 
 @dataclass

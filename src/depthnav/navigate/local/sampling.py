@@ -16,7 +16,7 @@ import numpy as np
 from depthnav.config import GenerateConfig
 from depthnav.config.planner import PlannerConfig
 from depthnav.navigate.geometry import to_world
-from depthnav.navigate.local.base import Plan, TargetFollower, arc_lengths
+from depthnav.navigate.local.base import Plan, TargetFollower, arc_lengths, free_along
 from depthnav.navigate.local.critics import CriticSet, Scored
 from depthnav.trajectory import initial_state, integrate
 
@@ -89,7 +89,7 @@ class SamplingPlanner(TargetFollower):
             first, checked = np.full(n, p), 0
         run = arc_lengths(poses)
         last = np.maximum(first - 1, 0)
-        free = run[np.arange(n), last]
+        free = free_along(run, first)
         alive = free >= self.cfg.score.min_free_distance if self.checks else np.ones(n, bool)
         if not alive.any():
             return checked
