@@ -256,7 +256,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         task = Task(block_worker, (dump_yaml(cfg), str(partial.root), poses),
                     local=BlockWorker(local, partial) if local is not None else None)
         try:
-            return _fill(cfg, out, partial, engine, task, progress, shard_size)
+            return _fill(cfg, out, partial, engine, task, poses, progress, shard_size)
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is None:
@@ -281,8 +281,8 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: En
         raise Interrupted(f"{kept} finished blocks are kept in {partial.root}; {how}", signal_name(exc)) from None
 
 
-def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, task: Task, progress: bool,
-          shard_size: int = 0) -> GenerateResult:
+def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, task: Task, poses: np.ndarray,
+          progress: bool, shard_size: int = 0) -> GenerateResult:
     """Generate the blocks not yet on disk (as they finish, on any engine) and assemble the file."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
@@ -292,7 +292,6 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, t
     reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
     bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
-    poses = task.payload[2]
     assembler = Assembler(cfg, partial, poses, shard_dir(out), shard_size)
     try:
         assembler.ready(done)
