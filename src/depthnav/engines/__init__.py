@@ -16,7 +16,7 @@ Generation and navigation both run on it; neither imports the other.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Iterator
 
 from depthnav.engines.base import MAX_WORKERS, Engine, Probe, Task, check_worker_count
@@ -29,19 +29,11 @@ def open_engine(workers: int = 1, dask: str | None = None) -> Iterator[Engine]:
     """The engine for ``workers`` local processes, or for the dask cluster ``dask`` (``local``,
     ``local:N`` or ``tcp://HOST:PORT``, reached or refused here); closed on leaving."""
     check_worker_count(workers)
-    if dask is not None:
-        with dask_client(dask) as client:
-            engine: Engine = DaskEngine(client)
-            try:
-                yield engine
-            finally:
-                engine.close()
-        return
-    engine = InProcess() if workers == 1 else SpawnPool(workers)
-    try:
+    with ExitStack() as stack:
+        engine: Engine = (DaskEngine(stack.enter_context(dask_client(dask))) if dask is not None
+                          else InProcess() if workers == 1 else SpawnPool(workers))
+        stack.callback(engine.close)  # before the dask client (and its local cluster) closes
         yield engine
-    finally:
-        engine.close()
 
 
 __all__ = ["CLUSTER_EXTRA", "MAX_WORKERS", "DaskEngine", "Engine", "InProcess", "Probe", "SpawnPool", "Task",
