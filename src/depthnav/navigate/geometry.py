@@ -60,7 +60,12 @@ class Layout:
     @property
     def solids(self) -> np.ndarray:
         """(n, 8) the objects' solids, then the walls'."""
-        return np.concatenate(self.objects + [self.walls]) if self.objects else self.walls
+        return with_walls(self.objects, self.walls)
+
+
+def with_walls(objects: list[np.ndarray], walls: np.ndarray) -> np.ndarray:
+    """(n, 8) every solid of a world: each object's (k, 8) solids in order, then the walls'."""
+    return np.concatenate(objects + [walls]) if objects else walls
 
 
 def boundary_walls(bounds: tuple[float, float, float, float], thickness: float, height: float) -> np.ndarray:

@@ -10,7 +10,7 @@ from depthnav import objects
 from depthnav import rng as streams
 from depthnav.config import ForestConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
-from depthnav.navigate.geometry import World, boundary_walls
+from depthnav.navigate.geometry import World, boundary_walls, with_walls
 from depthnav.scene import sample_obstacles
 
 
@@ -48,7 +48,7 @@ def forest_world(cfg: ForestConfig, barrels: np.ndarray) -> World:
     bounds = cfg.bounds
     walls = boundary_walls(bounds, cfg.wall_thickness, cfg.wall_height)
     cans = [objects.cylinder(x, y, r, h) for x, y, r, h in np.asarray(barrels, dtype=float).reshape(-1, 4)]
-    solids = np.concatenate(cans + [walls]) if cans else walls
+    solids = with_walls(cans, walls)
     return World("forest", bounds, solids, walls, (0.0, 0.0, 0.0), (float(cfg.goal[0]), float(cfg.goal[1])),
                  direct=True, kinds=["can"] * len(cans), objects=cans,
                  wall_size=(cfg.wall_thickness, cfg.wall_height))

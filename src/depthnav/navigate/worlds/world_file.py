@@ -30,10 +30,11 @@ obstacle, a goal the start cannot reach.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import yaml
@@ -42,7 +43,7 @@ from depthnav import objects
 from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, read_yaml
 from depthnav.errors import DepthnavError
-from depthnav.navigate.geometry import Layout, World, boundary_walls
+from depthnav.navigate.geometry import Layout, World, boundary_walls, with_walls
 from depthnav.navigate.grid import OccupancyGrid
 from depthnav.navigate.routing.astar import shortest_path
 
@@ -78,8 +79,7 @@ class FileWorld(Layout):
         e = self.episodes[index]
         objs = self.objects if e.objects is None else e.objects
         kinds = self.kinds if e.kinds is None else e.kinds
-        solids = np.concatenate(objs + [self.walls]) if objs else self.walls
-        return World(self.name, self.bounds, solids, self.walls, e.start, e.goal, direct=self.direct,
+        return World(self.name, self.bounds, with_walls(objs, self.walls), self.walls, e.start, e.goal, direct=self.direct,
                      kinds=list(kinds), objects=list(objs), wall_size=self.wall_size, key=e.key)
 
 
@@ -176,8 +176,18 @@ def _walls(data: dict[str, Any], bounds: tuple[float, float, float, float], thic
     return np.concatenate(walls)
 
 
-def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float, where: str) -> FileEpisode:
-    """One episode, its start and goal free and connected on its own world."""
+def _robot_grid(solids: np.ndarray, bounds: tuple[float, float, float, float], robot: RobotConfig,
+                resolution: float) -> OccupancyGrid:
+    """Where the robot's centre may stand among ``solids``: inflated by its checked radius, in its
+    height band."""
+    return OccupancyGrid.from_solids(solids, bounds, resolution, checked_radius(robot),
+                                     (robot.floor_tolerance, robot.height))
+
+
+def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float, where: str,
+             shared: Callable[[], OccupancyGrid]) -> FileEpisode:
+    """One episode, its start and goal free and connected on its own world (``shared``: the grid
+    of the file's own objects, built once for every episode that has no objects of its own)."""
     if not isinstance(spec, dict) or not {"start", "goal"} <= set(spec) or set(spec) - set(EPISODE_KEYS):
         raise DepthnavError(f"{where} must be {{start: [x, y, heading], goal: [x, y]}} (optionally with objects "
                             "and key)")
@@ -192,11 +202,9 @@ def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float,
         if any(k < 0 or k != int(k) for k in key):
             raise DepthnavError(f"{where} key must be two non-negative integers; got {spec['key']!r}")
         episode.key = (int(key[0]), int(key[1]))
-    objs = world.objects if episode.objects is None else episode.objects
-    solids = np.concatenate(objs + [world.walls]) if objs else world.walls
     x0, x1, y0, y1 = world.bounds
-    grid = OccupancyGrid.from_solids(solids, world.bounds, resolution, checked_radius(robot),
-                                     (robot.floor_tolerance, robot.height))
+    grid = (shared() if episode.objects is None
+            else _robot_grid(with_walls(episode.objects, world.walls), world.bounds, robot, resolution))
     for label, (px, py) in (("start", episode.start[:2]), ("goal", episode.goal)):
         if not (x0 <= px <= x1 and y0 <= py <= y1):
             raise DepthnavError(f"{where} {label} ({px}, {py}) lies outside the bounds")
@@ -235,7 +243,9 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWo
     raw = _list(data, "episodes", where)
     if not raw:
         raise DepthnavError(f"{where}: give at least one episode, e.g. episodes: [{{start: [1, 1, 0], goal: [9, 7]}}]")
-    world.episodes = [_episode(spec, world, robot, resolution, f"{where}: episode {i}") for i, spec in enumerate(raw)]
+    shared = functools.cache(lambda: _robot_grid(world.solids, bounds, robot, resolution))
+    world.episodes = [_episode(spec, world, robot, resolution, f"{where}: episode {i}", shared)
+                      for i, spec in enumerate(raw)]
     return world
 
 
