@@ -81,16 +81,18 @@ def test_each_report_prints_its_targets_lines():
         ("slowest file latency / eager", 1.2, False)]
     navigate = NavBench("compact", 5, 1)
     for name, kind, p50, p99, loaded in (("exhaustive", "perception", 60.0, 80.0, 90.0),
-                                         ("learned_to_goal", "perception", 2.0, 4.0, 9.0),
+                                         ("learned_to_goal", "perception", 0.8, 4.0, 9.0),
                                          ("learned_gaussian", "perception", 2.5, 5.0, 6.0),
                                          ("exhaustive", "costmap", 8.0, 12.0, 14.0),
                                          ("learned_to_goal", "costmap", 9.0, 11.0, 12.0)):
-        navigate.rows[(name, kind)] = Row(5.0, {"inference": 1.0, "generation": 0.5, "checking": 0.5},
+        navigate.rows[(name, kind)] = Row(5.0, {"inference": 1.0, "generation": 0.5, "checking": 0.5,
+                                                "fallback": 0.0, "sensing": 3.0},
                                           {"quiet": p50, "loaded": p50}, {"quiet": p99, "loaded": loaded})
     assert [(t.name, t.met) for t in navigate.targets()] == [
-        ("learned to-goal PiPS planning p50", True), ("learned to-goal PiPS planning p99", True),
-        ("exhaustive-200 / learned to-goal PiPS p50", True),  # 30x
+        ("learned to-goal PiPS local planning p50", True), ("learned to-goal PiPS local planning p99", True),
+        ("exhaustive-200 / learned to-goal PiPS p50", True),  # 75x
         ("learned to-goal PiPS p99 loaded / quiet", False),  # 2.25x
+        ("learned to-goal cost-map local planning p50", False),  # 9 ms > 0.8 ms
         ("exhaustive / learned_to_goal perception p50", True), ("exhaustive / learned_gaussian perception p50", True),
         ("exhaustive / learned_to_goal costmap p50", False)]  # 8 / 9 ms; no Gaussian costmap row
     for result, report in ((gen, generate_report), (alexnet, train_report), (compact, train_report),

@@ -121,13 +121,14 @@ def test_an_unreachable_scheduler_fails_in_seconds_with_one_line(tmp_path):
 def test_navigation_on_a_local_cluster_gives_the_pools_episodes(tmp_path):
     from depthnav.config import GenerateConfig, NavigateConfig, load_config
     from depthnav.navigate.models import ModelSetup
+    from depthnav.navigate.results import TIMING_FIELDS
     from depthnav.navigate.runner import run_navigation
 
     cfg = load_config(NavigateConfig, None, ["scenes=2", "barrels=[3]", "renderer=raycast", "knowledge=[costmap]"])
     setup = ModelSetup(GenerateConfig(), {})
     pool, _ = run_navigation(cfg, setup, ["exhaustive", "dwa"], tmp_path / "pool", workers=2, progress=False)
     dask, _ = run_navigation(cfg, setup, ["exhaustive", "dwa"], tmp_path / "dask", progress=False, dask="local:2")
-    timing = {k for k in pool[0] if k.endswith("_ms_per_replanning")}
+    timing = set(TIMING_FIELDS)
     assert [{k: v for k, v in r.items() if k not in timing} for r in pool] == \
         [{k: v for k, v in r.items() if k not in timing} for r in dask]
     assert len(dask) == 4 and (tmp_path / "dask" / "episodes.csv").is_file()

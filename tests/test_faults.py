@@ -21,6 +21,7 @@ from conftest import ROOT, TINY, assert_one_line_error, cli, run_cli, tiny_confi
 from depthnav.errors import DepthnavError
 from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.generate.stage import SampleGenerator, _manifest, generate
+from depthnav.navigate.results import TIMING_FIELDS
 from depthnav.paths import OutputLock
 
 NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast",
@@ -423,7 +424,7 @@ def test_resume_refuses_other_training_data(tmp_path, tiny_dataset, tiny_val, co
 
 def _rows(path: Path) -> list[dict[str, str]]:
     with open(path) as fh:
-        return [{k: v for k, v in r.items() if not k.endswith("_ms_per_replanning")} for r in csv.DictReader(fh)]
+        return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in csv.DictReader(fh)]
 
 
 def test_navigate_resume_reuses_finished_episodes(tmp_path):

@@ -61,7 +61,7 @@ def test_the_plan_avoids_an_obstacle_on_the_line_to_the_target():
     assert np.linalg.norm(plan.poses[-1, :2] - target) < np.linalg.norm(target)
     assert plan.checked == SAMPLES + 1
     assert planner.last_checked == SAMPLES + 1
-    assert set(planner.last_timings) == {"inference", "generation", "checking"} and planner.last_timings["inference"] == 0.0
+    assert set(planner.last_timings) == {"inference", "generation", "checking", "fallback"} and planner.last_timings["inference"] == 0.0
     assert plan.candidates.ndim == 3 and len(plan.candidates) <= 50
     assert np.array_equal(plan.poses[0], (0.0, 0.0, 0.0))
     steps = round(cfg.planner.mppi.horizon / EMBODIMENT.trajectory.pose_dt)

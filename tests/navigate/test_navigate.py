@@ -9,6 +9,7 @@ from depthnav.errors import DepthnavError
 from depthnav.navigate.episode import StuckDetector
 from depthnav.navigate.knowledge import CostMapKnowledge, PerceptionKnowledge
 from depthnav.navigate.local import make_planner
+from depthnav.navigate import results
 from depthnav.navigate.models import ModelSetup
 from depthnav.navigate.runner import run_navigation
 from depthnav.navigate.worlds.forest import sample_forest, scene_rng
@@ -118,7 +119,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path, models):
     planners = ["exhaustive", "learned_gaussian", "naive"]
     one, _ = run_navigation(cfg, heads, planners, tmp_path / "one", workers=1, progress=False)
     two, _ = run_navigation(cfg, heads, planners, tmp_path / "two", workers=2, progress=False)
-    timing = {k for k in one[0] if k.endswith("_ms_per_replanning")}
+    timing = set(results.TIMING_FIELDS)
     strip = lambda rows: [{k: v for k, v in r.items() if k not in timing} for r in rows]  # noqa: E731
     assert strip(one) == strip(two)
     assert len(one) == 2 * (2 + 2 + 1)  # two knowledge kinds each, naive once
@@ -188,29 +189,30 @@ def test_navigation_benchmark_reports_checks_and_planning_percentiles_quiet_and_
         assert row.checked == pytest.approx(expected, abs=1.0 if name == "mppi" else 0.0)
         for load in ("quiet", "loaded"):
             assert 0 < row.p50[load] <= row.p99[load]
-        # The median replanning costs about what the mean of its parts says (rendering apart).
-        assert row.p50["quiet"] < 3 * sum(row.parts.values()) + 1.0
+        # The median replanning costs about what the mean of its parts says (sensing apart), and
+        # the fallback's share is a share of generation and checking.
+        parts = row.parts["inference"] + row.parts["generation"] + row.parts["checking"]
+        assert row.p50["quiet"] < 3 * parts + 1.0
+        assert row.parts["sensing"] > 0 and 0 <= row.parts["fallback"] <= row.parts["generation"] + row.parts["checking"]
     report = format_report(bench)
-    assert "p99 loaded" in report and "learned to-goal PiPS planning p50" in report
+    assert "p99 loaded" in report and "learned to-goal PiPS local planning p50" in report
 
 
 def test_pareto_points_pool_every_replanning_of_each_planner():
     from depthnav.navigate.report import pareto_points
 
-    def row(planner, outcome, replans, checked, ms):
+    def row(planner, outcome, replans, checked, local):
         return {"planner": planner, "knowledge": "perception", "k": 5, "outcome": outcome, "replannings": replans,
-                "trajectories_checked": checked, "inference_ms_per_replanning": ms[0],
-                "generation_ms_per_replanning": ms[1], "checking_ms_per_replanning": ms[2]}
+                "trajectories_checked": checked, "local_planning_ms_per_replanning": local}
 
-    rows = [row("exhaustive", "SUCCEEDED", 10, 2000, (0.0, 6.0, 4.0)),
-            row("exhaustive", "STUCK", 30, 6000, (0.0, 2.0, 2.0)),
-            row("learned_to_goal", "SUCCEEDED", 20, 100, (1.0, 0.5, 0.5)), row("naive", "COLLISION", 5, 0, (1, 0, 0))]
+    rows = [row("exhaustive", "SUCCEEDED", 10, 2000, 10.0), row("exhaustive", "STUCK", 30, 6000, 4.0),
+            row("learned_to_goal", "SUCCEEDED", 20, 100, 2.0), row("naive", "COLLISION", 5, 0, 1.0)]
     points = {p["planner"]: p for p in pareto_points(rows)}
     ex = points["exhaustive"]
     assert ex["success"] == 0.5 and ex["checked_per_replanning"] == 200.0
-    assert ex["planning_ms"] == pytest.approx((10 * 10.0 + 30 * 4.0) / 40)  # pooled by replanning
+    assert ex["local_ms"] == pytest.approx((10 * 10.0 + 30 * 4.0) / 40)  # pooled by replanning
     assert 0 < ex["ci_low"] < 0.5 < ex["ci_high"] < 1
-    assert points["learned_to_goal"]["planning_ms"] == pytest.approx(2.0) and points["naive"]["success"] == 0.0
+    assert points["learned_to_goal"]["local_ms"] == pytest.approx(2.0) and points["naive"]["success"] == 0.0
 
 
 def test_every_planner_reaches_the_goal_in_an_empty_sector_world(tmp_path, models):

@@ -20,6 +20,21 @@ from depthnav.objects import SolidChecker
 
 OUTCOMES = ("SUCCEEDED", "COLLISION", "STUCK", "TIMED_OUT")
 
+TIMING_PARTS = ("render", "mapping", "local", "inference", "generation", "checking", "fallback", "global",
+                "simulation")
+"""What an episode's clocks measure, seconds summed over the episode:
+
+- sensing: ``render`` (the depth image, sensor noise included) and ``mapping`` (the knowledge's
+  update from it: the cost map's marking and clearing, PiPS's image);
+- local planning: ``local`` (the planner's whole ``plan`` call), of which ``inference`` (the
+  model), ``generation`` (candidate trajectories) and ``checking`` (collision checks) are parts,
+  and ``fallback`` the share of generation and checking spent in a learned planner's fallback
+  stages; the rest of ``local`` is scoring;
+- ``global``: the route (the global path's A* and string pulling at the start and on recovery, the
+  carrot and its line of sight every replanning);
+- ``simulation``: moving the robot along its plan, the bumper check, the goal and stuck tests.
+"""
+
 
 @dataclass
 class EpisodeResult:
@@ -30,10 +45,8 @@ class EpisodeResult:
     """Metres driven."""
     replannings: int
     trajectories_checked: int
-    planning_seconds: float
-    """Wall time spent planning, summed."""
-    timings: dict[str, float] = field(default_factory=dict)
-    """Planning time by part: inference, generation, checking (seconds, summed)."""
+    timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(TIMING_PARTS, 0.0))
+    """Wall seconds by what they measure (:data:`TIMING_PARTS`), summed over the episode."""
     path: np.ndarray | None = None
     """(T, 3) the robot's poses, when recorded."""
     candidates: list[np.ndarray] = field(default_factory=list)
@@ -49,7 +62,12 @@ class EpisodeResult:
     threads: int = 0
     """Intra-op threads of the model inference in the process that ran it (0: no model)."""
     plan_seconds: list[float] = field(default_factory=list)
-    """Each replanning's planning time (inference + generation + checking, rendering apart), s."""
+    """Each replanning's local planning time (the planner's whole ``plan`` call: inference,
+    generation, checking and scoring; sensing and the route apart), seconds."""
+    warmup_seconds: float = 0.0
+    """Wall seconds this process spent warming up compiled and scripted functions before this
+    episode's clocks started (non-zero only on a process's first episode of a planner and
+    knowledge mode), seconds."""
 
 
 class _Drive:
@@ -66,14 +84,18 @@ class _Drive:
         self.plan: Plan | None = None
         self.index = 0
         self.since_plan = self.since_check = 0.0
-        self.result = EpisodeResult("TIMED_OUT", 0.0, 0.0, 0, 0, 0.0,
-                                    {"inference": 0.0, "generation": 0.0, "checking": 0.0})
+        self.result = EpisodeResult("TIMED_OUT", 0.0, 0.0, 0, 0)
+        self.clocks = self.result.timings
         self.path = [self.pose.copy()]
 
     def look(self) -> np.ndarray:
         """Render the depth image at the robot's pose and hand it to the planner's knowledge."""
+        t0 = time.perf_counter()
         depth = self.renderer.render(None, tuple(self.pose))
+        t1 = time.perf_counter()
         self.planner.knowledge.observe(depth, tuple(self.pose))
+        self.clocks["render"] += t1 - t0
+        self.clocks["mapping"] += time.perf_counter() - t1
         return depth
 
     def face(self, target: np.ndarray) -> None:
@@ -89,19 +111,22 @@ class _Drive:
     def replan(self) -> None:
         """Aim at the route's target, look, and plan from the current state."""
         planner, result = self.planner, self.result
+        t0 = time.perf_counter()
         target = self.route.target(self.pose[:2])
+        self.clocks["global"] += time.perf_counter() - t0
         if planner.stop_at_target and self.cfg.planner.route.rotate_threshold > 0:
             self.face(target[0])
-        started = time.perf_counter()
         depth = self.look()
         planner.set_target(*target)
+        t0 = time.perf_counter()
         self.plan = planner.plan(depth, tuple(self.pose), self.v, self.w)
-        result.planning_seconds += time.perf_counter() - started
+        local = time.perf_counter() - t0
         result.replannings += 1
         result.trajectories_checked += planner.last_checked  # the checks of a failed replanning count too
         for key, value in planner.last_timings.items():
-            result.timings[key] += value
-        result.plan_seconds.append(sum(planner.last_timings.values()))
+            self.clocks[key] += value
+        self.clocks["local"] += local
+        result.plan_seconds.append(local)
         if self.plan is not None and self.record:
             result.candidates.append(self.plan.candidates)
         self.index, self.since_plan, self.since_check = 0, 0.0, 0.0
@@ -113,7 +138,9 @@ class _Drive:
         if cfg.recovery:
             self.pose[2] += cfg.recovery_turn  # rotate in place, plan a new global path, look again
             self.t += cfg.recovery_turn / self.robot.max_turn_rate
+            t0 = time.perf_counter()
             self.route.replan(self.pose[:2])
+            self.clocks["global"] += time.perf_counter() - t0
             self.result.global_replans += 1
         else:
             self.t += self.dt
@@ -132,6 +159,18 @@ class _Drive:
         self.since_plan += self.dt
         self.since_check += self.dt
         self.path.append(self.pose.copy())
+
+    def advance(self, bumper: SolidChecker, goal: np.ndarray, stuck: "StuckDetector") -> str | None:
+        """One simulation step: move one pose, then the bumper, goal and stuck tests; the outcome
+        they reach, or None to go on."""
+        self.step()
+        if bumper.check(self.pose[None], self.scene.solids)[0]:
+            return "COLLISION"
+        if np.hypot(*(goal - self.pose[:2])) <= self.cfg.goal_tolerance:
+            return "SUCCEEDED"
+        if stuck.add(self.t, self.pose):
+            return "STUCK"
+        return None
 
     def maybe_replan(self) -> None:
         """Cost-map planners replan every cartesian_period; perception-space planners at
@@ -186,13 +225,11 @@ def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planne
                 if stuck.add(drive.t, drive.pose):
                     return drive.finish("STUCK")
                 continue
-        drive.step()
-        if bumper.check(drive.pose[None], scene.solids)[0]:
-            return drive.finish("COLLISION")
-        if np.hypot(*(goal - drive.pose[:2])) <= cfg.goal_tolerance:
-            return drive.finish("SUCCEEDED")
-        if stuck.add(drive.t, drive.pose):
-            return drive.finish("STUCK")
+        t0 = time.perf_counter()
+        outcome = drive.advance(bumper, goal, stuck)
+        drive.clocks["simulation"] += time.perf_counter() - t0
+        if outcome is not None:
+            return drive.finish(outcome)
         drive.maybe_replan()
     return drive.finish("TIMED_OUT")
 

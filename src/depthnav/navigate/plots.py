@@ -47,7 +47,7 @@ def success_chart(summary: list[dict[str, Any]], out: Path) -> None:
 
 def pareto_chart(points: list[dict[str, Any]], out: Path) -> None:
     """Success (95% CI bars) against trajectories checked per replanning (log axis) and against
-    planning ms per replanning: one marker per planner, knowledge mode and k."""
+    local planning ms per replanning: one marker per planner, knowledge mode and k."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True)
     colours = {name: f"C{i}" for i, name in enumerate(sorted({p["planner"] for p in points}))}
@@ -62,12 +62,12 @@ def pareto_chart(points: list[dict[str, Any]], out: Path) -> None:
             axes[0].errorbar([p["checked_per_replanning"]], [y], yerr=err, label=label, **style)
         else:
             unchecked.append(label)
-        axes[1].errorbar([p["planning_ms"]], [y], yerr=err, label=label, **style)
+        axes[1].errorbar([p["local_ms"]], [y], yerr=err, label=label, **style)
     axes[0].set_xscale("log")
     axes[0].set_xlabel("trajectories checked per replanning (log)")
     if unchecked:
         axes[0].set_title("no checks, not shown: " + ", ".join(unchecked), fontsize=8)
-    axes[1].set_xlabel("planning ms per replanning (inference + generation + checking)")
+    axes[1].set_xlabel("local planning ms per replanning (the planner's call; sensing, route, simulation apart)")
     axes[0].set_ylabel("success rate (%), 95% CI")
     axes[0].set_ylim(0, 105)
     for ax in axes:

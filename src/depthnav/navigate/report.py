@@ -1,6 +1,7 @@
 """The report of a navigation run: the summary table (success rate with a 95% Wilson interval,
-checks and planning time per replanning), ``summary.json`` and the points of the Pareto figure;
-the pictures are :mod:`depthnav.navigate.plots`'s."""
+checks, and wall ms per replanning by what they measure: local planning, sensing, global planning,
+simulation), ``summary.json`` and the points of the Pareto figure; the pictures are
+:mod:`depthnav.navigate.plots`'s."""
 
 from __future__ import annotations
 
@@ -31,10 +32,23 @@ PAPER_TEB = {"sector_sparse": (86.6, 55.8), "sector_dense": (90.0, 63.4)}
 """The paper's TEB in the same worlds (a ROS C++ planner depthnav does not have)."""
 
 
+SUMMARY_TIMES = {"local_ms": "local_planning_ms_per_replanning", "sensing_ms": "sensing_ms_per_replanning",
+                 "global_ms": "global_planning_ms_per_replanning", "simulation_ms": "simulation_ms_per_replanning"}
+"""Summary key -> the episode column it pools: what the planner costs (local), what the sensor
+and map cost (sensing), what the route costs (global) and what the simulator costs (simulation)."""
+
+
+def _pooled(members: list[dict[str, Any]], column: str) -> float:
+    """Wall ms per replanning of ``column`` pooled over the episodes' replannings."""
+    replans = sum(m["replannings"] for m in members)
+    return sum(m[column] * m["replannings"] for m in members) / replans if replans else math.nan
+
+
 def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One line per (world, planner, knowledge, density, k, barrels): success rate with its 95%
-    CI, mean time to goal of the successes, SPL, trajectories checked and planning time per
-    replanning, outcome counts."""
+    CI, mean time to goal of the successes, SPL, trajectories checked, outcome counts, and the
+    wall ms per replanning (pooled over the group's replannings) of local planning, sensing, global
+    planning and simulation (:data:`SUMMARY_TIMES`)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
         key = (row.get("world", "forest"), row["planner"], row["knowledge"], row["density"], row["k"], row["barrels"])
@@ -49,14 +63,15 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     "time_to_goal_s": float(np.mean([m["time_s"] for m in wins])) if wins else math.nan,
                     "spl": float(np.mean([m.get("spl", 0.0) for m in members])),
                     "checked_per_replanning": float(np.mean([m["checked_per_replanning"] for m in members])),
-                    "planning_ms": float(np.mean([m["planning_ms_per_replanning"] for m in members])),
+                    **{name: _pooled(members, column) for name, column in SUMMARY_TIMES.items()},
                     **{o.lower(): sum(m["outcome"] == o for m in members) for o in OUTCOMES}})
     return out
 
 
 def format_summary(summary: list[dict[str, Any]]) -> str:
     lines = [f"{'world':<14}{'planner':<18}{'knowledge':<11}{'zone':<7}{'k':>3}{'barrels':>8}{'n':>5}"
-             f"{'success':>9}{'95% CI':>12}{'to goal s':>10}{'SPL':>6}{'checked':>9}{'plan ms':>9}"
+             f"{'success':>9}{'95% CI':>12}{'to goal s':>10}{'SPL':>6}{'checked':>9}{'local ms':>9}{'sense ms':>9}"
+             f"{'global ms':>10}{'sim ms':>8}"
              f"  outcomes (S/C/St/T)  paper"]
     for s in summary:
         ci = "[%.0f, %.0f]" % (100 * s["ci_low"], 100 * s["ci_high"])
@@ -66,7 +81,8 @@ def format_summary(summary: list[dict[str, Any]]) -> str:
         lines.append(f"{s['world']:<14}{s['planner']:<18}{s['knowledge']:<11}{s['density']:<7}{s['k']:>3}"
                      f"{s['barrels']:>8}{s['episodes']:>5}{100 * s['success']:>8.0f}%{ci:>12}"
                      f"{s['time_to_goal_s']:>10.1f}{s['spl']:>6.2f}{s['checked_per_replanning']:>9.1f}"
-                     f"{s['planning_ms']:>9.1f}  {s['succeeded']}/{s['collision']}/{s['stuck']}/{s['timed_out']}"
+                     f"{s['local_ms']:>9.2f}{s['sensing_ms']:>9.2f}{s['global_ms']:>10.2f}{s['simulation_ms']:>8.2f}"
+                     f"  {s['succeeded']}/{s['collision']}/{s['stuck']}/{s['timed_out']}"
                      f"{'':>13}{paper}")
     worlds = [w for w in PAPER_TEB if any(s["world"] == w for s in summary)]
     if worlds:
@@ -75,13 +91,11 @@ def format_summary(summary: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-PLAN_PARTS = ("inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
-
-
 def pareto_points(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One point per (planner, knowledge, k) over every episode of the run: success rate with its
-    95% Wilson interval, trajectories checked per replanning and planning ms per replanning
-    (inference + generation + checking, rendering apart), both pooled over all replannings."""
+    95% Wilson interval, trajectories checked per replanning and local planning ms per replanning
+    (the planner's own call: inference, generation, checking, scoring; sensing, route and
+    simulation apart), both pooled over all replannings."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["planner"], row["knowledge"], row["k"]), []).append(row)
@@ -93,7 +107,7 @@ def pareto_points(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append({"planner": planner, "knowledge": knowledge, "k": k, "episodes": len(members),
                     "success": wins / len(members), "ci_low": lo, "ci_high": hi,
                     "checked_per_replanning": sum(m["trajectories_checked"] for m in members) / replans,
-                    "planning_ms": sum(m[c] * m["replannings"] for m in members for c in PLAN_PARTS) / replans})
+                    "local_ms": _pooled(members, SUMMARY_TIMES["local_ms"]) if replans else 0.0})
     return out
 
 
@@ -104,5 +118,9 @@ def write_report(rows: list[dict[str, Any]], out: Path) -> str:
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     success_chart(summary, out / "success.png")
     pareto_chart(pareto_points(rows), out / "pareto.png")
-    return (format_summary(summary) + f"\nepisodes: {out / 'episodes.csv'}; summary: {out / 'summary.json'}; "
+    warmup = sum(r.get("warmup_s", 0.0) for r in rows)
+    return (format_summary(summary) + "\nms are wall ms per replanning: local = the planner's call (inference, "
+            "generation, checking, scoring), sense = render + map update, global = route, sim = stepping and the "
+            f"bumper; warm-up before any clock (first calls, per process): {warmup:.1f} s in all"
+            f"\nepisodes: {out / 'episodes.csv'}; summary: {out / 'summary.json'}; "
             f"charts: {out / 'success.png'}, {out / 'pareto.png'}")

@@ -23,15 +23,30 @@ from depthnav.config.noise import noise_label
 from depthnav.errors import DepthnavError
 from depthnav.provenance import provenance
 
+TIMING_COLUMNS = {
+    "sensing_ms_per_replanning": ("render", "mapping"),
+    "render_ms_per_replanning": ("render",),
+    "mapping_ms_per_replanning": ("mapping",),
+    "local_planning_ms_per_replanning": ("local",),
+    "inference_ms_per_replanning": ("inference",),
+    "generation_ms_per_replanning": ("generation",),
+    "checking_ms_per_replanning": ("checking",),
+    "fallback_ms_per_replanning": ("fallback",),
+    "global_planning_ms_per_replanning": ("global",),
+    "simulation_ms_per_replanning": ("simulation",),
+}
+"""Each timing column and the episode clocks it sums (:data:`depthnav.navigate.episode.TIMING_PARTS`),
+as wall ms per replanning: sensing (render + mapping), local planning (the planner's call, of which
+inference, generation and checking are parts and fallback the fallback stages' share), global
+planning (the route) and simulation (stepping, bumper, goal and stuck tests)."""
+TIMING_FIELDS = (*TIMING_COLUMNS, "warmup_s")
+"""The columns that are wall times, so differ from run to run (everything else is reproducible)."""
 CSV_FIELDS = ("episode", "world", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
               "time_s", "path_length_m", "shortest_path_m", "spl", "collisions", "replannings", "global_replans",
-              "trajectories_checked",
-              "checked_per_replanning", "planning_ms_per_replanning", "inference_ms_per_replanning",
-              "generation_ms_per_replanning", "checking_ms_per_replanning", "inference_threads", "sensor_noise")
+              "trajectories_checked", "checked_per_replanning", *TIMING_FIELDS, "inference_threads", "sensor_noise")
 INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked",
               "inference_threads")
-FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", "planning_ms_per_replanning",
-                "inference_ms_per_replanning", "generation_ms_per_replanning", "checking_ms_per_replanning")
+FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", *TIMING_FIELDS)
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
 EPISODES = "episodes.yaml"
 """The worlds the run drove, in the world-file format (``--world RUN/episodes.yaml`` replays them)."""
@@ -117,10 +132,9 @@ def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
             "collisions": int(r.outcome == "COLLISION"), "replannings": r.replannings,
             "global_replans": r.global_replans, "trajectories_checked": r.trajectories_checked,
             "checked_per_replanning": round(r.trajectories_checked / n, 2),
-            "planning_ms_per_replanning": round(1000 * r.planning_seconds / n, 3),
-            "inference_ms_per_replanning": round(1000 * r.timings["inference"] / n, 3),
-            "generation_ms_per_replanning": round(1000 * r.timings["generation"] / n, 3),
-            "checking_ms_per_replanning": round(1000 * r.timings["checking"] / n, 3),
+            **{column: round(1000 * sum(r.timings[part] for part in parts) / n, 3)
+               for column, parts in TIMING_COLUMNS.items()},
+            "warmup_s": round(r.warmup_seconds, 3),
             "inference_threads": r.threads, "sensor_noise": noise_label(cfg.sensor_noise)}
 
 

@@ -9,7 +9,9 @@ The robot, camera and trajectory family are the embodiment the model files carry
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
+import time
 import sys
 import warnings
 from pathlib import Path
@@ -40,6 +42,12 @@ from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
 
 
+WARMUP_DRIVE_S = 2.0
+"""Simulated seconds of the warm-up drive before a process's first episode of a planner and
+knowledge mode: long enough for a few replannings, looks and steps (every compiled kernel and the
+scripted model run once), seconds."""
+
+
 def scene_mjcf(scene: World, embodiment: GenerateConfig) -> str:
     """The MJCF of an episode's world with the robot and its camera (openable in MuJoCo's viewer)."""
     return world_mjcf(objects.mjcf_geoms(scene.solids), embodiment.robot, embodiment.camera, f"depthnav_{scene.name}")
@@ -50,9 +58,14 @@ class EpisodeRunner:
 
     def __init__(self, cfg: NavigateConfig, embodiment: GenerateConfig, models: dict[str, Path]) -> None:
         self.cfg, self.embodiment = cfg, embodiment
+        t0 = time.perf_counter()
         self.models = {head: load_model(path, cfg.threads) for head, path in models.items()}
         for model in self.models.values():
             model.warm_up()
+        self._model_warmup = time.perf_counter() - t0
+        """Seconds spent loading and warming the models, reported with the first warm-up."""
+        self._warm: set[tuple[str, str]] = set()
+        """(planner, knowledge) pairs this process has warmed up."""
         self._mjcf: str | None = None
         self._renderer: Any = None
         noise = resolve_noise(cfg.sensor_noise, "sensor_noise")
@@ -72,23 +85,43 @@ class EpisodeRunner:
         return self.run(spec)
 
     def run(self, spec: EpisodeSpec, record: bool = False) -> tuple[EpisodeSpec, EpisodeResult]:
-        """Drive episode ``spec``; ``record`` keeps its path and candidates (for pictures)."""
+        """Drive episode ``spec``; ``record`` keeps its path and candidates (for pictures). A
+        process's first episode of each planner and knowledge mode is preceded by a short
+        warm-up drive of the same world (discarded), so the clocks never time a first call."""
         cfg, embodiment = self.cfg, self.embodiment
         scene = spec_world(cfg, embodiment, spec)
+        warmup = 0.0
+        if (spec.planner, spec.knowledge) not in self._warm:
+            t0 = time.perf_counter()
+            self._drive(spec, scene, dataclasses.replace(cfg, timeout=WARMUP_DRIVE_S), False)
+            warmup = time.perf_counter() - t0 + self._model_warmup
+            self._warm.add((spec.planner, spec.knowledge))
+            self._model_warmup = 0.0
+        result = self._drive(spec, scene, cfg, record)
+        result.warmup_seconds = warmup
+        result.threads = _inference_threads() if self.models else 0
+        result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
+        return spec, result
+
+    def _drive(self, spec: EpisodeSpec, scene: World, cfg: NavigateConfig, record: bool) -> EpisodeResult:
+        """One drive of ``spec`` through ``scene`` under ``cfg``, with a fresh planner, knowledge
+        and route (the route's first global plan is timed as global planning)."""
+        embodiment = self.embodiment
         kind = "perception" if spec.knowledge == "none" else spec.knowledge
         knowledge = make_knowledge(kind, embodiment, scene.bounds, cfg.planner.costmap)
         key = scene.key or (spec.barrels, spec.scene)  # a replayed episode keeps its streams
         seed = streams.integer_seed("navigate/planner", cfg.seed, *key)
         planner = make_planner(spec.planner, cfg.planner, embodiment, knowledge, scene.goal,
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed, spec.k)
+        t0 = time.perf_counter()
         route = Route(scene, embodiment.robot, cfg.planner.route)
+        routing = time.perf_counter() - t0
         renderer = self.renderer(scene)
         if self.noise is not None:  # the same scene gives every planner the same noise stream
             renderer = NoisyRenderer(renderer, self.noise, *key)
         result = run_episode(cfg, embodiment, planner, renderer, scene, route, record)
-        result.threads = _inference_threads() if self.models else 0
-        result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
-        return spec, result
+        result.timings["global"] += routing
+        return result
 
 
 def _inference_threads() -> int:

@@ -81,7 +81,8 @@ class Planner(Protocol):
     last_checked: int
     """Trajectories checked by the last :meth:`plan` call, found or not."""
     last_timings: dict[str, float]
-    """Seconds of the last :meth:`plan` call by part: inference, generation, checking."""
+    """Seconds of the last :meth:`plan` call by part: inference, generation, checking, and the
+    share of generation and checking spent in fallback stages (``fallback``)."""
 
     def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None: ...
 
@@ -114,5 +115,5 @@ class TargetFollower:
         return self.target.point
 
     def _reset_timings(self) -> dict[str, float]:
-        self.last_timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0}
+        self.last_timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0, "fallback": 0.0}
         return self.last_timings

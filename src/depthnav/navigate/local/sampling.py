@@ -64,8 +64,11 @@ class SamplingPlanner(TargetFollower):
         stage's checks are counted."""
         timings = self._reset_timings()
         self.last_checked = 0
-        for stage in self.stages(depth, pose, timings):
+        for i, stage in enumerate(self.stages(depth, pose, timings)):
+            before = timings["generation"] + timings["checking"]
             found = self._best(stage, pose, v, w, timings)
+            if i > 0:  # a fallback stage: its generation and checking are the fallback's share
+                timings["fallback"] += timings["generation"] + timings["checking"] - before
             self.last_checked += found.checked if isinstance(found, Plan) else found
             if isinstance(found, Plan):
                 found.checked = self.last_checked
