@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from depthnav.objects.geometry import in_band
-from depthnav.objects.solids import CYLINDER, as_solids
+from depthnav.objects.kernels import broad_phase, check_poses, same_values
+from depthnav.objects.solids import as_solids
+
 
 class SolidChecker:
     """Exact checks of the robot's upright cylinder against solids.
@@ -17,7 +16,9 @@ class SolidChecker:
     nearer than ``radius`` to the solid's footprint. These are the semantics of
     :class:`depthnav.collision.WorldChecker`, and for cylinders on the floor the arithmetic is the
     same too (squared centre distance against the squared sum of radii), so the answers are
-    identical.
+    identical. A compiled kernel tests each pose only against the solids near it (a uniform grid
+    built once per solids array, see :mod:`depthnav.objects.kernels`), with the same float
+    expressions as the plain loop over every solid, so the answers are the same bit for bit.
     """
 
     def __init__(self, radius: float, bottom: float, top: float) -> None:
@@ -29,6 +30,7 @@ class SolidChecker:
         self.radius = float(radius)
         self.bottom = float(bottom)
         self.top = float(top)
+        self._cache: tuple[np.ndarray, tuple[np.ndarray, ...]] | None = None
 
     def check(self, poses: np.ndarray, solids: np.ndarray) -> np.ndarray:
         """Which poses collide.
@@ -42,19 +44,18 @@ class SolidChecker:
         """
         poses = np.asarray(poses, dtype=np.float64)
         assert poses.shape[-1] == 3, poses.shape
-        px = np.ascontiguousarray(poses[..., 0])
-        py = np.ascontiguousarray(poses[..., 1])
-        hit = np.zeros(px.shape, dtype=bool)
-        solids = as_solids(solids)
-        r2 = self.radius * self.radius
-        for kind, x, y, _, _, a, b, yaw in solids[in_band(solids, self.bottom, self.top)].tolist():
-            if kind == CYLINDER:
-                reach = self.radius + a
-                hit |= (px - x) ** 2 + (py - y) ** 2 < reach * reach
-                continue
-            c, s = math.cos(yaw), math.sin(yaw)
-            dx, dy = px - x, py - y
-            qx = np.maximum(np.abs(c * dx + s * dy) - a, 0.0)
-            qy = np.maximum(np.abs(c * dy - s * dx) - b, 0.0)
-            hit |= qx * qx + qy * qy < r2
-        return hit
+        flat = poses.reshape(-1, 3)  # a view where it can be: the kernel takes any strides
+        hit = np.empty(flat.shape[0], dtype=np.bool_)
+        check_poses(flat, self.radius, *self._broad_phase(solids), hit)
+        return hit.reshape(poses.shape[:-1])
+
+    def _broad_phase(self, solids: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The broad phase of ``solids`` (:func:`depthnav.objects.kernels.broad_phase`), kept for
+        the last solids given: the bumper checks one pose at a time against the same world."""
+        solids = np.ascontiguousarray(as_solids(solids))
+        cached = self._cache  # one read: the pair is replaced whole, never edited
+        if cached is not None and cached[0].shape == solids.shape and same_values(cached[0], solids):
+            return cached[1]
+        phase = broad_phase(solids, self.radius, self.bottom, self.top)
+        self._cache = (solids.copy(), phase)
+        return phase

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from depthnav.objects.kernels import footprint_distances
 from depthnav.objects.solids import (CYLINDER, HALF_A, HALF_B, KIND, X, Y, YAW, Z_BOTTOM, Z_TOP, as_solids,
                                      box_corners, object_centre)
 
@@ -28,7 +29,8 @@ def footprint_radius(solids: np.ndarray) -> float:
 
 def footprint_distance(solids: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Euclidean distance on the floor from each point to each solid's footprint (its circle or
-    turned rectangle), 0 inside.
+    turned rectangle), 0 inside; the numpy formulas (np.hypot, clipped at 0) term by term in a
+    compiled kernel (:func:`depthnav.objects.kernels.footprint_distances`).
 
     Args:
         solids: (n, 8) solids.
@@ -40,13 +42,9 @@ def footprint_distance(solids: np.ndarray, points: np.ndarray) -> np.ndarray:
     solids = as_solids(solids)
     points = np.asarray(points, dtype=np.float64)
     assert points.shape[-1] == 2, points.shape
-    dx = points[..., 0, None] - solids[:, X]
-    dy = points[..., 1, None] - solids[:, Y]
-    c, s = np.cos(solids[:, YAW]), np.sin(solids[:, YAW])
-    qx = np.maximum(np.abs(c * dx + s * dy) - solids[:, HALF_A], 0.0)
-    qy = np.maximum(np.abs(c * dy - s * dx) - solids[:, HALF_B], 0.0)
-    round_ = np.maximum(np.hypot(dx, dy) - solids[:, HALF_A], 0.0)
-    return np.where(solids[:, KIND] == CYLINDER, round_, np.hypot(qx, qy))
+    out = np.empty((math.prod(points.shape[:-1]), len(solids)))
+    footprint_distances(np.ascontiguousarray(solids), np.ascontiguousarray(points.reshape(-1, 2)), out)
+    return out.reshape(points.shape[:-1] + (len(solids),))
 
 
 def in_band(solids: np.ndarray, bottom: float, top: float) -> np.ndarray:
