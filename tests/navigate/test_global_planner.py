@@ -62,6 +62,7 @@ def around_corner(p: np.ndarray, c: np.ndarray, r: float) -> tuple[float, np.nda
 def test_the_shortest_path_goes_through_the_door():
     solids = room()
     grid = grid_of(solids)
+    shortest_path(grid, START, GOAL)  # numba compiles (or loads from its cache) the kernels first
     t0 = time.perf_counter()
     path = shortest_path(grid, START, GOAL)
     assert time.perf_counter() - t0 < 1.0

@@ -1,5 +1,9 @@
 """The global planner on a known map: A* over an occupancy grid's cells (8-connected, octile
-heuristic) with string pulling to a few way points, and the path's length."""
+heuristic) with string pulling to a few way points, and the path's length.
+
+:func:`shortest_path` runs the compiled kernels of :mod:`.kernels`; the pure-Python
+``_reference`` functions here are what they reproduce exactly (the same cells, the same way
+points) and what the tests compare them with."""
 
 from __future__ import annotations
 
@@ -9,13 +13,16 @@ import math
 import numpy as np
 
 from depthnav.navigate.grid import OccupancyGrid, segments_free
+from depthnav.navigate.routing import kernels
 
 
-def _astar(occupied: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]] | None:
+def _astar_reference(occupied: np.ndarray, start: tuple[int, int],
+                     goal: tuple[int, int]) -> list[tuple[int, int]] | None:
     """The cells of a shortest 8-connected path from ``start`` to ``goal`` (both free), or None.
 
     Straight steps cost 1 and diagonal ones sqrt 2 (in cells); a diagonal step may not cut the
-    corner of an occupied cell. The heuristic is the octile distance."""
+    corner of an occupied cell. The heuristic is the octile distance; the heap's ties in f go to
+    the smaller heuristic, then to the smaller padded cell index."""
     nx, ny = occupied.shape
     w = ny + 2  # a border of occupied cells spares the bounds checks
     blocked = np.pad(occupied, 1, constant_values=True).ravel().tolist()
@@ -70,7 +77,7 @@ def _astar(occupied: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) 
     return cells
 
 
-def _farthest_visible(grid: OccupancyGrid, points: np.ndarray, a: int) -> int:
+def _farthest_visible_reference(grid: OccupancyGrid, points: np.ndarray, a: int) -> int:
     """Index of the farthest path point after ``a`` whose segment from point ``a`` stays free
     (a + 1 when none does). Later points are checked in chunks of doubling size up to the first
     chunk with none visible, so each call costs about twice the stretch checked."""
@@ -86,38 +93,64 @@ def _farthest_visible(grid: OccupancyGrid, points: np.ndarray, a: int) -> int:
     return best
 
 
-def _string_pull(grid: OccupancyGrid, points: np.ndarray) -> np.ndarray:
+def _string_pull_reference(grid: OccupancyGrid, points: np.ndarray) -> np.ndarray:
     """The way points (K', 2) kept from the cell path ``points`` (K, 2): from each way point the
-    farthest later path point (up to the first chunk with none visible, see _farthest_visible) whose
-    straight segment stays in free cells, greedily."""
+    farthest later path point (up to the first chunk with none visible, see
+    _farthest_visible_reference) whose straight segment stays in free cells, greedily."""
     kept = [0]
     while kept[-1] < len(points) - 1:
-        kept.append(_farthest_visible(grid, points, kept[-1]))
+        kept.append(_farthest_visible_reference(grid, points, kept[-1]))
     return points[kept].copy()
+
+
+def _ends_free(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """``start`` and ``goal`` as (2,) float arrays, metres, or None when either is off the free cells."""
+    start = np.asarray(start, dtype=float).reshape(2)
+    goal = np.asarray(goal, dtype=float).reshape(2)
+    return (start, goal) if grid.is_free(start) and grid.is_free(goal) else None
+
+
+def _path_points(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """(K, 2) the cell path ``cells`` (K, 2) as points, metres: start, the inner cells' centres, goal."""
+    ij = np.asarray(cells, dtype=float).reshape(-1, 2)
+    centres = np.asarray(grid.origin) + (ij + 0.5) * grid.resolution
+    return np.concatenate([start[None], centres[1:-1], goal[None]])
+
+
+def _shortest_path_reference(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """:func:`shortest_path` in pure Python (the reference the compiled one reproduces)."""
+    ends = _ends_free(grid, start, goal)
+    if ends is None:
+        return None
+    cells = _astar_reference(grid.occupied, grid.cell(ends[0]), grid.cell(ends[1]))
+    if cells is None:
+        return None
+    return _string_pull_reference(grid, _path_points(grid, *ends, cells))
 
 
 def shortest_path(grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
     """The shortest path from ``start`` to ``goal`` (x, y), metres, through free cells.
 
     A* over 8-connected cells (octile heuristic) from start's cell to goal's, then string
-    pulling to the way points whose straight segments stay in free cells.
+    pulling to the way points whose straight segments stay in free cells; both compiled
+    (:mod:`.kernels`), the first call of a process loads them from numba's cache.
 
     Returns:
         (K, 2) way points, metres, the first exactly ``start`` and the last exactly ``goal``
         (K >= 2); None when start or goal lies in an occupied cell (or off the grid) or no path
         exists.
     """
-    start = np.asarray(start, dtype=float).reshape(2)
-    goal = np.asarray(goal, dtype=float).reshape(2)
-    if not (grid.is_free(start) and grid.is_free(goal)):
+    ends = _ends_free(grid, start, goal)
+    if ends is None:
         return None
-    cells = _astar(grid.occupied, grid.cell(start), grid.cell(goal))
-    if cells is None:
+    occupied = np.ascontiguousarray(grid.occupied, dtype=bool)
+    (si, sj), (gi, gj) = grid.cell(ends[0]), grid.cell(ends[1])
+    cells = kernels.astar_cells(occupied, si, sj, gi, gj)
+    if not len(cells):
         return None
-    ij = np.asarray(cells, dtype=float).reshape(-1, 2)
-    centres = np.asarray(grid.origin) + (ij + 0.5) * grid.resolution
-    points = np.concatenate([start[None], centres[1:-1], goal[None]])
-    return _string_pull(grid, points)
+    points = _path_points(grid, *ends, cells)
+    ox, oy = (float(v) for v in grid.origin)
+    return points[kernels.string_pull(occupied, ox, oy, float(grid.resolution), points)]
 
 
 def path_length(path: np.ndarray) -> float:
