@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -176,20 +175,3 @@ def test_a_fresh_process_loads_the_kernels_from_numbas_cache():
             "print(sum(sum(x.cache_hits.values()) for x in s), sum(sum(x.cache_misses.values()) for x in s))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["2", "0"]
-
-
-def test_the_compiled_planner_is_much_faster_than_the_reference():
-    layout = build_layout("sector_dense", NavigateConfig().sector, ROBOT, 0.05)
-    grid = OccupancyGrid.from_solids(layout.solids, layout.bounds, 0.05, checked_radius(ROBOT), BAND)
-    assert grid.occupied.shape == (240, 240)
-    start, goal = layout.centres[0], layout.centres[-1]
-    shortest_path(grid, start, goal)
-    timings = {}
-    for plan in (shortest_path, _shortest_path_reference):
-        times = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            plan(grid, start, goal)
-            times.append(time.perf_counter() - t0)
-        timings[plan] = min(times)
-    assert timings[shortest_path] < timings[_shortest_path_reference] / 3  # about 10x on a quiet core

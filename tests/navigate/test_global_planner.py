@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 
 import numpy as np
 
@@ -62,10 +61,7 @@ def around_corner(p: np.ndarray, c: np.ndarray, r: float) -> tuple[float, np.nda
 def test_the_shortest_path_goes_through_the_door():
     solids = room()
     grid = grid_of(solids)
-    shortest_path(grid, START, GOAL)  # numba compiles (or loads from its cache) the kernels first
-    t0 = time.perf_counter()
     path = shortest_path(grid, START, GOAL)
-    assert time.perf_counter() - t0 < 1.0
     assert path is not None
     assert np.array_equal(path[0], START) and np.array_equal(path[-1], GOAL)
     assert all(grid.is_free(p) for p in path)
@@ -134,7 +130,9 @@ def test_string_pulling_in_open_space_keeps_start_and_goal_only():
     assert same is not None and same.shape == (2, 2)
 
 
-def test_a_240_cell_grid_builds_and_plans_quickly():
+def test_a_240_cell_grid_builds_and_plans_across_a_cluttered_world():
+    """Speed is `make bench`'s business (no timed assertions here): this checks the 12x12 m grid
+    at 5 cm and a free path across it."""
     rng = np.random.default_rng(0)
     n = 100
     solids = np.zeros((n, 8))
@@ -145,16 +143,11 @@ def test_a_240_cell_grid_builds_and_plans_quickly():
     solids[:, 7] = rng.uniform(0.0, math.pi, n)
     walls = np.array([box(3 - WALL, 3 + WALL, 3.0, 12.0), box(6 - WALL, 6 + WALL, 0.0, 9.0),
                       box(9 - WALL, 9 + WALL, 3.0, 12.0)])
-    t0 = time.perf_counter()
     grid = OccupancyGrid.from_solids(np.concatenate([solids, walls]), (0.0, 12.0, 0.0, 12.0), RES, 0.2, BAND)
-    built = time.perf_counter() - t0
     assert grid.occupied.shape == (240, 240)
-    t0 = time.perf_counter()
     path = shortest_path(grid, np.array([0.5, 0.5]), np.array([11.5, 11.5]))
-    planned = time.perf_counter() - t0
     assert path is not None and path_length(path) > 11.0 * math.sqrt(2)
     assert all(grid.is_free(p) for p in densify(path, RES / 2))
-    assert built < 1.0 and planned < 1.5  # generous: the cores are shared
 
 
 def test_carrot_on_an_l_shaped_path():
