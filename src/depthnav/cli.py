@@ -38,8 +38,9 @@ def generate(
     seed: Optional[int] = typer.Option(None, help="Run seed (overrides the config)."),
     split: Optional[str] = typer.Option(None, help="train or test: the same seed gives disjoint "
                                         "scenes for the two, so a held-out set is --split test."),
-    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL) or raycast "
-                                           "(mj_multiRay, no OpenGL needed)."),
+    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL), raycast "
+                                           "(mj_multiRay) or analytic (compiled, raycast's images); "
+                                           "the last two need no OpenGL."),
     workers: int = typer.Option(1, help="Worker processes; the data do not depend on it."),
     noise: Optional[str] = typer.Option(None, help="Store noisy depth: none | kinect | kinect_heavy | a noise "
                                         "YAML file (labels from the clean scene)."),
@@ -195,8 +196,9 @@ def navigate(
     episode: Optional[int] = typer.Option(None, help="After the run, draw this episode top-down."),
     workers: int = typer.Option(1, help="Worker processes; the results do not depend on it."),
     seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
-    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL) or raycast "
-                                           "(mj_multiRay, no OpenGL needed)."),
+    renderer: Optional[str] = typer.Option(None, help="gl (MuJoCo offscreen OpenGL), raycast "
+                                           "(mj_multiRay) or analytic (compiled, raycast's images); "
+                                           "the last two need no OpenGL."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/navigate.yaml when present)."),
     force: bool = typer.Option(False, help="Allow --set of robot.*, camera.*, trajectory.* or labels.* "
                                "keys that the model fixes (warns, recorded in provenance.json)."),
@@ -240,7 +242,7 @@ def _finish_bench(bench: str, result: Any, report: Callable[[Any], str], check: 
 @user_errors
 def bench_generate(
     samples: int = typer.Option(2000, help="Samples per measurement."),
-    renderer: str = typer.Option("gl", help="gl or raycast."),
+    renderer: str = typer.Option("gl", help="gl, raycast or analytic."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: paper defaults)."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:

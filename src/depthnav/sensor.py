@@ -1,6 +1,7 @@
-"""The simulated depth sensor: metric z-depth images of a scene, by OpenGL or by ray casting.
+"""The simulated depth sensor: metric z-depth images of a scene, by OpenGL or by ray casting
+(MuJoCo's mj_multiRay, or the closed-form :mod:`depthnav.analytic_renderer`).
 
-Both renderers return (height, width) float32 z-depth in metres (distance along the optical axis,
+Every renderer returns (height, width) float32 z-depth in metres (distance along the optical axis,
 as a Kinect reports it), with NaN where the sensor returns nothing: no hit, or a hit outside
 [min_range, max_range]. The robot's own solid is never seen.
 """
@@ -15,13 +16,14 @@ from typing import Callable, Protocol
 import mujoco
 import numpy as np
 
+from depthnav.analytic_renderer import AnalyticDepthRenderer
 from depthnav.camera import pixel_rays
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
 from depthnav.scene import (ROBOT_GROUP, build_mixed_model, build_model, check_gl_intrinsics,
                             place_obstacles, place_solids)
 
-RENDERERS = ("gl", "raycast")
+RENDERERS = ("gl", "raycast", "analytic")
 
 
 class DepthRenderer(Protocol):
@@ -157,10 +159,15 @@ def _scene_model(robot: RobotConfig, camera: CameraConfig, n_cans: int, model: m
 
 
 def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: int,
-                  mjcf: str | None = None, mixed_objects: int | None = None) -> DepthRenderer:
-    """The renderer called ``kind`` ("gl" or "raycast"): of a model with ``n_cans`` movable cans,
+                  mjcf: str | None = None, mixed_objects: int | None = None,
+                  solids: np.ndarray | None = None) -> DepthRenderer:
+    """The renderer called ``kind`` (one of RENDERERS): of a model with ``n_cans`` movable cans,
     of the mixed model with slots for ``mixed_objects`` objects (render takes (m, 8) solids), or
-    of the world ``mjcf`` (from :func:`depthnav.scene.world_mjcf`) as it stands."""
+    of the world ``mjcf`` (from :func:`depthnav.scene.world_mjcf`) as it stands. The analytic
+    renderer draws a world from its (n, 8) ``solids`` instead (gl and raycast ignore them)."""
+    if kind == "analytic":
+        assert mjcf is None or solids is not None, "the analytic renderer draws a world from solids="
+        return AnalyticDepthRenderer(robot, camera, n_cans, solids, mixed_objects)
     model = mujoco.MjModel.from_xml_string(mjcf) if mjcf is not None else None
     if kind == "gl":
         return GLDepthRenderer(robot, camera, n_cans, model, mixed_objects)

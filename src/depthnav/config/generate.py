@@ -272,8 +272,9 @@ class GenerateConfig:
     """Run seed; each sample's generator is spawned from (seed, split, index)."""
     split: Literal["train", "test"] = "train"
     """Which split: the same seed gives disjoint scenes for train and test."""
-    renderer: Literal["gl", "raycast"] = "gl"
-    """Depth renderer: MuJoCo's offscreen OpenGL renderer, or mj_multiRay ray casting (no OpenGL)."""
+    renderer: Literal["gl", "raycast", "analytic"] = "gl"
+    """Depth renderer: MuJoCo's offscreen OpenGL renderer, mj_multiRay ray casting (no OpenGL), or
+    analytic, a compiled closed-form ray caster with raycast's images (to 1e-5 m) at many times its speed."""
     block_size: int = 50
     """Samples per work unit; also the unit of resumption. Part of the data's identity."""
     compression_level: int = 3

@@ -148,8 +148,9 @@ class NavigateConfig:
     """Rotate in place when no candidate survives (off in the paper)."""
     recovery_turn: float = 0.6
     """Rotation of one recovery, radians."""
-    renderer: Literal["gl", "raycast"] = "gl"
-    """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, or mj_multiRay ray casting."""
+    renderer: Literal["gl", "raycast", "analytic"] = "gl"
+    """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, mj_multiRay ray casting, or the
+    compiled closed-form ray caster (raycast's images to 1e-5 m, no OpenGL)."""
     threads: int = 1
     """Intra-op threads of model inference in each worker process (batch-1 planning gains nothing
     from more, and on a busy machine more multiply its latency); workers x threads beyond the

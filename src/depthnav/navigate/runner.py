@@ -77,7 +77,8 @@ class EpisodeRunner:
         if mjcf != self._mjcf:
             if self._renderer is not None:
                 self._renderer.close()
-            self._renderer = make_renderer(self.cfg.renderer, self.embodiment.robot, self.embodiment.camera, 0, mjcf)
+            self._renderer = make_renderer(self.cfg.renderer, self.embodiment.robot, self.embodiment.camera, 0, mjcf,
+                                           solids=scene.solids)  # what the analytic renderer draws
             self._mjcf = mjcf
         return self._renderer
 
