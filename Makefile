@@ -78,17 +78,18 @@ bench-check: install
 
 # The README's robustness table: two compact collision-free models (clean and --augment kinect) on
 # 8,000 cans samples, evaluated on 1,000 held-out images under each noise, and navigated 50 forest
-# scenes per barrel count with a clean and a kinect sensor. About 40 minutes on 2 cores.
+# scenes per barrel count with a clean and a kinect sensor. About 40 minutes on 2 cores. Its data are
+# rendered with gl, as when the README's table was measured (the default is now analytic).
 ROBUST := data/robustness
 ROBUST_NAV := --planners learned_to_goal --barrels 5,7 --scenes 50 --renderer raycast --workers 2 \
   --set planner.costmap.min_height=0.05 --overwrite
 
 robustness: install
 	mkdir -p $(ROBUST)
-	test -f $(ROBUST)/train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 8000 --seed 0 \
-	  --out $(ROBUST)/train.h5 --workers 2
-	test -f $(ROBUST)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 1000 --seed 0 \
-	  --split test --out $(ROBUST)/test.h5 --workers 2
+	test -f $(ROBUST)/train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --renderer gl --samples 8000 \
+	  --seed 0 --out $(ROBUST)/train.h5 --workers 2
+	test -f $(ROBUST)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --renderer gl --samples 1000 \
+	  --seed 0 --split test --out $(ROBUST)/test.h5 --workers 2
 	for aug in none kinect; do \
 	  $(DEPTHNAV) train --config configs/train.yaml --arch compact --head collision_free --epochs 12 --seed 0 \
 	    --augment $$aug --data $(ROBUST)/train.h5 --val $(ROBUST)/test.h5 --out $(ROBUST)/run_$$aug --overwrite && \

@@ -3,7 +3,7 @@
 samples: 10000          # the paper trained on about 8.6k images
 seed: 0
 split: train            # --split test gives a held-out set with disjoint scenes
-renderer: gl            # gl (MuJoCo offscreen OpenGL) | raycast (mj_multiRay) | analytic (compiled, same images)
+renderer: analytic      # analytic (compiled, exact) | raycast (mj_multiRay, same images) | gl (MuJoCo OpenGL)
 block_size: 50          # samples per work unit and per resumable part
 compression_level: 3    # gzip level of the depth images (3: fast; 4 is 25% smaller, 2x slower to compress)
 noise: none             # stored sensor noise: none | kinect | kinect_heavy | noise YAML (labels stay clean)

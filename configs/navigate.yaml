@@ -14,7 +14,7 @@ stuck_time: 5.0         # s: STUCK when moved < stuck_distance in this long
 stuck_distance: 0.05    # m
 recovery: false         # the paper ran without recovery behaviours
 recovery_turn: 0.6      # rad per rotate-in-place recovery
-renderer: gl            # gl (MuJoCo offscreen OpenGL) | raycast (mj_multiRay) | analytic (compiled, same images)
+renderer: analytic      # analytic (compiled, exact) | raycast (mj_multiRay, same images) | gl (MuJoCo OpenGL)
 forest:
   world_x: [-1.0, 9.0]  # m: a 10 x 6 m world, the robot at the origin
   world_y: [-3.0, 3.0]

@@ -82,13 +82,16 @@ def test_resume_with_nothing_to_resume(tmp_path):
 
 def test_missing_opengl_backend_names_the_alternatives(tmp_path):
     out = tmp_path / "gl.h5"
-    proc = run_cli("generate", "--config", str(TINY), "--out", str(out), env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
+    proc = run_cli("generate", "--config", str(TINY), "--out", str(out), "--renderer", "gl",
+                   env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
     assert_one_line_error(proc, "OpenGL rendering is unavailable")
-    assert "--renderer raycast" in proc.stderr and "osmesa" in proc.stderr
+    assert "--renderer analytic" in proc.stderr and "osmesa" in proc.stderr
     assert not out.exists()
-    ok = run_cli("generate", "--config", str(TINY), "--samples", "4", "--out", str(out), "--renderer", "raycast",
-                 env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
-    assert ok.returncode == 0, ok.stderr
+    for renderer in ("raycast", None):  # the default (analytic) needs no OpenGL either
+        chosen = ["--renderer", renderer] if renderer else []
+        ok = run_cli("generate", "--config", str(TINY), "--samples", "4", "--out", str(out), "--overwrite", *chosen,
+                     env={"MUJOCO_GL": "glfw", "DISPLAY": ""})
+        assert ok.returncode == 0, ok.stderr
 
 
 @pytest.mark.parametrize("args, pattern", [

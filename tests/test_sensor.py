@@ -62,7 +62,7 @@ def test_gl_and_raycast_agree_away_from_edges():
 
 
 def test_offcentre_intrinsics_need_the_raycaster():
-    with pytest.raises(DepthnavError, match="use --renderer raycast"):
+    with pytest.raises(DepthnavError, match="use --renderer analytic"):
         GLDepthRenderer(ROBOT, CameraConfig(cx=60.0), 1)
     depth = RaycastDepthRenderer(ROBOT, CameraConfig(cx=60.0), 1).render(np.array([[2.5, 0.0, 0.229, 0.737]]))
     assert np.isfinite(depth[60, 60])

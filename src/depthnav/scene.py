@@ -158,7 +158,7 @@ def check_gl_intrinsics(camera: CameraConfig) -> None:
                and abs(camera.cy - (camera.height - 1) / 2) < 1e-6)
     if abs(camera.fx - camera.fy) > 1e-6 or not centred:
         raise DepthnavError("the gl renderer needs fx == fy and the principal point at the image "
-                            "centre ((width-1)/2, (height-1)/2); fix camera.* or use --renderer raycast")
+                            "centre ((width-1)/2, (height-1)/2); fix camera.* or use --renderer analytic (or raycast)")
 
 
 def build_mjcf(obstacles: np.ndarray, robot: RobotConfig, camera: CameraConfig) -> str:

@@ -85,7 +85,7 @@ class GLDepthRenderer:
             raise DepthnavError(
                 f"OpenGL rendering is unavailable with MUJOCO_GL={backend!r} ({reason[:120]}); "
                 "install the EGL or OSMesa libraries (make install does: libegl1, libosmesa6), "
-                "set MUJOCO_GL=egl or MUJOCO_GL=osmesa, or use --renderer raycast") from None
+                "set MUJOCO_GL=egl or MUJOCO_GL=osmesa, or use --renderer analytic (or raycast)") from None
         self.renderer.enable_depth_rendering()
 
     def render(self, obstacles: np.ndarray | None, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -272,9 +272,10 @@ class GenerateConfig:
     """Run seed; each sample's generator is spawned from (seed, split, index)."""
     split: Literal["train", "test"] = "train"
     """Which split: the same seed gives disjoint scenes for train and test."""
-    renderer: Literal["gl", "raycast", "analytic"] = "gl"
-    """Depth renderer: MuJoCo's offscreen OpenGL renderer, mj_multiRay ray casting (no OpenGL), or
-    analytic, a compiled closed-form ray caster with raycast's images (to 1e-5 m) at many times its speed."""
+    renderer: Literal["gl", "raycast", "analytic"] = "analytic"
+    """Depth renderer: analytic (the default), a compiled closed-form ray caster exact for every
+    depthnav primitive, with raycast's images (to 1e-5 m) at many times its speed; raycast
+    (mj_multiRay, no OpenGL); or gl, MuJoCo's offscreen OpenGL renderer."""
     block_size: int = 50
     """Samples per work unit; also the unit of resumption. Part of the data's identity."""
     compression_level: int = 3

@@ -148,9 +148,9 @@ class NavigateConfig:
     """Rotate in place when no candidate survives (off in the paper)."""
     recovery_turn: float = 0.6
     """Rotation of one recovery, radians."""
-    renderer: Literal["gl", "raycast", "analytic"] = "gl"
-    """Depth renderer, as for generate: MuJoCo's offscreen OpenGL, mj_multiRay ray casting, or the
-    compiled closed-form ray caster (raycast's images to 1e-5 m, no OpenGL)."""
+    renderer: Literal["gl", "raycast", "analytic"] = "analytic"
+    """Depth renderer, as for generate: the compiled closed-form ray caster (the default: raycast's
+    images to 1e-5 m, no OpenGL), mj_multiRay ray casting, or MuJoCo's offscreen OpenGL."""
     threads: int = 1
     """Intra-op threads of model inference in each worker process (batch-1 planning gains nothing
     from more, and on a busy machine more multiply its latency); workers x threads beyond the
