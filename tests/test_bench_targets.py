@@ -61,10 +61,11 @@ def test_each_report_prints_its_targets_lines():
     from depthnav.navigate.bench import NavBench, Row
     from depthnav.navigate.bench import format_report as navigate_report
 
-    gen = BenchResult(100, "gl", {1: 100.0, 2: 150.0}, {1: 90.0, 2: 120.0}, {"render": 1.0})
+    gen = BenchResult(100, "analytic", {1: 100.0, 2: 150.0}, {1: 90.0, 2: 114.0}, {"render": 1.0}, {"gl": 50.0})
     assert [t.name for t in gen.targets()] == ["end to end / render-only at 2 workers",
-                                               "end to end, 2 workers / 1 worker"]
-    assert [t.met for t in gen.targets()] == [True, False]  # 0.80 >= 0.60; 1.33 < 1.70
+                                               "end to end, 2 workers / 1 worker",
+                                               "end to end at 2 workers, analytic / gl"]
+    assert [t.met for t in gen.targets()] == [False, False, True]  # 0.76 < 0.80; 1.27 < 1.70; 2.28 >= 2
     alexnet = TrainBench("cpu", "alexnet", 64, 2, 96.0, 100.0, 2000.0, 500.0, 600, load_seconds=1.0)
     compact = TrainBench("cpu", "compact", 64, 2, 90.0, 100.0, 2000.0, 500.0, 600, load_seconds=1.0,
                          augment_seconds_per_batch=0.1)

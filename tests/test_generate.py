@@ -161,11 +161,15 @@ def test_generate_benchmark_reports_every_stage(monkeypatch):
     from depthnav.generate.bench import format_report, run_benchmark
     from depthnav.generate.stage import STAGES
 
-    runs, baselines, render_only = {}, {}, bench.render_only
+    runs, others, baselines, render_only = {}, {}, {}, bench.render_only
 
     def generate_recorded(cfg, out, workers, progress):
-        runs[workers] = generate(cfg, out, workers=workers, progress=progress)
-        return runs[workers]
+        run = generate(cfg, out, workers=workers, progress=progress)
+        if cfg.renderer == "raycast":
+            runs[workers] = run
+        else:
+            others[(cfg.renderer, workers)] = run
+        return run
 
     def render_recorded(cfg, workers):
         baselines[workers] = render_only(cfg, workers)
@@ -173,7 +177,9 @@ def test_generate_benchmark_reports_every_stage(monkeypatch):
 
     monkeypatch.setattr(bench, "generate", generate_recorded)
     monkeypatch.setattr(bench, "render_only", render_recorded)
-    report = run_benchmark(40, "raycast", TINY)
+    report = run_benchmark(40, "raycast", TINY, baseline="analytic")
+    assert set(others) == {("analytic", 2)}  # the baseline renderer's end-to-end run, 2 workers
+    assert report.baseline == {"analytic": 40 / others[("analytic", 2)].seconds}
     assert report.render_only == baselines and set(baselines) == {1, 2}
     assert report.end_to_end == {w: run.samples / run.seconds for w, run in runs.items()} and set(runs) == {1, 2}
     assert all(run.samples == 40 for run in runs.values())
@@ -188,4 +194,5 @@ def test_generate_benchmark_reports_every_stage(monkeypatch):
     for stage in (*STAGES, "assemble"):
         assert f"  {stage:<18}{100 * report.shares[stage]:6.1f} %" in text.splitlines(), stage
     assert f"{report.end_to_end[1]:>10.0f}/s{report.end_to_end[2]:>10.0f}/s" in text
+    assert f"{'end to end, analytic':24}{'':>12}{report.baseline['analytic']:>10.0f}/s" in text.splitlines()
     assert [line for line in text.splitlines() if "(target " in line] == [t.line() for t in report.targets()]

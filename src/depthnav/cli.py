@@ -242,14 +242,16 @@ def _finish_bench(bench: str, result: Any, report: Callable[[Any], str], check: 
 @user_errors
 def bench_generate(
     samples: int = typer.Option(2000, help="Samples per measurement."),
-    renderer: str = typer.Option("gl", help="gl, raycast or analytic."),
+    renderer: str = typer.Option("analytic", help="analytic, raycast or gl."),
+    baseline: str = typer.Option("gl", help="Renderer of the end-to-end baseline (gl: the default before "
+                                 "analytic); the same as --renderer skips it."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: paper defaults)."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """End-to-end samples/s at 1 and 2 workers, each stage's share, beside a render-only loop."""
     from depthnav.generate.bench import format_report, run_benchmark
 
-    _finish_bench("generate", run_benchmark(samples, renderer, config), format_report, check)
+    _finish_bench("generate", run_benchmark(samples, renderer, config, baseline), format_report, check)
 
 
 @bench_app.command("train")

@@ -1,7 +1,9 @@
-"""The generation benchmark: end-to-end throughput beside a render-only baseline, same run.
+"""The generation benchmark: end-to-end throughput beside a render-only baseline, and beside
+end-to-end generation with a baseline renderer (gl, the default before the analytic renderer), all
+in the same run.
 
-The baseline draws each sample's scene and renders it, nothing else, in the same kind of spawned
-worker pool as `generate`, so the two differ only by the labelling and writing work.
+The render-only loop draws each sample's scene and renders it, nothing else, in the same kind of
+spawned worker pool as `generate`, so the two differ only by the labelling and writing work.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from depthnav.bench_targets import Target, require_count
@@ -29,13 +31,20 @@ class BenchResult:
     """Samples/s of `generate` (wall clock, file written) by worker count."""
     shares: dict[str, float]
     """Each stage's share of the summed worker time in the 2-worker run, plus assembly."""
+    baseline: dict[str, float] = field(default_factory=dict)
+    """End-to-end samples/s at 2 workers with each baseline renderer, same run."""
 
     def targets(self) -> list[Target]:
-        """End to end keeps up with rendering alone, and two workers nearly double one."""
-        return [
-            Target("end to end / render-only at 2 workers", self.end_to_end[2] / self.render_only[2], ">=", 0.60),
+        """End to end keeps up with rendering alone (issue 20: 0.80 of the renderer's own rate),
+        two workers nearly double one, and end to end is at least 2x the baseline renderer's."""
+        out = [
+            Target("end to end / render-only at 2 workers", self.end_to_end[2] / self.render_only[2], ">=", 0.80),
             Target("end to end, 2 workers / 1 worker", self.end_to_end[2] / self.end_to_end[1], ">=", 1.70),
         ]
+        for name, rate in self.baseline.items():
+            out.append(Target(f"end to end at 2 workers, {self.renderer} / {name}", self.end_to_end[2] / rate,
+                              ">=", 2.0, "x"))
+        return out
 
 
 def _render_range(args: tuple[str, int, int]) -> int:
@@ -60,12 +69,17 @@ def render_only(cfg: GenerateConfig, workers: int) -> float:
     return done / (time.perf_counter() - started)
 
 
-def run_benchmark(samples: int, renderer: str, config: Path | None) -> BenchResult:
-    """Render-only and end-to-end samples/s at 1 and 2 workers over ``samples`` samples each."""
+def run_benchmark(samples: int, renderer: str, config: Path | None, baseline: str | None = "gl") -> BenchResult:
+    """Render-only and end-to-end samples/s at 1 and 2 workers over ``samples`` samples each, and
+    end to end at 2 workers with the ``baseline`` renderer (None, or the same renderer: none)."""
     require_count("samples", samples)
     cfg = load_config(GenerateConfig, config, [f"samples={samples}", f"renderer={renderer}"])
     result = BenchResult(samples, renderer, {}, {}, {})
     with tempfile.TemporaryDirectory() as tmp:
+        if baseline is not None and baseline != renderer:
+            other = load_config(GenerateConfig, config, [f"samples={samples}", f"renderer={baseline}"])
+            run = generate(other, Path(tmp) / "bench_baseline.h5", workers=2, progress=False)
+            result.baseline[baseline] = run.samples / run.seconds
         for workers in (1, 2):
             result.render_only[workers] = render_only(cfg, workers)
             run = generate(cfg, Path(tmp) / f"bench_{workers}.h5", workers=workers, progress=False)
@@ -82,6 +96,7 @@ def format_report(r: BenchResult) -> str:
         f"{'':24}{'1 worker':>12}{'2 workers':>12}",
         f"{'render-only (baseline)':24}{r.render_only[1]:>10.0f}/s{r.render_only[2]:>10.0f}/s",
         f"{'end to end (generate)':24}{r.end_to_end[1]:>10.0f}/s{r.end_to_end[2]:>10.0f}/s",
+        *(f"{'end to end, ' + name:24}{'':>12}{rate:>10.0f}/s" for name, rate in r.baseline.items()),
         *(t.line() for t in r.targets()),
         "stage shares of the 2-worker run's time (workers summed, assembly in the main process):",
     ]
