@@ -57,6 +57,7 @@ bench: install
 	$(DEPTHNAV) bench export --arch compact
 	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
+	$(DEPTHNAV) bench world
 	$(DEPTHNAV) bench navigate --arch compact
 	$(DEPTHNAV) bench navigate --arch alexnet --scenes 2
 
@@ -65,7 +66,7 @@ bench: install
 BENCH_CHECKS := "generate --samples 200" \
   "train --arch compact --steps 3 --batch-size 64" "train --arch alexnet --steps 3 --batch-size 32" \
   "export --arch compact --repeats 5" "export --arch alexnet --repeats 5" \
-  "navigate --scenes 1 --barrels 3"
+  "world --repeats 3" "navigate --scenes 1 --barrels 3"
 
 bench-check: install
 	@status=0; failed=""; \

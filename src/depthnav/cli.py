@@ -327,6 +327,18 @@ def bench_navigate(
     _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)
 
 
+@bench_app.command("world")
+@user_errors
+def bench_world(
+    repeats: int = typer.Option(7, help="Rounds per figure (the median is reported)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
+) -> None:
+    """Bumper, footprint distance, global plan and render in sector_dense, each beside what it replaced."""
+    from depthnav.navigate.bench_world import format_report, run_benchmark
+
+    _finish_bench("world", run_benchmark(repeats), format_report, check)
+
+
 def main() -> None:
     """The console entry point (``depthnav``): every error one line (:mod:`depthnav.cli_errors`)."""
     run_app(app)

@@ -8,8 +8,9 @@ import pytest
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.navigate.episode import TIMING_PARTS
 from depthnav.navigate.results import TIMING_COLUMNS, row
+from depthnav.navigate.routing.route import shortest_length
 from depthnav.navigate.runner import EpisodeRunner
-from depthnav.navigate.specs import EpisodeSpec
+from depthnav.navigate.specs import EpisodeSpec, spec_world
 
 OWN = ("render", "mapping", "local", "global", "simulation")
 """The clocks that do not overlap (inference, generation, checking and fallback lie inside local)."""
@@ -27,6 +28,9 @@ def _spec(planner: str, knowledge: str) -> EpisodeSpec:
 
 
 def test_the_clocks_account_for_the_episode_and_nest_as_documented(runner):
+    spec_world(runner.cfg, runner.embodiment, _spec("exhaustive", "costmap"))  # the world is built (and cached) first
+    shortest_length(spec_world(runner.cfg, runner.embodiment, _spec("exhaustive", "costmap")), runner.embodiment.robot,
+                    runner.cfg.planner.route.resolution)  # so is SPL's reference, an evaluation cost
     started = time.perf_counter()
     _, result = runner.run(_spec("exhaustive", "costmap"))
     wall = time.perf_counter() - started - result.warmup_seconds
@@ -62,3 +66,15 @@ def test_the_csv_columns_sum_the_clocks_they_name(runner):
     assert line["local_planning_ms_per_replanning"] == pytest.approx(1000 * result.timings["local"] / n, abs=1e-3)
     assert line["global_planning_ms_per_replanning"] == pytest.approx(1000 * result.timings["global"] / n, abs=1e-3)
     assert set(TIMING_COLUMNS) <= set(line) and "planning_ms_per_replanning" not in line
+
+
+def test_world_benchmark_times_every_item_beside_what_it_replaced():
+    from depthnav.navigate.bench_world import ITEMS, format_report, run_benchmark
+
+    bench = run_benchmark(repeats=1)
+    assert set(bench.now) == set(bench.before) == set(ITEMS)
+    assert all(ms > 0 for ms in (*bench.now.values(), *bench.before.values()))
+    assert bench.solids > 50  # sector_dense: its objects and walls
+    printed = [line.strip() for line in format_report(bench).splitlines() if "(target " in line]
+    assert printed == [t.line() for t in bench.targets()]
+    assert [t.name for t in bench.targets()] == ["bumper, one pose in sector_dense", "global plan, 12 x 12 m at 5 cm"]
