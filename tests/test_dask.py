@@ -1,5 +1,6 @@
 """`generate --dask`: a local cluster and a real scheduler with worker processes started from the
-command line on loopback, one of them killed by its PID mid-run; the files equal the process pool's."""
+command line on loopback, one of them killed by its PID mid-run; the workers write the shard files,
+and the file of virtual datasets over them equals the process pool's one file, array for array."""
 
 from __future__ import annotations
 
@@ -11,11 +12,16 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import pytest
 
 from conftest import assert_one_line_error, assert_same_arrays, cli, tiny_config
+from depthnav.config import dump_yaml
 from depthnav.errors import DepthnavError
-from depthnav.generate.stage import generate
+from depthnav.generate.assemble import run_provenance, trajectory_family
+from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.generate.shards import ShardLayout, shard_dir, shard_worker
+from depthnav.generate.stage import SampleGenerator, _manifest, generate
 
 pytest.importorskip("distributed")
 BIN = Path(sys.executable).parent
@@ -28,14 +34,24 @@ def pool_file(tmp_path_factory) -> Path:
     return out
 
 
+def _shard_writers(out: Path) -> set[int]:
+    """The PIDs that wrote the shard files of the sharded dataset ``out``."""
+    pids = set()
+    for shard in shard_dir(out).iterdir():
+        with h5py.File(shard) as f:
+            pids.add(int(json.loads(f.attrs["provenance"])["written_by"].rpartition(":")[2]))
+    return pids
+
+
 def test_a_local_cluster_writes_the_pools_file_and_resumes_the_pools_parts(tmp_path, pool_file):
     out = tmp_path / "local.h5"
-    generate(tiny_config(samples=120), out, progress=False, dask="local:2")
-    assert_same_arrays(out, pool_file)
+    run = generate(tiny_config(samples=120), out, progress=False, dask="local:2", shard_size=30)
+    assert_same_arrays(out, pool_file)  # every array: depth, scene, labels, the merged stats
+    with h5py.File(out) as f:
+        assert f["depth"].is_virtual and len(json.loads(f.attrs["shards"])) == 4
+    assert len(list(shard_dir(out).iterdir())) == 4 and os.getpid() not in _shard_writers(out)  # the workers wrote them
+    assert run.timings["shards"] > 0 and not partial_dir(out).exists()
     # A run the pool began (its parts kept), finished on dask.
-    from depthnav.generate.partial import PartialRun, partial_dir
-    from depthnav.generate.stage import SampleGenerator, _manifest
-
     half = tmp_path / "half.h5"
     parts = PartialRun(partial_dir(half))
     parts.create(_manifest(tiny_config(samples=120)))
@@ -45,6 +61,56 @@ def test_a_local_cluster_writes_the_pools_file_and_resumes_the_pools_parts(tmp_p
     result = generate(tiny_config(samples=120), half, progress=False, resume=True, dask="local:2")
     assert result.blocks_reused == 6
     assert_same_arrays(half, pool_file)
+
+
+@pytest.fixture
+def cluster():
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as running:
+        yield running.scheduler_address
+
+
+def _interrupted_dask_run(out: Path, cfg, blocks: range, shards: int) -> PartialRun:
+    """The partial run a dask run leaves when stopped: the parts of ``blocks`` and, of those, the
+    first ``shards`` shards of 30 samples written (by the real shard worker, run here)."""
+    parts = PartialRun(partial_dir(out))
+    parts.create(_manifest(cfg))
+    maker = SampleGenerator(cfg)
+    for block in blocks:
+        parts.write_block(block, maker.block(block))
+    layout = ShardLayout.of(cfg, out, 30, parts.identity)
+    family = trajectory_family(cfg, maker.poses)
+    worker = shard_worker(dump_yaml(cfg), str(parts.root), layout, family, run_provenance(cfg), str(shard_dir(out)))
+    for shard in range(shards):
+        worker((shard, []))
+    return parts
+
+
+def test_an_interrupted_dask_run_resumes_from_its_shards_and_overwrite_replaces_them(tmp_path, pool_file, cluster):
+    cfg = tiny_config(samples=120)
+    out = tmp_path / "resumed.h5"
+    parts = _interrupted_dask_run(out, cfg, range(5), shards=1)  # shard 0 (blocks 0-2) written, blocks 3-4 kept
+    kept = next((parts.root / "resumed.shards").iterdir())
+    assert not parts.block_path(0).exists() and parts.block_path(3).exists()  # a written shard's parts go
+    before = kept.stat().st_mtime_ns
+    result = generate(cfg, out, progress=False, resume=True, dask=cluster, shard_size=30)
+    assert result.blocks_reused == 5
+    assert_same_arrays(out, pool_file)
+    assert (shard_dir(out) / kept.name).stat().st_mtime_ns == before  # reused, not written again
+    old = {p.name for p in shard_dir(out).iterdir()}
+    generate(cfg, out, progress=False, overwrite=True, dask=cluster, shard_size=60)
+    new = {p.name for p in shard_dir(out).iterdir()}
+    assert len(new) == 2 and not new & old  # the old shards are deleted once the new file is in
+    assert_same_arrays(out, pool_file)
+    # A worker that cannot write the shards stops the run with one line; the partial run is kept.
+    blocked = tmp_path / "blocked.h5"
+    parts = _interrupted_dask_run(blocked, cfg, range(0), shards=0)
+    (parts.root / "blocked.shards").write_text("not a directory")
+    with pytest.raises(DepthnavError, match=r"^dask worker on \S+ cannot write shard \d under .*blocked.h5.partial .*"
+                                            r"--out must be on storage every worker and the client share"):
+        generate(cfg, blocked, progress=False, resume=True, dask=cluster, shard_size=30)
+    assert not blocked.exists() and parts.exists
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
@@ -90,6 +156,10 @@ def test_a_real_scheduler_survives_a_killed_worker(tmp_path, pool_file, monkeypa
             assert engine.check(probe) == 1
             with pytest.raises(DepthnavError, match=r"dask worker tcp://.* cannot write /nonexistent/run"):
                 engine.check(Probe(config_digest, (GenerateConfig, cfg), writes=Path("/nonexistent/run")))
+            with pytest.raises(DepthnavError, match=r"dask worker tcp://.* cannot read /nonexistent/manifest.json; "
+                                                    r"put it on storage every worker and the client share"):
+                engine.check(Probe(config_digest, (GenerateConfig, cfg), writes=tmp_path,
+                                   reads=(Path("/nonexistent/manifest.json"),)))
             real = cluster._identity
             monkeypatch.setattr(cluster, "_identity", lambda f, a: {**real(f, a), "version": "9.9"})
             with pytest.raises(DepthnavError, match=r"dask worker tcp://\S+ has another depthnav version \(0\.1\.0\) "

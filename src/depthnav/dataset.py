@@ -188,12 +188,17 @@ def _write_stats(f: h5py.File, stats: PixelStats) -> None:
 
 
 def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: PixelStats,
-                  provenance: dict[str, Any]) -> None:
+                  provenance: dict[str, Any], counts: list[int] | None = None, template: Path | None = None) -> None:
     """The top-level file of a sharded dataset: every per-sample array (the depth images
     included) an HDF5 virtual dataset over the ``shards`` (complete dataset files of consecutive
     samples, in order, named relative to ``path``'s directory), the shared arrays and groups
-    copied from the first, the statistics ``stats`` merged over all of them."""
-    with h5py.File(path, "w") as top, h5py.File(path.parent / shards[0], "r") as first:
+    copied from the first, the statistics ``stats`` merged over all of them.
+
+    Args:
+        counts: the shards' sample counts, when known (else each shard is opened to read it).
+        template: where the first shard is now, when not yet at ``path.parent / shards[0]``.
+    """
+    with h5py.File(path, "w") as top, h5py.File(template or path.parent / shards[0], "r") as first:
         for key, value in first.attrs.items():
             top.attrs[key] = value
         top.attrs["n_samples"] = cfg.samples
@@ -201,10 +206,11 @@ def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: Pi
         top.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
         top.attrs["shards"] = json.dumps([str(s) for s in shards])
         sample_keys = [DEPTH, *per_sample_keys(cfg.scene.family)]
-        counts = []
-        for shard in shards:
-            with h5py.File(path.parent / shard, "r") as f:
-                counts.append(int(f.attrs["n_samples"]))
+        if counts is None:
+            counts = []
+            for shard in shards:
+                with h5py.File(path.parent / shard, "r") as f:
+                    counts.append(int(f.attrs["n_samples"]))
         for key in sample_keys:
             source = first[key]
             layout = h5py.VirtualLayout(shape=(cfg.samples, *source.shape[1:]), dtype=source.dtype)
@@ -277,7 +283,25 @@ def open_dataset(path: Path) -> h5py.File:
     if problem:
         f.close()
         raise DepthnavError(f"{path} is damaged ({problem}); regenerate it with `depthnav generate --overwrite`")
+    problem = _missing_shards(f, path)
+    if problem:
+        f.close()
+        raise DepthnavError(problem)
     return f
+
+
+def _missing_shards(f: h5py.File, path: Path) -> str | None:
+    """What is missing of a sharded file's shards (HDF5 would read a missing shard's samples as
+    the fill value, silently), or None."""
+    if "shards" not in f.attrs:
+        return None
+    shards = json.loads(f.attrs["shards"])
+    missing = [s for s in shards if not (path.parent / s).is_file()]
+    if not missing:
+        return None
+    return (f"{path} is a sharded dataset but {len(missing)} of its {len(shards)} shard files are missing "
+            f"(e.g. {path.parent / missing[0]}); move it together with its {posixpath.dirname(shards[0])}/ "
+            "directory, or regenerate it with `depthnav generate --overwrite`")
 
 
 def _inconsistency(f: h5py.File, cfg: GenerateConfig | None) -> str | None:

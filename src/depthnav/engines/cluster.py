@@ -5,7 +5,8 @@
 depthnav version, commit and its reading of the stage's config (the stage's :class:`Probe`); a
 worker that differs from the client, or cannot write or read the paths the stage names, stops the
 run with one line naming it. A worker that dies mid-task loses nothing the stage keeps: the
-scheduler runs the task again on another worker. Each worker thread keeps its own worker (a GL
+scheduler runs the task again on another worker. :meth:`DaskEngine.map_then` chains a second task
+to each group of items (generation: a shard file written by a worker once its blocks are done). Each worker thread keeps its own worker (a GL
 context belongs to the thread that made it).
 """
 
@@ -76,9 +77,9 @@ def _identity(function: Callable[..., str], args: tuple[Any, ...]) -> dict[str, 
 
 
 def _worker_report(function: Callable[..., str], args: tuple[Any, ...], writes: str, reads: list[str]) -> dict[str, Any]:
-    sees = (not writes or (os.path.isdir(writes) and os.access(writes, os.W_OK))) and all(os.access(p, os.R_OK)
-                                                                                         for p in reads)
-    return {**_identity(function, args), "sees": sees}
+    cannot = [] if not writes or (os.path.isdir(writes) and os.access(writes, os.W_OK)) else [f"write {writes}"]
+    cannot += [f"read {p}" for p in reads if not os.access(p, os.R_OK)]
+    return {**_identity(function, args), "cannot": cannot}
 
 
 def _dask_call(item: Any, factory: Callable[..., Callable[[Any], Any]], payload: tuple[Any, ...], worker_key: str) -> Any:
@@ -90,12 +91,17 @@ def _dask_call(item: Any, factory: Callable[..., Callable[[Any], Any]], payload:
     return worker(item)
 
 
+def _value(value: Any) -> Any:
+    return value
+
+
 class DaskEngine:
     """Items as tasks on the cluster behind ``client`` (each retried twice on a lost worker)."""
 
     def __init__(self, client: Any) -> None:
         self.client = client
-        self.futures: list[Any] = []
+        self.futures: set[Any] = set()
+        """Submitted and not yet consumed (map_then) or all submitted (map): cancelled on close."""
 
     def check(self, probe: Probe) -> int:
         """Refuse, in one line, workers that differ from this client, cannot write
@@ -113,20 +119,76 @@ class DaskEngine:
                 if report[key] != mine[key]:
                     raise DepthnavError(f"dask worker {worker} has another {what} ({report[key]}) than this client "
                                         f"({mine[key]}); install the same depthnav on every worker")
-            if not report["sees"]:
-                what = f"write {probe.writes}" if probe.writes is not None else f"read {', '.join(map(str, probe.reads))}"
-                raise DepthnavError(f"dask worker {worker} cannot {what}; put it on storage every worker "
-                                    "and the client share")
+            if report["cannot"]:
+                raise DepthnavError(f"dask worker {worker} cannot {' or '.join(report['cannot'])}; put it on storage "
+                                    "every worker and the client share")
         return len(reports)
 
     def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]:
         if not items:
             return iter(())
-        [payload] = self.client.scatter([task.payload], broadcast=True)
+        futures = self._submit(task, items)
+        return self._results(futures, ordered)
+
+    def map_then(self, task: Task, groups: list[tuple[Any, list[Any]]], then: Task) -> Iterator[tuple[bool, Any]]:
+        """Each group's items as tasks of ``task`` and, as soon as all of a group's are done, one
+        task of ``then`` on (the group's key, []), run by whichever worker is free; yields (False,
+        an item's result) and (True, a group's result) as each finishes.
+
+        The second task is submitted from here once the group's results are in, not as a task
+        depending on theirs, and every result is released once read: a lost worker then costs
+        only its running task (the stage keeps its results on shared storage), never the
+        recomputation of results that were held in its memory."""
+        from dask.distributed import as_completed
+
+        if not groups:
+            return
+        items = [item for _, members in groups for item in members]
+        futures = self._submit(task, items) if items else []
+        payload = self._share(then.payload)
+        group_of, waiting = {}, {}
+        position = iter(futures)
+        for key, members in groups:
+            waiting[key] = len(members)
+            group_of.update({next(position).key: key for _ in members})
+        pending = as_completed(futures)
+        follow: set[str] = set()
+
+        def submit(key: Any) -> None:
+            future = self.client.submit(_dask_call, (key, []), factory=then.factory, payload=payload,
+                                        worker_key=then.key, pure=False, retries=2)
+            self.futures.add(future)
+            follow.add(future.key)
+            pending.add(future)
+
+        for key, count in waiting.items():
+            if count == 0:
+                submit(key)
+        for future in pending:
+            result = future.result()
+            self.futures.discard(future)
+            future.release()  # done: a worker lost later must not make the scheduler run it again
+            if future.key in follow:
+                yield True, result
+                continue
+            yield False, result
+            key = group_of[future.key]
+            waiting[key] -= 1
+            if waiting[key] == 0:
+                submit(key)
+
+    def _share(self, payload: tuple[Any, ...]) -> Any:
+        """The payload as a task's result that every task of it depends on: a scattered copy
+        lost with its worker cannot be recovered (seen here: scatter(broadcast=True) had left
+        it on one worker), a task's result is computed again."""
+        return self.client.submit(_value, payload, pure=False)
+
+    def _submit(self, task: Task, items: list[Any]) -> list[Any]:
+        payload = self._share(task.payload)
         futures = self.client.map(_dask_call, items, factory=task.factory, payload=payload, worker_key=task.key,
                                   pure=False, retries=2)
-        self.futures.extend(futures)
-        return self._results(futures, ordered)
+        self.futures.update(futures)
+        return futures
 
     def _results(self, futures: list[Any], ordered: bool) -> Iterator[Any]:
         from dask.distributed import as_completed
@@ -136,5 +198,5 @@ class DaskEngine:
 
     def close(self) -> None:
         if self.futures:
-            self.client.cancel(self.futures)
+            self.client.cancel(list(self.futures))
             self.futures.clear()

@@ -1,15 +1,23 @@
-"""Assembly of a generated dataset: finished blocks written into ``OUT.partial/assembled.h5`` in
-block order as they become available (or into shard files and a file of virtual datasets over
-them), statistics merged in that order, the file moved to ``OUT`` only when complete."""
+"""Assembly of a generated dataset, one of two ways, both moving the result to ``OUT`` only when
+complete and both merging the block statistics in the order of
+:class:`~depthnav.generate.stats_tree.StatsTree` (so the same arrays and statistics come out of
+either):
+
+- :class:`Assembler` (the process pool and the in-process engine): this process writes the
+  finished blocks into ``OUT.partial/assembled.h5``, or into shard files and a file of virtual
+  datasets over them, in block order as they become available;
+- :class:`VirtualAssembler` (dask): the workers write the shard files
+  (:class:`~depthnav.generate.shards.ShardWorker`); this process merges their statistics
+  summaries and writes only the file of virtual datasets.
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import shutil
 import time
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -17,6 +25,9 @@ from depthnav.config import GenerateConfig, to_dict
 from depthnav.config.noise import resolve_noise
 from depthnav.dataset import DatasetWriter, write_virtual
 from depthnav.generate.partial import PartialRun
+from depthnav.generate.shards import (Node, ShardLayout, ShardWriter, block_chunks, block_stats, prune_shards,
+                                      publish_shards, shard_dir)
+from depthnav.generate.stats_tree import StatsTree
 from depthnav.provenance import provenance
 from depthnav.stats import PixelStats
 from depthnav.trajectory import departure_angles, pose_times
@@ -34,34 +45,56 @@ def noise_provenance(cfg: GenerateConfig) -> dict[str, object]:
     return {"noise": {"setting": cfg.noise, "parameters": to_dict(resolve_noise(cfg.noise, "noise"))}}
 
 
+def run_provenance(cfg: GenerateConfig) -> dict[str, Any]:
+    """The provenance a run's file (and each of its shards) carries."""
+    return provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg))
+
+
+def trajectory_family(cfg: GenerateConfig, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(angles (A,) rad, poses (A, P, 3), times (P,) s) as every file of the run stores them."""
+    return departure_angles(cfg.trajectory), poses, pose_times(cfg.trajectory)
+
+
+def finish_sharded(partial: PartialRun, cfg: GenerateConfig, layout: ShardLayout, out: Path, stats: PixelStats,
+                   run_provenance: dict[str, Any]) -> None:
+    """Write the file of virtual datasets over the run's finished shards, move the shards beside
+    any old ones in ``OUT.shards``, swap the file in at ``out``, then delete the old shards."""
+    tmp, live = partial.root / "assembled.h5", shard_dir(out)
+    shards = [layout.relative(k) for k in range(layout.n_shards)]
+    first = next(p for p in (partial.root / shards[0], out.parent / shards[0]) if p.is_file())
+    write_virtual(tmp, cfg, shards, stats, {**run_provenance, "shard_size": layout.shard_size},
+                  counts=[layout.count(k) for k in range(layout.n_shards)], template=first)
+    publish_shards(partial, layout, live)
+    os.replace(tmp, out)  # the commit: a reader sees the old file and its shards, or the new ones
+    prune_shards(live, shards)
+
+
 class Assembler:
-    """Writes finished blocks into ``OUT.partial/assembled.h5`` in block order as they become
-    available, merging their statistics in that order, and moves the file to ``out`` at the end.
+    """Writes finished blocks into ``OUT.partial/assembled.h5`` (or, with a shard layout, into
+    shard files in ``OUT.partial/OUT.shards/``) in block order as they become available, merging
+    their statistics, and moves the result to ``out`` at the end.
 
     The part files stay the source of truth: a resumed run assembles again from scratch.
     """
 
-    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray, shards: Path | None = None,
-                 shard_size: int = 0) -> None:
+    def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray, out: Path,
+                 layout: ShardLayout | None = None) -> None:
         """Args:
             poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
-            shards: with ``shard_size``, the shard directory's final name (``OUT.shards``): the
-                samples go to shard files of ``shard_size`` samples there, and the file at
-                ``out`` holds virtual datasets over them.
+            layout: the shards to write, for a sharded dataset at ``out``.
         """
-        self.cfg, self.partial = cfg, partial
+        self.cfg, self.partial, self.out, self.layout = cfg, partial, out, layout
         self.tmp = partial.root / "assembled.h5"
-        self.provenance = provenance(seed=cfg.seed, split=cfg.split, **noise_provenance(cfg))
-        self.family = (departure_angles(cfg.trajectory), poses, pose_times(cfg.trajectory))
-        self.shard_size, self.shards = shard_size, shards
-        self.shard, self.shard_stats = -1, PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        self.provenance = run_provenance(cfg)
+        self.family = trajectory_family(cfg, poses)
         self.writer: DatasetWriter | None = None
-        if shard_size:
-            shutil.rmtree(partial.root / shards.name, ignore_errors=True)  # assembled again from the parts
-            (partial.root / shards.name).mkdir()
+        self.shard: ShardWriter | None = None
+        if layout is not None:
+            shutil.rmtree(partial.root / layout.directory, ignore_errors=True)  # assembled again from the parts
+            (partial.root / layout.directory).mkdir()
         else:
             self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, *self.family, self.provenance)
-        self.stats = PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        self.tree = StatsTree(n_blocks(cfg))
         self.available: set[int] = set()
         self.next_block = 0
         self.seconds = 0.0
@@ -79,58 +112,33 @@ class Assembler:
 
     def _write(self, block: int) -> None:
         part = self.partial.read_block(block)
-        offsets, data = part["depth_offsets"], part["depth_chunks"]
-        chunks = [data[offsets[i]:offsets[i + 1]].tobytes() for i in range(len(offsets) - 1)]
-        start = block * self.cfg.block_size
-        block_stats = PixelStats(int(part["stats_n_images"]), part["stats_count"], part["stats_mean"],
-                                 part["stats_m2"])
-        if self.shard_size:
-            self._open_shard(start // self.shard_size)
-            start -= self.shard * self.shard_size
-            self.shard_stats = self.shard_stats.merge(block_stats)
-        assert self.writer is not None
-        self.writer.write_block(start, chunks, part)
-        self.stats = self.stats.merge(block_stats)
-
-    def _open_shard(self, shard: int) -> None:
-        """Finish the open shard file and start shard ``shard`` (consecutive samples)."""
-        if shard == self.shard:
+        self.tree.add(0, block, block_stats(part))
+        if self.layout is None:
+            assert self.writer is not None
+            self.writer.write_block(block * self.cfg.block_size, block_chunks(part), part)
             return
-        self._finish_shard()
-        cfg, size = self.cfg, self.shard_size
-        first = shard * size
-        part_cfg = dataclasses.replace(cfg, samples=min(size, cfg.samples - first))
-        path = self.partial.root / self.shards.name / f"shard-{shard:05d}.h5"
-        self.writer = DatasetWriter(path, part_cfg, cfg.scene.n_cans, *self.family,
-                                    {**self.provenance, "shard": shard, "first_sample": first})
-        self.writer.file.attrs["shard_first_sample"] = first
-        self.shard, self.shard_stats = shard, PixelStats.empty((cfg.camera.height, cfg.camera.width))
+        shard = self.layout.shard_of(block)
+        if self.shard is None or self.shard.shard != shard:
+            if self.shard is not None:
+                self.shard.finish()
+            self.shard = ShardWriter(self.partial.root, self.cfg, self.layout, shard, self.family, self.provenance)
+        self.shard.add(block, part)
 
-    def _finish_shard(self) -> None:
-        if self.writer is not None and self.shard >= 0:
-            self.writer.finish(self.shard_stats)
-            self.writer = None
-
-    def finish(self, out: Path) -> None:
+    def finish(self) -> None:
         """Store the statistics, close the file and move it to ``out``; drop the partial run."""
         assert self.next_block == n_blocks(self.cfg), "every block must be written first"
         t0 = time.perf_counter()
-        if self.shard_size:
-            self._finish_shard()
-            self.closed = True
-            names = sorted(p.name for p in (self.partial.root / self.shards.name).iterdir())
-            write_virtual(self.tmp, self.cfg, [Path(self.shards.name) / n for n in names], self.stats,
-                          {**self.provenance, "shard_size": self.shard_size})
-            if self.shards.exists():
-                shutil.rmtree(self.shards)  # the replaced run's shards (--overwrite)
-            os.replace(self.partial.root / self.shards.name, self.shards)
+        self.closed = True
+        if self.layout is not None:
+            assert self.shard is not None
+            self.shard.finish()
+            finish_sharded(self.partial, self.cfg, self.layout, self.out, self.tree.root(), self.provenance)
         else:
             assert self.writer is not None
-            self.writer.finish(self.stats)
-            self.closed = True
-            if self.shards is not None and self.shards.exists():
-                shutil.rmtree(self.shards)  # a sharded run this one replaces
-        os.replace(self.tmp, out)
+            self.writer.finish(self.tree.root())
+            os.replace(self.tmp, self.out)
+            if shard_dir(self.out).exists():
+                shutil.rmtree(shard_dir(self.out))  # the shards of a sharded dataset this file replaced
         self.partial.remove()
         self.seconds += time.perf_counter() - t0
 
@@ -141,5 +149,35 @@ class Assembler:
             try:
                 if self.writer is not None:
                     self.writer.close()
+                if self.shard is not None:
+                    self.shard.close()
             except OSError:
                 pass
+
+
+class VirtualAssembler:
+    """The client's part of a dask run: merges the shards' statistics nodes as the shard tasks
+    finish, then writes the file of virtual datasets over the shards and moves it to ``out``."""
+
+    def __init__(self, cfg: GenerateConfig, partial: PartialRun, out: Path, layout: ShardLayout) -> None:
+        self.cfg, self.partial, self.out, self.layout = cfg, partial, out, layout
+        self.provenance = run_provenance(cfg)
+        self.tree = StatsTree(layout.n_blocks)
+        self.shards: set[int] = set()
+        self.seconds = 0.0
+
+    def ready(self, shard: int, nodes: list[Node]) -> None:
+        """Note shard ``shard`` written, with its statistics nodes."""
+        t0 = time.perf_counter()
+        assert shard not in self.shards, f"shard {shard} reported twice"
+        self.tree.add_all(nodes)
+        self.shards.add(shard)
+        self.seconds += time.perf_counter() - t0
+
+    def finish(self) -> None:
+        """Write the file of virtual datasets, swap it in at ``out``; drop the partial run."""
+        assert len(self.shards) == self.layout.n_shards, "every shard must be written first"
+        t0 = time.perf_counter()
+        finish_sharded(self.partial, self.cfg, self.layout, self.out, self.tree.root(), self.provenance)
+        self.partial.remove()
+        self.seconds += time.perf_counter() - t0

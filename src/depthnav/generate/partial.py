@@ -2,8 +2,11 @@
 
 Generation writes each block of samples to its own part file there (atomically: written under a
 temporary name, then renamed), each stamped with the manifest's hash, its block index and a
-checksum, and only the final assembly puts a file at ``OUT``, again by rename. A run killed at any moment therefore leaves at most a ``.partial`` directory, never a file
-at ``OUT`` that looks complete, and a rerun skips the blocks already on disk.
+checksum, and only the final assembly puts a file at ``OUT``, again by rename. A run killed at
+any moment therefore leaves at most a ``.partial`` directory, never a file at ``OUT`` that looks
+complete, and a rerun skips the blocks already on disk. A sharded run on dask also keeps its
+finished shard files there (``OUT.partial/OUT.shards/``) with a summary of each shard's
+statistics (``shard_NNNNN.npz``), and drops a shard's block parts once the shard holds them.
 """
 
 from __future__ import annotations
@@ -82,33 +85,52 @@ class PartialRun:
         """Blocks whose part file is complete, undamaged and made by this run's manifest; any
         other part (damaged, truncated, or left by another config or seed) is deleted, so it is
         regenerated rather than mixed in."""
-        done = set()
-        for block in range(n_blocks):
-            path = self.block_path(block)
-            if not path.is_file():
-                continue
-            try:
-                arrays = self._load(path)
-                ok = (np.array_equal(arrays.pop(IDENTITY), self.identity)
-                      and int(arrays.pop(BLOCK)) == block
-                      and np.array_equal(arrays.pop(CHECKSUM), _checksum(arrays)))
-            except Exception:  # zipfile, numpy and OS errors of a damaged part
-                ok = False
-            if ok:
-                done.add(block)
-            else:
-                path.unlink()
-        return done
+        return {b for b in range(n_blocks) if self.block_path(b).is_file() and self._valid(self.block_path(b), b)}
+
+    def _valid(self, path: Path, index: int) -> dict[str, np.ndarray] | None:
+        """The arrays of part ``path`` if it is whole and made by this run as part ``index``;
+        otherwise None, and the file is deleted."""
+        try:
+            arrays = self._load(path)
+            ok = (np.array_equal(arrays.pop(IDENTITY), self.identity)
+                  and int(arrays.pop(BLOCK)) == index
+                  and np.array_equal(arrays.pop(CHECKSUM), _checksum(arrays)))
+        except Exception:  # zipfile, numpy and OS errors of a damaged part
+            ok = False
+        if not ok:
+            path.unlink(missing_ok=True)
+            return None
+        return arrays
 
     def write_block(self, block: int, arrays: dict[str, np.ndarray]) -> None:
         """Store one block's arrays atomically (keys may contain '/') with what made them: the
         manifest's hash, the block index and a checksum of the arrays."""
-        path = self.block_path(block)
+        self._write(self.block_path(block), block, {k.replace("/", "__"): v for k, v in arrays.items()})
+
+    def summary_path(self, shard: int) -> Path:
+        """The statistics summary of shard ``shard`` (see :mod:`depthnav.generate.shards`)."""
+        return self.root / f"shard_{shard:05d}.npz"
+
+    def write_summary(self, shard: int, arrays: dict[str, np.ndarray]) -> None:
+        """Store the summary of a written shard, atomically and stamped as a block part is."""
+        self._write(self.summary_path(shard), shard, arrays)
+
+    def read_summary(self, shard: int) -> dict[str, np.ndarray] | None:
+        """The stored summary of shard ``shard``, or None when there is none made by this run."""
+        path = self.summary_path(shard)
+        return self._valid(path, shard) if path.is_file() else None
+
+    def remove_blocks(self, blocks: range) -> None:
+        """Delete the part files of ``blocks`` (once a shard holds them)."""
+        for block in blocks:
+            self.block_path(block).unlink(missing_ok=True)
+
+    def _write(self, path: Path, index: int, arrays: dict[str, np.ndarray]) -> None:
         tmp = path.with_name(path.name + ".tmp")
-        stored = {k.replace("/", "__"): v for k, v in arrays.items()}
+        stored = dict(arrays)
         stored[CHECKSUM] = _checksum(stored)
         stored[IDENTITY] = self.identity
-        stored[BLOCK] = np.array(block, dtype=np.int64)
+        stored[BLOCK] = np.array(index, dtype=np.int64)
         with open(tmp, "wb") as fh:
             np.savez(fh, **stored)
         os.replace(tmp, path)

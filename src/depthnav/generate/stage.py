@@ -26,9 +26,10 @@ from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION,
                               deflate_chunk, label_key, open_dataset, pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
-from depthnav.engines import Engine, Probe, Task, check_worker_count, config_digest, open_engine
-from depthnav.generate.assemble import Assembler, n_blocks
-from depthnav.generate.partial import PartialRun, partial_dir
+from depthnav.engines import DaskEngine, Engine, Probe, Task, check_worker_count, config_digest, open_engine
+from depthnav.generate.assemble import Assembler, VirtualAssembler, n_blocks, run_provenance, trajectory_family
+from depthnav.generate.partial import MANIFEST, PartialRun, partial_dir
+from depthnav.generate.shards import DASK_SHARD_BLOCKS, ShardLayout, finished_shard, shard_dir, shard_worker
 from depthnav.objects import SolidChecker
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.scene import sample_obstacles, sample_solids
@@ -219,11 +220,6 @@ def _check_scenes_feasible(cfg: GenerateConfig) -> None:
         sample_scene(cfg, index)
 
 
-def shard_dir(out: Path) -> Path:
-    """Where the shard files of the sharded dataset ``out`` live: ``OUT.shards`` beside it."""
-    return out.with_name(out.stem + ".shards")
-
-
 def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = False,
              overwrite: bool = False, progress: bool = True, shard_size: int = 0,
              dask: str | None = None) -> GenerateResult:
@@ -231,7 +227,9 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     ``shard_size`` (a multiple of block_size) the samples go to files of that many in
     ``OUT.shards/`` and ``out`` holds virtual datasets over them, read like any dataset file.
     With ``dask`` (local, local:N or tcp://HOST:PORT) the blocks are tasks on that cluster
-    (:mod:`depthnav.engines`) instead of ``workers`` local processes."""
+    (:mod:`depthnav.engines`) instead of ``workers`` local processes, and the dataset is always
+    sharded (``DASK_SHARD_BLOCKS`` blocks a shard unless ``shard_size`` says otherwise): the
+    workers write the shards, this process only the file of virtual datasets."""
     check_worker_count(workers)
     cfg.validate()
     resolve_noise(cfg.noise, "noise")
@@ -241,7 +239,7 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     if shard_size and (shard_size < 0 or shard_size % cfg.block_size):
         raise DepthnavError(f"--shard-size {shard_size} must be a positive multiple of block_size "
                             f"({cfg.block_size}), e.g. {cfg.block_size * 20}")
-    if shard_size and shard_dir(out).exists() and not overwrite and not resume:
+    if (shard_size or dask is not None) and shard_dir(out).exists() and not overwrite and not resume:
         raise DepthnavError(f"{shard_dir(out)} already exists; pass --overwrite to replace it and {out}")
     _check_scenes_feasible(cfg)
     local = SampleGenerator(cfg) if workers == 1 and dask is None else None  # also probes the renderer early
@@ -252,27 +250,38 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
     # the engine is reached (or refused) before anything is written
     with open_engine(workers, dask) as engine, OutputLock(out):
         partial = _prepare(cfg, out, resume, overwrite)
-        engine.check(Probe(config_digest, (GenerateConfig, dump_yaml(cfg)), writes=partial.root))
+        engine.check(Probe(config_digest, (GenerateConfig, dump_yaml(cfg)), writes=partial.root,
+                           reads=(partial.root / MANIFEST,)))  # written here: a worker must see this storage
         task = Task(block_worker, (dump_yaml(cfg), str(partial.root), poses),
                     local=BlockWorker(local, partial) if local is not None else None)
+        layout = (ShardLayout.of(cfg, out, shard_size or cfg.block_size * DASK_SHARD_BLOCKS, partial.identity)
+                  if isinstance(engine, DaskEngine) else
+                  ShardLayout.of(cfg, out, shard_size, partial.identity) if shard_size else None)
         try:
-            return _fill(cfg, out, partial, engine, task, poses, progress, shard_size)
+            if isinstance(engine, DaskEngine):
+                assert layout is not None
+                return _fill_dask(cfg, out, partial, engine, task, poses, progress, layout)
+            return _fill(cfg, out, partial, engine, task, poses, progress, layout)
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is None:
                 raise
-            _interrupted(cfg, out, partial, engine, behind)
+            _interrupted(cfg, out, partial, engine, behind, layout)
         except KeyboardInterrupt as exc:
-            _interrupted(cfg, out, partial, engine, exc)
+            _interrupted(cfg, out, partial, engine, exc, layout)
 
 
 def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine,
-                 exc: KeyboardInterrupt) -> NoReturn:
+                 exc: KeyboardInterrupt, layout: ShardLayout | None) -> NoReturn:
     """Stop the engine's workers and raise the one line that says what an interrupted run kept
     and how to go on."""
     with interrupts_held():  # a second Ctrl-C must not cut this line short, nor the workers' stop
         engine.close()
-        kept = len(partial.done_blocks(n_blocks(cfg))) if partial.root.is_dir() else 0
+        kept = 0
+        if partial.root.is_dir():
+            kept = len(partial.done_blocks(n_blocks(cfg)))
+            if layout is not None:  # blocks held by the shards a dask run finished
+                kept += sum(len(layout.blocks(k)) for k in range(layout.n_shards) if partial.summary_path(k).is_file())
         if out.exists():
             how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
                    "the new one and replace it")
@@ -282,17 +291,17 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: En
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, task: Task, poses: np.ndarray,
-          progress: bool, shard_size: int = 0) -> GenerateResult:
-    """Generate the blocks not yet on disk (as they finish, on any engine) and assemble the file."""
+          progress: bool, layout: ShardLayout | None = None) -> GenerateResult:
+    """Generate the blocks not yet on disk (as they finish, on any engine) and assemble the file
+    in this process."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
     pending = [b for b in range(total_blocks) if b not in done]
     timings = dict.fromkeys(STAGES, 0.0)
     started = time.perf_counter()
-    reused = sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in done)
-    bar = tqdm(total=cfg.samples, initial=reused, unit="sample", desc="generate",
+    bar = tqdm(total=cfg.samples, initial=_samples_in(cfg, done), unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
-    assembler = Assembler(cfg, partial, poses, shard_dir(out), shard_size)
+    assembler = Assembler(cfg, partial, poses, out, layout)
     try:
         assembler.ready(done)
         for block, count, spent in engine.map(task, pending, ordered=False):
@@ -300,12 +309,58 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, t
                 timings[k] += spent[k]
             bar.update(count)
             assembler.ready([block])  # the main process writes while workers work
-        assembler.finish(out)
+        assembler.finish()
     finally:
         bar.close()  # before any error line
         assembler.close()
     timings["assemble"] = assembler.seconds
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
+
+
+def _samples_in(cfg: GenerateConfig, blocks: set[int] | range) -> int:
+    return sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in blocks)
+
+
+def _fill_dask(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: DaskEngine, task: Task,
+               poses: np.ndarray, progress: bool, layout: ShardLayout) -> GenerateResult:
+    """Generate the blocks not yet on disk on the cluster, each shard written by a worker once
+    its blocks are done; this process merges the shards' statistics and writes the file of
+    virtual datasets over them."""
+    done = partial.done_blocks(n_blocks(cfg))
+    timings = dict.fromkeys((*STAGES, "shards"), 0.0)
+    started = time.perf_counter()
+    assembler = VirtualAssembler(cfg, partial, out, layout)
+    groups, reused = [], set()
+    for shard in range(layout.n_shards):
+        nodes = finished_shard(partial, layout, shard, shard_dir(out))
+        if nodes is not None:
+            assembler.ready(shard, nodes)
+            reused.update(layout.blocks(shard))
+            continue
+        groups.append((shard, [b for b in layout.blocks(shard) if b not in done]))
+        reused.update(done.intersection(layout.blocks(shard)))
+    then = Task(shard_worker, (dump_yaml(cfg), str(partial.root), layout, trajectory_family(cfg, poses),
+                               run_provenance(cfg), str(shard_dir(out))))
+    bar = tqdm(total=cfg.samples, initial=_samples_in(cfg, reused), unit="sample", desc="generate",
+               disable=not progress, smoothing=0.1)
+    try:
+        for is_shard, result in engine.map_then(task, groups, then):
+            if not is_shard:
+                for k in STAGES:
+                    timings[k] += result[2][k]
+                bar.update(result[1])
+                continue
+            shard, nodes, seconds = result
+            if not any((root / layout.relative(shard)).is_file() for root in (partial.root, out.parent)):
+                raise DepthnavError(f"a dask worker wrote shard {shard} but this client does not see it in "
+                                    f"{partial.root}; --out must be on storage every worker and the client share")
+            timings["shards"] += seconds
+            assembler.ready(shard, nodes)
+        assembler.finish()
+    finally:
+        bar.close()  # before any error line
+    timings["assemble"] = assembler.seconds
+    return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(reused), timings)
 
 
 def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool,
