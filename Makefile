@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check robustness clean
+.PHONY: install system-packages demo test bench bench-check robustness architectures clean
 
 install: system-packages $(VENV)/.installed
 
@@ -55,6 +55,7 @@ bench: install
 	$(DEPTHNAV) bench train --arch compact --batch-size 256 --data $(BENCH_TRAIN_DATA)
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
+	$(DEPTHNAV) bench inference
 	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench world
@@ -65,7 +66,7 @@ bench: install
 # target (or failed). About two minutes on 2 cores; not part of `make test`; timings want a quiet machine.
 BENCH_CHECKS := "generate --samples 200" \
   "train --arch compact --steps 3 --batch-size 64" "train --arch alexnet --steps 3 --batch-size 32" \
-  "export --arch compact --repeats 5" "export --arch alexnet --repeats 5" \
+  "export --arch compact --repeats 5" "export --arch alexnet --repeats 5" "inference --calls 200" \
   "world --repeats 3" "navigate --scenes 1 --barrels 3"
 
 bench-check: install
@@ -102,6 +103,28 @@ robustness: install
 	  $(DEPTHNAV) navigate --model $(ROBUST)/model_$$aug.pt $(ROBUST_NAV) --set sensor_noise=$$sensor \
 	    --out $(ROBUST)/nav_$${aug}_$$sensor || exit 1; \
 	done; done
+
+# The README's architecture table (issue 20): the compact network beside compact_small (half the
+# channels), each trained 12 epochs on the same 8,000 cans samples, evaluated on 1,000 held-out
+# images, exported to ONNX, and timed at batch 1 on one thread in every runtime. About 10 minutes.
+ARCH_DIR := data/architectures
+
+architectures: install
+	mkdir -p $(ARCH_DIR)
+	test -f $(ARCH_DIR)/train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 8000 --seed 0 \
+	  --out $(ARCH_DIR)/train.h5 --workers 2
+	test -f $(ARCH_DIR)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 1000 --seed 0 \
+	  --split test --out $(ARCH_DIR)/test.h5 --workers 2
+	for arch in compact compact_small; do \
+	  $(DEPTHNAV) train --config configs/train.yaml --arch $$arch --head collision_free --epochs 12 --seed 0 \
+	    --data $(ARCH_DIR)/train.h5 --val $(ARCH_DIR)/test.h5 --out $(ARCH_DIR)/run_$$arch --overwrite && \
+	  $(DEPTHNAV) export --checkpoint $(ARCH_DIR)/run_$$arch/best.pt --out $(ARCH_DIR)/model_$$arch.pt --overwrite && \
+	  $(DEPTHNAV) export --checkpoint $(ARCH_DIR)/run_$$arch/best.pt --format onnx --out $(ARCH_DIR)/model_$$arch.onnx \
+	    --overwrite || exit 1; \
+	done
+	$(DEPTHNAV) evaluate --checkpoint $(ARCH_DIR)/run_compact/best.pt --checkpoint $(ARCH_DIR)/run_compact_small/best.pt \
+	  --data $(ARCH_DIR)/test.h5 --json $(ARCH_DIR)/eval.json
+	$(DEPTHNAV) bench inference --archs compact,compact_small
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

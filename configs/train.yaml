@@ -1,7 +1,7 @@
 # depthnav train: the paper's setup. Every key is documented in src/depthnav/config/train.py
 # (TrainConfig); override any with --set key=value or the named flags.
 head: collision_free     # regression | best_angle | collision_free (the 51x2 head)
-arch: alexnet            # alexnet (ImageNet-pretrained, 227x227) | compact (140x120, from scratch)
+arch: alexnet            # alexnet (ImageNet-pretrained, 227x227) | compact (140x120, from scratch) | compact_small (compact, half the channels)
 labels: perception       # perception (the paper's PiPS labels) | world
 weights: imagenet        # imagenet | none | path to an AlexNet state dict
 epochs: 35

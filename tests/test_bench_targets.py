@@ -47,12 +47,12 @@ def test_argument_checks_name_the_option():
     require_arch("compact")
     with pytest.raises(DepthnavError, match=r"^--repeats must be >= 1; got 0 \(pass --repeats 1 or more\)$"):
         require_count("repeats", 0)
-    with pytest.raises(DepthnavError, match="--arch must be alexnet or compact; got 'resnet'"):
+    with pytest.raises(DepthnavError, match="--arch must be alexnet, compact or compact_small; got 'resnet'"):
         require_arch("resnet")
 
 
 def test_each_report_prints_its_targets_lines():
-    from depthnav.deploy.bench_export import ExportBench
+    from depthnav.deploy.bench_export import ExportBench, LatencyTable, format_latency_table
     from depthnav.deploy.bench_export import format_report as export_report
     from depthnav.generate.bench import BenchResult
     from depthnav.generate.bench import format_report as generate_report
@@ -96,8 +96,12 @@ def test_each_report_prints_its_targets_lines():
         ("learned to-goal cost-map local planning p50", False),  # 9 ms > 0.8 ms
         ("exhaustive / learned_to_goal perception p50", True), ("exhaustive / learned_gaussian perception p50", True),
         ("exhaustive / learned_to_goal costmap p50", False)]  # 8 / 9 ms; no Gaussian costmap row
+    latency = LatencyTable(1, 100, {("eager", "compact"): (2.0, 3.0), ("onnx file (ORT)", "compact"): (0.6, 0.7),
+                                    ("eager", "compact_small"): (1.0, 2.0), ("onnx file (ORT)", "compact_small"): (0.3, 0.4)})
+    assert [(t.name, t.value, t.met) for t in latency.targets()] == [  # the fastest runtime of each
+        ("compact fastest batch-1 ms", 0.6, False), ("compact_small fastest batch-1 ms", 0.3, True)]
     for result, report in ((gen, generate_report), (alexnet, train_report), (compact, train_report),
-                           (export, export_report), (navigate, navigate_report)):
+                           (export, export_report), (navigate, navigate_report), (latency, format_latency_table)):
         printed = [line.strip() for line in report(result).splitlines() if "(target " in line]
         assert printed == [t.line() for t in result.targets()]
 
@@ -153,8 +157,11 @@ def test_bench_check_exit_status_follows_the_printed_target():
 @pytest.mark.parametrize(("args", "pattern"), [
     (("export", "--repeats", "0"), "--repeats must be >= 1"),
     (("train", "--steps", "0", "--check"), "--steps must be >= 1"),
-    (("train", "--arch", "resnet"), "--arch must be alexnet or compact"),
+    (("train", "--arch", "resnet"), "--arch must be alexnet, compact or compact_small"),
     (("navigate", "--scenes", "0"), "--scenes must be >= 1"),
+    (("navigate", "--runtime", "tensorrt"), "--runtime must be eager, torchscript, onnx"),
+    (("inference", "--calls", "0"), "--calls must be >= 1"),
+    (("inference", "--archs", "resnet"), "--arch must be alexnet, compact or compact_small"),
     (("ddp", "--batch-size", "1"), "--batch-size must be >= 2"),
     (("generate", "--samples", "0", "--check"), "--samples must be >= 1"),
 ])

@@ -16,7 +16,7 @@ from typing import Iterable, Literal, Sequence
 
 from depthnav.errors import DepthnavError
 
-ARCHS = ("alexnet", "compact")
+ARCHS = ("alexnet", "compact", "compact_small")
 
 
 @dataclass(frozen=True)
@@ -77,4 +77,4 @@ def require_count(option: str, value: int, minimum: int = 1) -> None:
 def require_arch(arch: str) -> None:
     """Raise a one-line :class:`DepthnavError` unless ``arch`` is one the benchmarks build."""
     if arch not in ARCHS:
-        raise DepthnavError(f"--arch must be {' or '.join(ARCHS)}; got {arch!r}")
+        raise DepthnavError(f"--arch must be {', '.join(ARCHS[:-1])} or {ARCHS[-1]}; got {arch!r}")

@@ -85,7 +85,7 @@ def train(
     config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/train.yaml when "
                                           "present, else the built-in paper defaults)."),
     head: Optional[str] = typer.Option(None, help="regression | best_angle | collision_free."),
-    arch: Optional[str] = typer.Option(None, help="alexnet | compact."),
+    arch: Optional[str] = typer.Option(None, help="alexnet | compact | compact_small."),
     labels: Optional[str] = typer.Option(None, help="perception (the paper's) | world."),
     weights: Optional[str] = typer.Option(None, help="imagenet | none | PATH to an AlexNet state dict."),
     epochs: Optional[int] = typer.Option(None, help="Epochs (overrides the config)."),
@@ -259,7 +259,7 @@ def bench_generate(
 def bench_train(
     data: Optional[Path] = typer.Option(None, help="Dataset to read (default: a 600-sample one made "
                                         "in a temporary directory)."),
-    arch: str = typer.Option("alexnet", help="alexnet or compact."),
+    arch: str = typer.Option("alexnet", help="alexnet, compact or compact_small."),
     batch_size: int = typer.Option(64, help="Batch size of the measured steps."),
     steps: int = typer.Option(20, help="Measured training steps per round and path (3 alternating rounds, after a common warm-up)."),
     device: str = typer.Option("auto", help="auto | cpu | cuda."),
@@ -275,7 +275,7 @@ def bench_train(
 @bench_app.command("export")
 @user_errors
 def bench_export(
-    arch: str = typer.Option("alexnet", help="alexnet or compact."),
+    arch: str = typer.Option("alexnet", help="alexnet, compact or compact_small."),
     repeats: int = typer.Option(30, help="Timed batch-1 calls per variant (the median is shown)."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
@@ -302,7 +302,7 @@ def bench_dask(
 @user_errors
 def bench_ddp(
     data: Optional[Path] = typer.Option(None, help="Training file (default: 1,200 samples made for the run)."),
-    arch: str = typer.Option("compact", help="alexnet | compact."),
+    arch: str = typer.Option("compact", help="alexnet | compact | compact_small."),
     batch_size: int = typer.Option(256, help="Global batch."),
     epochs: int = typer.Option(2, help="Epochs per run (the last one is reported)."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
@@ -319,12 +319,29 @@ def bench_navigate(
     arch: str = typer.Option("compact", help="Architecture of the learned planners' models."),
     barrels: int = typer.Option(5, help="Barrels per scene."),
     scenes: int = typer.Option(3, help="Episodes per planner and knowledge (each run quiet and loaded)."),
+    runtime: str = typer.Option("onnx", help="Runtime of the learned planners' model files: onnx (ONNX "
+                                "Runtime), torchscript or eager."),
     check: bool = typer.Option(False, "--check", help=CHECK_HELP),
 ) -> None:
     """Checks and planning ms per replanning of every planner, p50/p99, quiet and beside a busy process."""
     from depthnav.navigate.bench import format_report, run_benchmark
 
-    _finish_bench("navigate", run_benchmark(arch, barrels, scenes), format_report, check)
+    _finish_bench("navigate", run_benchmark(arch, barrels, scenes, runtime), format_report, check)
+
+
+@bench_app.command("inference")
+@user_errors
+def bench_inference(
+    archs: str = typer.Option("compact,compact_small", help="Comma-separated architectures."),
+    calls: int = typer.Option(2000, help="Timed batch-1 calls per runtime and architecture."),
+    threads: int = typer.Option(1, help="Intra-op threads (navigate's default: 1)."),
+    check: bool = typer.Option(False, "--check", help=CHECK_HELP),
+) -> None:
+    """Batch-1 latency of each runtime (eager, TorchScript file, ONNX file) x architecture, numpy in and out."""
+    from depthnav.deploy.bench_export import format_latency_table, latency_table
+
+    names = tuple(a.strip() for a in archs.split(",") if a.strip())
+    _finish_bench("inference", latency_table(names, calls, threads), format_latency_table, check)
 
 
 @bench_app.command("world")

@@ -35,8 +35,9 @@ class TrainConfig:
 
     head: Literal["regression", "best_angle", "collision_free"] = "collision_free"
     """Output mapping: departure-angle regression, best-angle classes, or 51 binary classifiers."""
-    arch: Literal["alexnet", "compact"] = "alexnet"
-    """The paper's ImageNet AlexNet, or a small network trained from scratch at 140x120."""
+    arch: Literal["alexnet", "compact", "compact_small"] = "alexnet"
+    """The paper's ImageNet AlexNet, or a small network trained from scratch at 140x120
+    (compact_small: the compact network with half the channels, for sub-millisecond inference)."""
     labels: Literal["perception", "world"] = "perception"
     """Which checker's distances become targets (the paper's: perception)."""
     weights: str = "imagenet"

@@ -7,7 +7,9 @@ Formats:
 - ``export`` (``.pt2``): ``torch.export`` with a dynamic batch dimension; takes (B, H, W) (a
   program has one input rank), and its own guards name the expected sizes.
 - ``onnx`` (``.onnx``): the dynamo ONNX exporter, dynamic batch, (B, H, W); needs the optional
-  extra ``depthnav[onnx]`` (onnx, onnxscript, onnxruntime).
+  extra ``depthnav[onnx]`` (onnx, onnxscript, onnxruntime). Compact-family networks are exported
+  as their fused graph (:mod:`depthnav.deploy.fused`: batch norm folded, 18 nodes, not 29), the
+  fastest batch-1 runtime depthnav has; the parity check below holds it to the unfused model.
 
 Every file carries ``depthnav.json`` metadata (:mod:`depthnav.deploy.modelfile`), the training
 data's generation config included. After writing, the eager model, the in-memory converted model and the file
@@ -34,10 +36,11 @@ import torch
 
 from depthnav.config import embodiment_differences
 from depthnav.dataset import DEPTH, stored_config
+from depthnav.deploy.fused import FusedNet, fusable
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.paths import OutputLock, prepare_output
-from depthnav.deploy.modelfile import META_FILE, embodiment_metadata
+from depthnav.deploy.modelfile import META_FILE, LoadedModel, embodiment_metadata, load_model
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, model_from_checkpoint
 from depthnav.provenance import provenance
 
@@ -155,7 +158,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
         try:
             with torch.no_grad():
                 eager = wrapper(images)
-                converted = _write(wrapper, images, fmt, tmp, meta)
+                converted = write_model_file(wrapper, images, fmt, tmp, meta)
             reloaded = _reload_in_fresh_process(tmp, fmt, images)
             diff_c = float((converted - eager).abs().max())
             diff_r = float((reloaded - eager).abs().max())
@@ -189,8 +192,10 @@ def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: boo
     return "\n".join(lines)
 
 
-def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, meta: str) -> torch.Tensor:
-    """Convert, save to ``path`` and return the converted model's outputs on ``images``."""
+def write_model_file(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, meta: str) -> torch.Tensor:
+    """Convert ``wrapper`` to ``fmt`` (for ONNX, a compact-family network's fused graph), save it
+    to ``path`` with the metadata JSON ``meta``, and return the converted model's outputs on
+    ``images`` (B, H, W) metres."""
     if fmt == "torchscript":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
@@ -209,9 +214,10 @@ def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, m
     import onnx
     import onnxruntime as ort
 
+    graph = FusedNet(wrapper.net) if fusable(wrapper.net) else wrapper
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(wrapper, (images,), str(path), input_names=["depth"], output_names=["output"],
+        torch.onnx.export(graph, (images,), str(path), input_names=["depth"], output_names=["output"],
                           dynamic_shapes={"depth": {0: torch.export.Dim("batch", min=1, max=65536)}},
                           dynamo=True, verbose=False)
     model = onnx.load(str(path))  # takes in any external weights file the exporter wrote beside it
@@ -221,6 +227,22 @@ def _write(wrapper: DeployedModel, images: torch.Tensor, fmt: str, path: Path, m
     _external_data(path).unlink(missing_ok=True)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     return torch.from_numpy(session.run(None, {"depth": images.numpy()})[0])
+
+
+def file_model(wrapper: DeployedModel, meta: dict[str, Any], fmt: str, directory: Path,
+               threads: int | None = None) -> LoadedModel:
+    """``wrapper`` written as a ``fmt`` file in ``directory`` with metadata ``meta``, loaded back
+    as navigate and predict load it (``load_model(path, threads)``) and warmed up: what the
+    benchmarks time (a user's model file in that runtime)."""
+    if fmt == "onnx":
+        _require_onnx()
+    h, w = meta["image_size"]
+    path = directory / f"{meta.get('arch', 'model')}-{meta.get('head', 'head')}{FORMATS[fmt]}"
+    with torch.no_grad():
+        write_model_file(wrapper, torch.full((2, h, w), 2.0), fmt, path, json.dumps(meta))
+    model = load_model(path, threads)
+    model.warm_up()
+    return model
 
 
 def _reload_in_fresh_process(path: Path, fmt: str, images: torch.Tensor) -> torch.Tensor:
@@ -256,13 +278,13 @@ def _require_space(wrapper: DeployedModel, out: Path) -> None:
 
 
 def _require_onnx() -> None:
-    missing = [m for m in ("onnx", "onnxscript", "onnxruntime") if not _importable(m)]
+    missing = [m for m in ("onnx", "onnxscript", "onnxruntime") if not importable(m)]
     if missing:
         raise DepthnavError(f"--format onnx needs {', '.join(missing)}; install them with "
                             "`pip install 'depthnav[onnx]'` (or pip install onnx onnxscript onnxruntime)")
 
 
-def _importable(module: str) -> bool:
+def importable(module: str) -> bool:
     try:
         __import__(module)
     except ImportError:

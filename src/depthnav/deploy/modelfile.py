@@ -56,6 +56,8 @@ class LoadedModel:
     """The file it came from (None for an in-memory model, as in the benchmarks)."""
     meta: dict[str, Any]
     run: Callable[[np.ndarray], np.ndarray]
+    threads: int | None = None
+    """The intra-op threads it was loaded with (None: the runtime's default)."""
 
     @property
     def angles(self) -> np.ndarray:
@@ -90,7 +92,8 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
     """Load a file written by `depthnav export` (any format), or raise a one-line error.
 
     ``threads``: intra-op threads of its inference (torch's, process-wide, or the ONNX
-    session's); None leaves the runtime's default (every core)."""
+    session's); None leaves the runtime's default (every core). An ``.onnx`` file runs in ONNX
+    Runtime, the fastest batch-1 path (see :func:`onnx_session_options`); torch is not imported."""
     path = require_input_file(path, "model file", "write one with `depthnav export`",
                               "give a file written by `depthnav export`")
     not_ours = DepthnavError(f"{path} is not a depthnav model file; give one written by `depthnav export`")
@@ -107,9 +110,9 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
             torch.set_num_threads(threads)
     meta = _parse_meta(path, text, not_ours)
     if path.suffix == ".onnx":
-        return LoadedModel(path, meta, module)
+        return LoadedModel(path, meta, module, threads)
     loaded = in_memory_model(module, meta)
-    loaded.path = path
+    loaded.path, loaded.threads = path, threads
     return loaded
 
 
@@ -145,14 +148,26 @@ def _load_onnx(path: Path, not_ours: DepthnavError,
         raise DepthnavError("ONNX models need onnx and onnxruntime; pip install 'depthnav[onnx]'") from None
     try:
         props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
-        options = ort.SessionOptions()
-        if threads is not None:
-            options.intra_op_num_threads = threads
-        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        session = ort.InferenceSession(str(path), onnx_session_options(threads), providers=["CPUExecutionProvider"])
     except Exception:
         raise not_ours from None
-    name = session.get_inputs()[0].name
-    return (lambda d: session.run(None, {name: np.ascontiguousarray(d, np.float32)})[0]), props.get(META_FILE, "")
+    name, outputs = session.get_inputs()[0].name, [session.get_outputs()[0].name]
+    return (lambda d: session.run(outputs, {name: np.ascontiguousarray(d, np.float32)})[0]), props.get(META_FILE, "")
+
+
+def onnx_session_options(threads: int | None) -> Any:
+    """ONNX Runtime options for batch-1 latency: every graph optimisation (batch norm and ReLU
+    fused into convolutions, blocked convolution layouts), nodes run one after another, and
+    ``threads`` intra-op threads (None: one per core); never an inter-op pool of its own."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.inter_op_num_threads = 1
+    if threads is not None:
+        options.intra_op_num_threads = threads
+    return options
 
 
 def _parse_meta(path: Path, text: str, not_ours: DepthnavError) -> dict[str, Any]:

@@ -12,6 +12,7 @@ The compact network takes the 140x120 image at its own resolution: three strided
 (8x8 stride 4, then two 3x3 stride 2, with batch norm), pooling to a 2x8 grid (keeping the
 horizontal position, which is what angles depend on), then the same neck and head. On these
 2-core machines it trains at about 800 images/s and runs in about 1 ms per image.
+``compact_small`` is the same network with half the channels (16, 32, 64).
 """
 
 from __future__ import annotations
@@ -48,22 +49,29 @@ class AlexNetBackbone(nn.Module):
 
 
 class CompactBackbone(nn.Module):
-    """A small CNN for (B, 1, 120, 140) input: -> (B, 128 * 2 * 8)."""
+    """A small CNN for (B, 1, 120, 140) input: -> (B, c3 * rows * cols) for ``channels`` (c1, c2,
+    c3) and pooling ``grid`` (rows, cols); the defaults are the compact network's (B, 128 * 2 * 8)."""
 
-    out_features = 128 * 2 * 8
-
-    def __init__(self) -> None:
+    def __init__(self, channels: tuple[int, int, int] = (32, 64, 128), grid: tuple[int, int] = (2, 8)) -> None:
         super().__init__()
 
         def block(cin: int, cout: int, kernel: int, stride: int, pad: int) -> list[nn.Module]:
             return [nn.Conv2d(cin, cout, kernel, stride=stride, padding=pad, bias=False),
                     nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
-        self.net = nn.Sequential(*block(1, 32, 8, 4, 2), *block(32, 64, 3, 2, 1), *block(64, 128, 3, 2, 1),
-                                 nn.AdaptiveAvgPool2d((2, 8)), nn.Flatten())
+        c1, c2, c3 = channels
+        self.out_features = c3 * grid[0] * grid[1]
+        self.net = nn.Sequential(*block(1, c1, 8, 4, 2), *block(c1, c2, 3, 2, 1), *block(c2, c3, 3, 2, 1),
+                                 nn.AdaptiveAvgPool2d(grid), nn.Flatten())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
+
+
+COMPACT_CHANNELS: dict[str, tuple[int, int, int]] = {"compact": (32, 64, 128), "compact_small": (16, 32, 64)}
+"""Convolution widths of the compact-family architectures. ``compact_small`` has half the
+channels (a quarter of the convolution work, half the neck's input): about 0.2 ms per batch-1
+call on one thread through ONNX Runtime instead of 0.5 ms (see :mod:`depthnav.deploy.fused`)."""
 
 
 class DepthNavNet(nn.Module):
@@ -74,7 +82,8 @@ class DepthNavNet(nn.Module):
         super().__init__()
         self.arch, self.head_name, self.n_angles = arch, head, n_angles
         self.preprocess = preprocess
-        self.backbone: nn.Module = AlexNetBackbone(state, dropout) if arch == "alexnet" else CompactBackbone()
+        self.backbone: nn.Module = (AlexNetBackbone(state, dropout) if arch == "alexnet"
+                                    else CompactBackbone(COMPACT_CHANNELS[arch]))
         width = self.backbone.out_features
         self.neck = nn.Sequential(nn.Dropout(dropout), nn.Linear(width, neck_width), nn.ReLU(inplace=True))
         self.head = nn.Sequential(nn.Dropout(dropout), nn.Linear(neck_width, head_width(head, n_angles)))

@@ -7,17 +7,20 @@ and the simulation apart), reported at p50 and p99; sensing (render + map update
 it as a mean, so the two are never mixed. Each planner's episodes run
 twice: alone, then with a busy process this benchmark starts (and stops) itself, so both columns
 come from the same run on the same machine. Timing does not depend on the weights, so the models
-are freshly initialised networks of the chosen architecture behind the same wrapper the exported
-files hold, run with navigate's default of one intra-op thread.
+are freshly initialised networks of the chosen architecture, written as model files of the chosen
+runtime (default: ONNX Runtime, the fastest batch-1 path) and loaded back as navigate loads a
+user's file, with navigate's default of one intra-op thread.
 """
 
 from __future__ import annotations
 
 import subprocess
 import sys
+import tempfile
 import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
@@ -25,9 +28,8 @@ import torch
 
 from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.config import GenerateConfig, NavigateConfig
-from depthnav.deploy.modelfile import LoadedModel, embodiment_metadata, in_memory_model
-from depthnav.deploy.wrapper import DeployedModel
-from depthnav.learn.checkpoint import untrained_model
+from depthnav.deploy.bench_export import RUNTIMES, runtime_model
+from depthnav.errors import DepthnavError
 from depthnav.navigate.local import PLANNERS
 from depthnav.navigate.runner import EpisodeRunner
 from depthnav.navigate.knowledge import KNOWLEDGE
@@ -59,6 +61,7 @@ class NavBench:
     arch: str
     barrels: int
     scenes: int
+    runtime: str = "onnx file (ORT)"
     rows: dict[tuple[str, str], Row] = field(default_factory=dict)
 
     def targets(self) -> list[Target]:
@@ -87,14 +90,6 @@ class NavBench:
         return out
 
 
-def _fresh_model(embodiment: GenerateConfig, head: str, arch: str) -> LoadedModel:
-    torch.manual_seed(0)
-    model = in_memory_model(DeployedModel(untrained_model(arch, head, embodiment)).eval(),
-                            embodiment_metadata(embodiment, head, arch))
-    model.warm_up()
-    return model
-
-
 @contextmanager
 def competing_process() -> Iterator[subprocess.Popen]:
     """A CPU-bound Python process for as long as the block runs; stopped (and reaped) after."""
@@ -107,17 +102,26 @@ def competing_process() -> Iterator[subprocess.Popen]:
         busy.wait()
 
 
-def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3) -> NavBench:
-    """Every planner and knowledge mode over ``scenes`` scenes of ``barrels`` barrels, quiet and loaded."""
+RUNTIME_NAMES = {fmt or "eager": runtime for runtime, fmt in RUNTIMES.items()}
+"""--runtime values (eager, torchscript, onnx) -> the runtime's name in :data:`RUNTIMES`."""
+
+
+def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3, runtime: str = "onnx") -> NavBench:
+    """Every planner and knowledge mode over ``scenes`` scenes of ``barrels`` barrels, quiet and
+    loaded, the learned planners' models run in ``runtime`` (eager, torchscript or onnx)."""
     require_arch(arch)
     require_count("barrels", barrels, minimum=0)
     require_count("scenes", scenes)
+    if runtime not in RUNTIME_NAMES:
+        raise DepthnavError(f"--runtime must be {', '.join(RUNTIME_NAMES)}; got {runtime!r}")
     cfg, embodiment = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
     torch.set_num_threads(cfg.threads)
-    models = {head: _fresh_model(embodiment, head, arch) for head in ("collision_free", "best_angle")}
+    with tempfile.TemporaryDirectory() as tmp:
+        models = {head: runtime_model(arch, head, RUNTIME_NAMES[runtime], Path(tmp), cfg.threads)
+                  for head in ("collision_free", "best_angle")}
     runner = EpisodeRunner(cfg, embodiment, {})
-    runner.models = models  # the in-memory networks stand where the runner holds loaded model files
-    bench = NavBench(arch, barrels, scenes)
+    runner.models = models  # freshly initialised networks stand where the runner holds the user's model files
+    bench = NavBench(arch, barrels, scenes, RUNTIME_NAMES[runtime])
     for name in PLANNERS:
         for kind in (("perception",) if name == "naive" else KNOWLEDGE):
             _episodes(cfg, runner, name, kind, 1)  # compiles and warms every kernel first
@@ -144,7 +148,7 @@ def _episodes(cfg: NavigateConfig, runner: EpisodeRunner, name: str, kind: str, 
 
 
 def format_report(b: NavBench) -> str:
-    lines = [f"navigation benchmark: {b.arch} models, {b.barrels} barrels, {b.scenes} scenes; local planning ms per "
+    lines = [f"navigation benchmark: {b.arch} models ({b.runtime}), {b.barrels} barrels, {b.scenes} scenes; local planning ms per "
              "replanning (the planner's call), quiet and beside a busy process; sensing apart",
              f"  {'planner':<18}{'knowledge':<11}{'checked':>8}{'infer':>7}{'gen':>7}{'check':>7}{'fallbk':>7}"
              f"{'p50 quiet':>11}{'p99 quiet':>11}{'p50 loaded':>12}{'p99 loaded':>12}{'sensing':>9}"]

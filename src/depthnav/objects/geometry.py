@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from depthnav.objects.kernels import footprint_distances
-from depthnav.objects.solids import (CYLINDER, HALF_A, HALF_B, KIND, X, Y, YAW, Z_BOTTOM, Z_TOP, as_solids,
+from depthnav.objects.solids import (CYLINDER, HALF_A, KIND, X, Y, YAW, Z_BOTTOM, Z_TOP, as_solids,
                                      box_corners, object_centre)
 
 def footprint_radius(solids: np.ndarray) -> float:
