@@ -52,7 +52,7 @@ def assert_one_line_error(proc: subprocess.CompletedProcess, pattern: str, after
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 30-sample train file made by the real pipeline (gl renderer, one worker)."""
+    """A 30-sample train file made by the real pipeline (the default analytic renderer, one worker)."""
     out = tmp_path_factory.mktemp("data") / "tiny.h5"
     generate(tiny_config(samples=30), out, workers=1, progress=False)
     return out

@@ -12,7 +12,7 @@ from depthnav.dataset import CHECKERS, DEPTH, OBSTACLES, per_sample_keys, open_d
 from depthnav.errors import DepthnavError
 from depthnav.generate.stage import generate
 from depthnav.generate.partial import partial_dir
-from depthnav.sensor import GLDepthRenderer
+from depthnav.sensor import make_renderer
 
 
 def _arrays(path):
@@ -48,7 +48,8 @@ def test_schema_labels_and_provenance(tiny_dataset):
             assert 0.2 < (dist >= 4.0).mean() < 0.95  # both outcomes are common
         # Sample 0 is rebuilt from the file alone: its obstacles re-render to the stored image.
         cfg = stored_config(f)
-        depth = GLDepthRenderer(cfg.robot, cfg.camera, cfg.scene.n_cans).render(f[OBSTACLES][0])
+        assert cfg.renderer == "analytic"  # the default
+        depth = make_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene.n_cans).render(f[OBSTACLES][0])
         assert np.array_equal(depth, f[DEPTH][0], equal_nan=True)
 
 
@@ -69,14 +70,18 @@ def test_same_seed_same_data_for_one_and_two_workers(tmp_path, tiny_dataset):
     _assert_same(_arrays(tiny_dataset), _arrays(two))
 
 
-def test_raycast_renderer_gives_nearly_the_same_labels(tmp_path, tiny_dataset):
+def test_the_default_analytic_renderer_writes_raycasts_file(tmp_path, tiny_dataset):
+    """analytic (the default) against MuJoCo's mj_multiRay: the same images to 1e-5 m and the
+    same labels of both kinds, sample for sample."""
     ray = tmp_path / "ray.h5"
     generate(tiny_config(samples=30, renderer="raycast"), ray, workers=1, progress=False)
     a, b = _arrays(tiny_dataset), _arrays(ray)
     assert np.array_equal(a[OBSTACLES], b[OBSTACLES])
-    assert np.array_equal(a["labels/world/distance"], b["labels/world/distance"])
-    agree = np.abs(a["labels/perception/last_free_index"].astype(int) - b["labels/perception/last_free_index"]) <= 1
-    assert agree.mean() > 0.97
+    assert np.array_equal(np.isnan(a[DEPTH]), np.isnan(b[DEPTH]))
+    assert np.nanmax(np.abs(a[DEPTH] - b[DEPTH])) <= 1e-5
+    for key in a:
+        if key.startswith("labels/"):
+            assert np.array_equal(a[key], b[key]), key
 
 
 def test_train_and_test_splits_never_share_a_scene(tmp_path, tiny_dataset):

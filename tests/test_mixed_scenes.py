@@ -67,7 +67,7 @@ def test_one_and_two_workers_write_the_same_file_and_it_reads_back(tmp_path, mix
         assert stored_config(f) == _mixed()
         # Sample 0 is rebuilt from the file alone: its stored (padded) solids re-render the image.
         cfg = stored_config(f)
-        depth = scene_renderer("gl", cfg.robot, cfg.camera, cfg.scene).render(f[SOLIDS][0])
+        depth = scene_renderer(cfg.renderer, cfg.robot, cfg.camera, cfg.scene).render(f[SOLIDS][0])
         assert np.array_equal(depth, f[DEPTH][0], equal_nan=True)
 
 
