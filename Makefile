@@ -106,7 +106,8 @@ robustness: install
 
 # The README's architecture table (issue 20): the compact network beside compact_small (half the
 # channels), each trained 12 epochs on the same 8,000 cans samples, evaluated on 1,000 held-out
-# images, exported to ONNX, and timed at batch 1 on one thread in every runtime. About 10 minutes.
+# images, exported to ONNX, timed at batch 1 on one thread in every runtime, and driven by the
+# learned to-goal planner through 30 forest scenes at 5 and 7 barrels. About 15 minutes.
 ARCH_DIR := data/architectures
 
 architectures: install
@@ -125,6 +126,10 @@ architectures: install
 	$(DEPTHNAV) evaluate --checkpoint $(ARCH_DIR)/run_compact/best.pt --checkpoint $(ARCH_DIR)/run_compact_small/best.pt \
 	  --data $(ARCH_DIR)/test.h5 --json $(ARCH_DIR)/eval.json
 	$(DEPTHNAV) bench inference --archs compact,compact_small
+	for arch in compact compact_small; do \
+	  $(DEPTHNAV) navigate --model $(ARCH_DIR)/model_$$arch.onnx --planners learned_to_goal --barrels 5,7 --scenes 30 \
+	    --workers 2 --out $(ARCH_DIR)/nav_$$arch --overwrite || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

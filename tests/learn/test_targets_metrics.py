@@ -41,6 +41,22 @@ def test_collision_free_metrics_by_hand():
     assert m["top1_precision"] == pytest.approx(0.5) and m["top1_any_free"] == pytest.approx(0.5)
     assert m["top3_precision"] == pytest.approx(3 / 6) and m["top3_any_free"] == pytest.approx(1.0)
     assert m["per_angle"]["precision"] == pytest.approx([1.0, 0.0, 0.0])
+    # Per-image accuracies 2/3 and 1/3: mean 0.5, sample sd sqrt(1/18), half-width 1.96 sd / sqrt(2).
+    half = 1.96 * np.sqrt(1 / 18) / np.sqrt(2)
+    assert m["accuracy_ci95"] == pytest.approx([0.5 - half, 0.5 + half])
+    assert m["top1_precision_ci95"] == pytest.approx([0.5 - 1.96 * np.sqrt(0.5) / np.sqrt(2),
+                                                      0.5 + 1.96 * np.sqrt(0.5) / np.sqrt(2)])
+
+
+def test_the_interval_narrows_with_more_images_and_holds_the_mean():
+    rng = np.random.default_rng(0)
+    truth = rng.random((4000, 51)) < 0.6
+    p = np.where(truth ^ (rng.random(truth.shape) < 0.1), 0.7, 0.3) + rng.uniform(-0.1, 0.1, truth.shape)  # 10% wrong
+    few, many = collision_free_metrics(p[:100], truth[:100]), collision_free_metrics(p, truth)
+    for m in (few, many):
+        low, high = m["top5_precision_ci95"]
+        assert low <= m["top5_precision"] <= high
+    assert (many["accuracy_ci95"][1] - many["accuracy_ci95"][0]) < 0.25 * (few["accuracy_ci95"][1] - few["accuracy_ci95"][0])
 
 
 def test_best_angle_and_regression_metrics():

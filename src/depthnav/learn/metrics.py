@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -63,11 +64,25 @@ def collision_free_metrics(p_free: np.ndarray, truth: np.ndarray) -> dict[str, A
                       "recall": recall_a.tolist(), "f1": f1_a.tolist()},
     }
     rows = np.arange(truth.shape[0])[:, None]
+    out["accuracy_ci95"] = image_mean_interval((pred == truth).mean(1))
     for k in TOP_K:
         chosen = truth[rows, top_k_indices(p_free, k)]
         out[f"top{k}_precision"] = float(chosen.mean())
         out[f"top{k}_any_free"] = float(chosen.any(axis=1).mean())
+        out[f"top{k}_precision_ci95"] = image_mean_interval(chosen.mean(1))
     return out
+
+
+def image_mean_interval(per_image: np.ndarray) -> list[float]:
+    """[low, high] 95% interval of the mean of ``per_image`` (N,) values, one per image: the
+    normal approximation over images (the angles of one image are not independent, so the
+    image is the unit), mean +- 1.96 sd / sqrt(N); [mean, mean] for a single image."""
+    values = np.asarray(per_image, dtype=np.float64)
+    mean = float(values.mean())
+    if len(values) < 2:
+        return [mean, mean]
+    half = 1.96 * float(values.std(ddof=1)) / math.sqrt(len(values))
+    return [mean - half, mean + half]
 
 
 def best_angle_metrics(class_scores: np.ndarray, true_index: np.ndarray, angles: np.ndarray) -> dict[str, float]:
