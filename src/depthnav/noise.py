@@ -25,24 +25,63 @@ would report, term by term (each scaled or switched off by :class:`depthnav.conf
    hole_rate read no return.
 7. The sensor's range: returns outside [min_range, max_range] read no return, as before.
 
-Every random draw comes from the generator given per image, in a fixed order (raster order,
-then the holes), so the same seed gives the same noisy image whatever else is in the batch. The
-per-pixel work runs in compiled (numba) passes: about 0.8 ms per 140x120 image with ``kinect``.
+Every random draw comes from the generator given per image, in a fixed order (raster order:
+the lateral shift's two normals, then the axial normal where the source pixel returns; then
+the flying pixels' uniforms; then the holes), so the same seed gives the same noisy image
+whatever else is in the batch, and :meth:`SensorNoise.batch` can spread a batch's images over
+threads with the same result. The per-pixel work runs in compiled (numba) passes
+(:mod:`depthnav.noise_kernels`) that release the GIL. With ``kinect``, on a shared 2-core AMD
+EPYC VM (load average 0.5-0.9 while measured, but other tenants' bursts made single runs vary
+by up to 1.5x): about 1 ms per 140x120 image (0.8-1.1 ms over runs, against 1.5-2.0 ms for the
+previous version timed alongside), and over a batch of 256 about 0.65 ms wall, 1.1 ms CPU per
+image on 2 threads.
 """
 
 from __future__ import annotations
 
-import math
+import os
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from depthnav import rng
 from depthnav.camera import ray_slopes
 from depthnav.config import CameraConfig
 from depthnav.config.noise import NoiseConfig
+from depthnav.noise_kernels import finish, incidence, ray_norms, sensor
+
+_RAYS: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_NO_HOLES = np.zeros(0, dtype=np.int64)
+_LOW = (1 << 64) - 1
+_POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
+_POOL_LOCK = threading.Lock()
+
+
+def _after_fork() -> None:
+    """In a forked child the parent's pool threads are gone and its lock may be held: start over."""
+    global _POOL_LOCK
+    _POOL.clear()
+    _POOL_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork)
+
+_WORK = threading.local()
+"""Each thread's scratch images: allocating them afresh for every image costs page faults."""
+
+
+def _rays(camera: CameraConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera's (W,) and (H,) ray slopes and (H, W) ray lengths, computed once per intrinsics."""
+    key = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
+    if key not in _RAYS:
+        a, b = ray_slopes(camera)
+        _RAYS[key] = (a, b, ray_norms(a, b))
+    return _RAYS[key]
 
 
 def incidence_angles(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
@@ -51,9 +90,18 @@ def incidence_angles(depth: np.ndarray, camera: CameraConfig) -> np.ndarray:
     Normals are the cross product of the back-projected points' central differences along the
     row and the column (one-sided where a neighbour is missing); pixels with no normal read 0.
     """
-    out = np.zeros(depth.shape, dtype=np.float64)
-    _incidence(np.asarray(depth, dtype=np.float64), *ray_slopes(camera), out)
+    z = np.ascontiguousarray(depth, dtype=np.float64)
+    out = np.empty(z.shape)
+    incidence(z, *_rays(camera), out)
     return out
+
+
+def _scratch(shape: tuple[int, int]) -> np.ndarray:
+    """This thread's (4, H, W) float64 scratch for images of ``shape``."""
+    work = getattr(_WORK, "work", None)
+    if work is None or work.shape[1:] != shape:
+        work = _WORK.work = np.empty((4, *shape))
+    return work
 
 
 def apply_noise(depth: np.ndarray, cfg: NoiseConfig, camera: CameraConfig,
@@ -68,21 +116,52 @@ def apply_noise(depth: np.ndarray, cfg: NoiseConfig, camera: CameraConfig,
     if not cfg.active:
         return clean.astype(np.float32)
     h, w = clean.shape
-    theta = incidence_angles(clean, camera)
     params = np.array([cfg.lateral, cfg.lateral_base, cfg.lateral_angle, cfg.axial, cfg.axial_base,
                        cfg.axial_quadratic, cfg.axial_offset, cfg.axial_angle, cfg.max_incidence,
                        cfg.baseline * camera.fx, cfg.disparity_step * camera.width / cfg.native_width,
-                       cfg.shadow, 1.0 if cfg.shadow_side == "left" else 0.0, cfg.edge_jump, cfg.flying_rate,
-                       camera.min_range, camera.max_range])
-    out = np.empty((h, w))
-    _sensor(clean, theta, params, rng, out)
+                       cfg.shadow, 1.0 if cfg.shadow_side == "left" else 0.0, cfg.edge_jump, cfg.flying_rate])
+    noisy = _sensor(clean, params, camera, rng)
+    centres = _NO_HOLES
     if cfg.hole_rate > 0:  # about hole_rate x pixels holes, centred anywhere
         centres = rng.integers(0, h * w, rng.binomial(h * w, cfg.hole_rate))
-        r = cfg.hole_radius
-        for c in centres.tolist():
-            v, u = divmod(c, w)
-            out[max(v - r, 0):v + r + 1, max(u - r, 0):u + r + 1] = np.nan
-    return out.astype(np.float32)
+    return finish(noisy, camera.min_range, camera.max_range, centres, cfg.hole_radius)
+
+
+def _sensor(clean: np.ndarray, params: np.ndarray, camera: CameraConfig,
+            rng: np.random.Generator) -> np.ndarray:
+    """Terms 1-5 of ``clean`` (H, W) metres ((H, W) float64, this thread's scratch), drawing from
+    ``rng`` exactly the bits ``Generator.standard_normal()`` and ``random()`` calls in raster
+    order would. A PCG64's state is stepped in the compiled loop and written back after (its
+    buffered 32 bits untouched); any other bit generator is called through numba."""
+    bitgen, work = rng.bit_generator, _scratch(clean.shape)
+    if type(bitgen) is not np.random.PCG64:
+        sensor(clean, *_rays(camera), params, bitgen, 0, work)
+        return work[0]
+    state = bitgen.state
+    s, inc = state["state"]["state"], state["state"]["inc"]
+    lo, hi = sensor(clean, *_rays(camera), params, np.array([inc & _LOW, inc >> 64], dtype=np.uint64),
+                    (np.uint64(s & _LOW), np.uint64(s >> 64)), work)
+    bitgen.state = {**state, "state": {"state": int(lo) | int(hi) << 64, "inc": inc}}
+    return work[0]
+
+
+def noise_threads() -> int:
+    """Threads :meth:`SensorNoise.batch` spreads images over: torch's intra-op count where torch
+    is loaded (1 in DataLoader workers), else the CPUs this process may run on."""
+    torch = sys.modules.get("torch")
+    if torch is not None and hasattr(torch, "get_num_threads"):
+        return max(1, int(torch.get_num_threads()))
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """This process's pool of ``threads`` threads (a forked child, e.g. a DataLoader worker,
+    makes its own: threads do not survive a fork)."""
+    key = (os.getpid(), threads)
+    with _POOL_LOCK:
+        if key not in _POOL:
+            _POOL[key] = ThreadPoolExecutor(threads, thread_name_prefix="depthnav-noise")
+        return _POOL[key]
 
 
 @dataclass
@@ -100,11 +179,23 @@ class SensorNoise:
         """(H, W) float32 noisy copy of ``depth`` (H, W) for ``key``."""
         return apply_noise(depth, self.cfg, self.camera, rng.generator(self.stream, self.seed, *key))
 
-    def batch(self, depth: np.ndarray, keys: list[tuple[int, ...]]) -> np.ndarray:
-        """(N, H, W) float32 noisy copies of ``depth`` (N, H, W), image i keyed by ``keys[i]``."""
+    def batch(self, depth: np.ndarray, keys: list[tuple[int, ...]], threads: int | None = None) -> np.ndarray:
+        """(N, H, W) float32 noisy copies of ``depth`` (N, H, W), image i keyed by ``keys[i]``,
+        spread over ``threads`` threads (default :func:`noise_threads`). Each image draws from its
+        own generator, so the result is the same for any thread count."""
         out = np.empty(np.shape(depth), dtype=np.float32)
-        for i, (image, key) in enumerate(zip(depth, keys)):
-            out[i] = self.image(image, *key)
+        count = min(len(out), len(keys))
+        threads = max(1, min(noise_threads() if threads is None else threads, count))
+
+        def part(first: int) -> None:  # images first, first + threads, ...
+            for i in range(first, count, threads):
+                out[i] = self.image(depth[i], *keys[i])
+
+        if threads == 1:
+            part(0)
+        else:
+            for done in [_pool(threads).submit(part, t) for t in range(threads)]:
+                done.result()
         return out
 
 
@@ -118,100 +209,3 @@ class NoisyRenderer:
         depth = self.renderer.render(*args, **kwargs)
         self.count += 1
         return self.noise.image(depth, *self.key, self.count)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _point_difference(z: np.ndarray, v: int, u: int, dv: int, du: int, a: np.ndarray,
-                      b: np.ndarray) -> tuple[float, float, float]:  # pragma: no cover
-    """The back-projected points' difference at (v, u) along (dv, du): central, else one-sided,
-    else NaN."""
-    h, w = z.shape
-    v0, u0, v1, u1 = v - dv, u - du, v + dv, u + du
-    ahead = v1 < h and u1 < w and math.isfinite(z[v1, u1])
-    behind = v0 >= 0 and u0 >= 0 and math.isfinite(z[v0, u0])
-    if ahead and behind:
-        scale = 0.5
-    elif ahead:
-        v0, u0, scale = v, u, 1.0
-    elif behind:
-        v1, u1, scale = v, u, 1.0
-    else:
-        return math.nan, math.nan, math.nan
-    p1, p0 = z[v1, u1], z[v0, u0]
-    return (scale * (p1 - p0), scale * (p1 * a[u1] - p0 * a[u0]), scale * (p1 * b[v1] - p0 * b[v0]))
-
-
-@njit(cache=True, nogil=True)
-def _incidence(z: np.ndarray, a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
-    """Fill ``out`` (H, W) with incidence angles of the image ``z`` (see :func:`incidence_angles`)."""
-    h, w = z.shape
-    for v in range(h):
-        for u in range(w):
-            if not math.isfinite(z[v, u]):
-                continue
-            x1, y1, z1 = _point_difference(z, v, u, 0, 1, a, b)
-            x2, y2, z2 = _point_difference(z, v, u, 1, 0, a, b)
-            nx, ny, nz = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
-            norm = math.sqrt(nx * nx + ny * ny + nz * nz) * math.sqrt(1.0 + a[u] * a[u] + b[v] * b[v])
-            if norm > 0.0 and math.isfinite(norm):
-                out[v, u] = math.acos(min(abs(nx + ny * a[u] + nz * b[v]) / norm, 1.0))
-
-
-@njit(cache=True, nogil=True)
-def _sensor(clean: np.ndarray, theta: np.ndarray, p: np.ndarray, rng: np.random.Generator,
-            out: np.ndarray) -> None:  # pragma: no cover
-    """Terms 1-5 and 7 of the module docstring into ``out`` (H, W); ``p`` holds (lateral,
-    lateral_base, lateral_angle, axial, axial_base, axial_quadratic, axial_offset, axial_angle,
-    max_incidence, b f, disparity step px, shadow, shadow on the left, edge_jump, flying_rate,
-    min_range, max_range)."""
-    h, w = clean.shape
-    lateral, lat_base, lat_angle, axial = p[0], p[1], p[2], p[3]
-    ax_base, ax_quad, ax_offset, ax_angle, max_inc, bf, step = p[4], p[5], p[6], p[7], p[8], p[9], p[10]
-    shadow, left, jump, flying, near_limit, far_limit = p[11], p[12] > 0.5, p[13], p[14], p[15], p[16]
-    for v in range(h):  # 1-3: lateral, axial, quantisation
-        for u in range(w):
-            sv, su = v, u
-            if lateral > 0.0:
-                th = min(theta[v, u], max_inc)
-                sigma = lateral * (lat_base + lat_angle * th / (math.pi / 2 - th))
-                sv = min(max(v + int(round(rng.standard_normal() * sigma)), 0), h - 1)
-                su = min(max(u + int(round(rng.standard_normal() * sigma)), 0), w - 1)
-            z = clean[sv, su]
-            if math.isfinite(z) and axial > 0.0:
-                th = min(theta[sv, su], max_inc)
-                steep = th / (math.pi / 2 - th)
-                sigma_z = axial * (ax_base + ax_quad * (z - ax_offset) ** 2 + ax_angle / math.sqrt(max(z, 1e-3)) * steep * steep)
-                z += rng.standard_normal() * sigma_z
-            if math.isfinite(z) and step > 0.0 and z > 0.0:
-                z = bf / (max(round(bf / z / step), 1.0) * step)
-            out[v, u] = z
-    edges = out.copy()
-    if shadow > 0.0:  # 4: the projector's shadow on the background beside each horizontal edge
-        for v in range(h):
-            for k in range(w - 1):
-                u, n = (w - 1 - k, w - 2 - k) if left else (k, k + 1)  # near at u, the background at n
-                near, far = edges[v, u], edges[v, n]
-                if not (math.isfinite(near) and math.isfinite(far)) or far - near <= jump:
-                    continue
-                width = int(math.ceil(shadow * bf * (1.0 / near - 1.0 / far)))
-                for j in range(1, width + 1):
-                    c = u - j if left else u + j
-                    if c < 0 or c >= w:
-                        break
-                    if edges[v, c] > near + jump:
-                        out[v, c] = math.nan
-    if flying > 0.0:  # 5: flying pixels between the two surfaces of an edge
-        for v in range(h):
-            for u in range(w):
-                z = edges[v, u]
-                best, other = jump, math.nan
-                for dv, du in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-                    vv, uu = v + dv, u + du
-                    if 0 <= vv < h and 0 <= uu < w and math.isfinite(edges[vv, uu]) and abs(edges[vv, uu] - z) > best:
-                        best, other = abs(edges[vv, uu] - z), edges[vv, uu]
-                if math.isfinite(other) and math.isfinite(out[v, u]) and rng.random() < flying:
-                    out[v, u] = z + rng.random() * (other - z)
-    for v in range(h):  # 7: the sensor's range
-        for u in range(w):
-            if not (out[v, u] >= near_limit and out[v, u] <= far_limit):
-                out[v, u] = math.nan

@@ -60,6 +60,9 @@ class TrainBench:
     peak_rss_mib: float = 0.0
     augment_seconds_per_batch: float = 0.0
     """CPU seconds of `train --augment kinect` drawing one batch's noise (median of the rounds)."""
+    augment_wall_seconds_per_batch: float = 0.0
+    """Wall seconds of the same (less than the CPU seconds where the batch's images are spread
+    over threads: see :func:`depthnav.noise.noise_threads`)."""
 
     @property
     def step_seconds(self) -> float:
@@ -172,13 +175,14 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     noise = SensorNoise(PRESETS["kinect"], meta.embodiment.camera, "train/augment", cfg.seed)
     images = xs.numpy()
     noise.batch(images[:1], [(0, 0)])  # compiled once before timing
-    real_rates, synthetic_rates, augment = [], [], []
+    real_rates, synthetic_rates, augment, augment_wall = [], [], [], []
     for r in range(rounds):
         real_rates.append(_rate(model, batches, optimizer, model, device, steps))
         synthetic_rates.append(_rate(model, synthetic, optimizer, model, device, steps))
-        t0 = time.process_time()  # CPU time: what the augmentation takes from training
+        t0, w0 = time.process_time(), time.perf_counter()  # CPU time: what the augmentation takes from training
         noise.batch(images, [(r, i) for i in range(len(images))])
         augment.append(time.process_time() - t0)
+        augment_wall.append(time.perf_counter() - w0)
     # Frozen backbone: cache features once, then train the neck and head on them.
     need = batch_size * (steps + 1)
     subset = torch.utils.data.Subset(real, range(min(len(real), need)))
@@ -191,7 +195,8 @@ def run_benchmark(data: Path, arch: str = "alexnet", batch_size: int = 64, steps
     frozen_rate = _rate(model, frozen_batches, frozen_opt, model.from_features, device, max(steps, 20))
     return TrainBench(device.type, arch, batch_size, torch.get_num_threads(), statistics.median(real_rates),
                       statistics.median(synthetic_rates), frozen_rate, cache_rate, meta.n_samples, load_seconds,
-                      in_memory, images_nbytes(meta) / MIB, peak_rss_mib(), statistics.median(augment))
+                      in_memory, images_nbytes(meta) / MIB, peak_rss_mib(), statistics.median(augment),
+                      statistics.median(augment_wall))
 
 
 def run_on_dataset(data: Path | None, arch: str = "alexnet", batch_size: int = 64, steps: int = 20,
@@ -217,7 +222,10 @@ def format_report(b: TrainBench) -> str:
         f"  training samples/s, real data path (train's loader):  {b.real_samples_per_s:8.1f}",
         f"  training samples/s, one batch held in memory:        {b.synthetic_samples_per_s:8.1f}",
         f"  peak resident memory {b.peak_rss_mib:.0f} MiB beside {b.dataset_mib:.0f} MiB of images",
-        f"  --augment kinect: {1000 * b.augment_seconds_per_batch:.1f} ms CPU per batch beside a "
+        f"  --augment kinect: {1000 * b.augment_seconds_per_batch:.1f} ms CPU "
+        f"({1000 * b.augment_wall_seconds_per_batch:.1f} ms wall) per batch, "
+        f"{1000 * b.augment_seconds_per_batch / b.batch_size:.3f} ms CPU "
+        f"({1000 * b.augment_wall_seconds_per_batch / b.batch_size:.3f} ms wall) per image, beside a "
         f"{1000 * b.step_seconds:.1f} ms training step",
     ]
     if b.arch == "alexnet":  # the compact network has no pretrained backbone to freeze
