@@ -1,6 +1,7 @@
 """The fused inference graph (deploy/fused.py), the ONNX Runtime path navigate loads, and the
 compact_small architecture: each compared with the unfused model or with torch's own layers."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import pytest
 import torch
 from torch import nn
 
-from conftest import train_config
+from conftest import cli, train_config
 from depthnav.config import GenerateConfig
 from depthnav.deploy.bench_export import format_latency_table, latency_table
 from depthnav.deploy.export import export
@@ -126,6 +127,21 @@ def test_onnx_export_is_fused_and_agrees_with_the_eager_model_in_a_fresh_process
     got = run_in_fresh_process(out, depth, tmp_path)
     assert got.shape == (8, 51) and np.abs(got - expected).max() <= 1e-5
     assert json.loads(onnx.load(str(out)).metadata_props[0].value)["arch"] == "compact"
+
+
+def test_navigate_drives_an_onnx_model_file_on_the_threads_it_was_given(tmp_path, compact_runs):
+    """The fast path end to end: an exported .onnx file drives the learned planner through the
+    CLI, and the episode rows record ONNX Runtime's one intra-op thread (torch's count is not it)."""
+    out = tmp_path / "m.onnx"
+    export(compact_runs.checkpoint("collision_free"), out, "onnx")
+    proc = cli("navigate", "--model", str(out), "--planners", "learned_to_goal", "--knowledge", "perception",
+               "--barrels", "3", "--scenes", "2", "--workers", "2", "--out", str(tmp_path / "nav"))
+    assert proc.returncode == 0, proc.stderr
+    with open(tmp_path / "nav" / "episodes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 and {r["planner"] for r in rows} == {"learned_to_goal"}
+    assert {r["inference_threads"] for r in rows} == {"1"}  # in both spawned workers
+    assert all(int(r["replannings"]) > 0 and float(r["inference_ms_per_replanning"]) > 0 for r in rows)
 
 
 def test_compact_small_trains_exports_and_keeps_parity(tmp_path, tiny_dataset, tiny_val):

@@ -24,7 +24,7 @@ from depthnav import objects
 from depthnav import rng as streams
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict
 from depthnav.config.noise import resolve_noise
-from depthnav.deploy.modelfile import load_model
+from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.engines import Engine, Probe, Task, config_digest, open_engine
 from depthnav.errors import DepthnavError
 from depthnav.navigate import results
@@ -100,7 +100,7 @@ class EpisodeRunner:
             self._model_warmup = 0.0
         result = self._drive(spec, scene, cfg, record)
         result.warmup_seconds = warmup
-        result.threads = _inference_threads() if self.models else 0
+        result.threads = _inference_threads(list(self.models.values()))
         result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
         return spec, result
 
@@ -125,8 +125,13 @@ class EpisodeRunner:
         return result
 
 
-def _inference_threads() -> int:
-    """The intra-op threads torch uses in this process (0 when torch is not loaded)."""
+def _inference_threads(models: list[LoadedModel]) -> int:
+    """The intra-op threads the models' inference runs on: the count they were loaded with (ONNX
+    Runtime's session or torch's), else torch's in this process; 0 without a model."""
+    if not models:
+        return 0
+    if models[0].threads is not None:
+        return int(models[0].threads)
     torch = sys.modules.get("torch")
     return int(torch.get_num_threads()) if torch is not None else 0
 
