@@ -100,13 +100,14 @@ def integrate(cfg: TrajectoryConfig, robot: RobotConfig, angles: np.ndarray | No
     return out
 
 
-@njit(cache=True, nogil=True)
-def _derivative(s: np.ndarray, xd_dot: float, yd_dot: float, p: np.ndarray,
-                out: np.ndarray) -> None:  # pragma: no cover
-    """:func:`dynamics` for one state (8,) into ``out`` (8,), the desired point moving at (xd_dot,
-    yd_dot) m/s; ``p`` holds (c_lambda, epsilon, c_p, c_d, speed, max_accel, max_turn_accel,
-    max_speed, max_turn_rate)."""
-    x, y, th, v, w, lam, xd, yd = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
+@njit(cache=True, nogil=True, inline="always")
+def _derivative(x: float, y: float, th: float, v: float, w: float, lam: float, xd: float, yd: float,
+                xd_dot: float, yd_dot: float, p: np.ndarray) -> tuple[float, float, float, float, float, float,
+                                                                   float, float]:  # pragma: no cover
+    """:func:`dynamics` for one state (x, y, th, v, w, lam, xd, yd): its 8 derivatives, the
+    desired point moving at (xd_dot, yd_dot) m/s; ``p`` holds (c_lambda, epsilon, c_p, c_d,
+    speed, max_accel, max_turn_accel, max_speed, max_turn_rate). Scalars in and out, so the
+    state stays in registers."""
     c_lambda, eps, c_p, c_d = p[0], p[1], p[2], p[3]
     c, sn = math.cos(th), math.sin(th)
     lam_dot = -c_lambda * (lam - eps)
@@ -125,35 +126,45 @@ def _derivative(s: np.ndarray, xd_dot: float, yd_dot: float, p: np.ndarray,
         tau_v = 0.0
     if (w >= p[8] and tau_w > 0) or (w <= -p[8] and tau_w < 0):
         tau_w = 0.0
-    out[0], out[1], out[2], out[3] = v * c, v * sn, w, tau_v
-    out[4], out[5], out[6], out[7] = tau_w, lam_dot, xd_dot, yd_dot
+    return v * c, v * sn, w, tau_v, tau_w, lam_dot, xd_dot, yd_dot
 
 
 @njit(cache=True, nogil=True)
 def _rk4(state0: np.ndarray, angles: np.ndarray, p: np.ndarray, substeps: int, h: float,
          out: np.ndarray) -> None:  # pragma: no cover
-    """Fill ``out`` (n, n_poses, 8) from ``state0`` (n, 8), ``substeps`` RK4 steps of ``h`` s apart."""
-    k1, k2, k3, k4 = np.empty(8), np.empty(8), np.empty(8), np.empty(8)
-    s, tmp = np.empty(8), np.empty(8)
+    """Fill ``out`` (n, n_poses, 8) from ``state0`` (n, 8), ``substeps`` RK4 steps of ``h`` s apart.
+
+    Each stage is s + (h / 2) k (or h k), and the step s + h / 6 (k1 + 2 k2 + 2 k3 + k4), per
+    component in that order; the state and the stages are scalars."""
+    half = 0.5 * h
+    sixth = h / 6.0
     for i in range(angles.shape[0]):
         xd_dot, yd_dot = p[4] * math.cos(angles[i]), p[4] * math.sin(angles[i])
-        s[:] = state0[i]
-        out[i, 0] = s
+        s0, s1, s2, s3, s4, s5, s6, s7 = (state0[i, 0], state0[i, 1], state0[i, 2], state0[i, 3],
+                                          state0[i, 4], state0[i, 5], state0[i, 6], state0[i, 7])
+        out[i, 0] = state0[i]
         for k in range(1, out.shape[1]):
             for _ in range(substeps):
-                _derivative(s, xd_dot, yd_dot, p, k1)
-                for j in range(8):
-                    tmp[j] = s[j] + 0.5 * h * k1[j]
-                _derivative(tmp, xd_dot, yd_dot, p, k2)
-                for j in range(8):
-                    tmp[j] = s[j] + 0.5 * h * k2[j]
-                _derivative(tmp, xd_dot, yd_dot, p, k3)
-                for j in range(8):
-                    tmp[j] = s[j] + h * k3[j]
-                _derivative(tmp, xd_dot, yd_dot, p, k4)
-                for j in range(8):
-                    s[j] = s[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            out[i, k] = s
+                a0, a1, a2, a3, a4, a5, a6, a7 = _derivative(s0, s1, s2, s3, s4, s5, s6, s7, xd_dot, yd_dot, p)
+                b0, b1, b2, b3, b4, b5, b6, b7 = _derivative(
+                    s0 + half * a0, s1 + half * a1, s2 + half * a2, s3 + half * a3, s4 + half * a4,
+                    s5 + half * a5, s6 + half * a6, s7 + half * a7, xd_dot, yd_dot, p)
+                c0, c1, c2, c3, c4, c5, c6, c7 = _derivative(
+                    s0 + half * b0, s1 + half * b1, s2 + half * b2, s3 + half * b3, s4 + half * b4,
+                    s5 + half * b5, s6 + half * b6, s7 + half * b7, xd_dot, yd_dot, p)
+                d0, d1, d2, d3, d4, d5, d6, d7 = _derivative(
+                    s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, s4 + h * c4,
+                    s5 + h * c5, s6 + h * c6, s7 + h * c7, xd_dot, yd_dot, p)
+                s0 = s0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+                s1 = s1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+                s2 = s2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+                s3 = s3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                s4 = s4 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+                s5 = s5 + sixth * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+                s6 = s6 + sixth * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+                s7 = s7 + sixth * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+            o = out[i, k]
+            o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7] = s0, s1, s2, s3, s4, s5, s6, s7
 
 
 def trajectory_poses(cfg: TrajectoryConfig, robot: RobotConfig) -> np.ndarray:

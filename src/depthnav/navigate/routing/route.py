@@ -20,12 +20,25 @@ from depthnav.navigate.routing.carrot import Carrot
 from depthnav.navigate.geometry import World
 
 _SHORTEST: dict[tuple, float] = {}
+_GRIDS: dict[tuple, OccupancyGrid] = {}
+GRID_CACHE = 16
+"""Grids a process keeps (the last ones built): every episode and pair of a world shares its map."""
 
 
 def _grid(world: World, solids: np.ndarray, robot: RobotConfig, resolution: float,
           clearance: float = 0.0) -> OccupancyGrid:
-    return OccupancyGrid.from_solids(solids, world.bounds, resolution, checked_radius(robot) + clearance,
-                                     (robot.floor_tolerance, robot.height))
+    """The grid of ``solids`` over the world's bounds, inflated by the checked radius plus
+    ``clearance``; built once per process for the same inputs and shared read-only."""
+    inflation, band = checked_radius(robot) + clearance, (robot.floor_tolerance, robot.height)
+    key = (np.ascontiguousarray(solids, dtype=float).tobytes(), tuple(world.bounds), resolution, inflation, band)
+    grid = _GRIDS.get(key)
+    if grid is None:
+        grid = OccupancyGrid.from_solids(solids, world.bounds, resolution, inflation, band)
+        grid.occupied.flags.writeable = False  # shared: a map that learns must copy it first
+        if len(_GRIDS) >= GRID_CACHE:
+            _GRIDS.pop(next(iter(_GRIDS)))
+        _GRIDS[key] = grid
+    return grid
 
 
 def known_path(world: World, robot: RobotConfig, resolution: float, clearance: float = 0.0,
