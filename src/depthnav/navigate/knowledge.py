@@ -3,14 +3,17 @@ or a Cartesian cost map that remembers every obstacle point the sensor has seen.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, RobotConfig
 from depthnav.config.planner import CostmapConfig
 from depthnav.labels import first_collision
-from depthnav.navigate.geometry import to_local, to_world
+from depthnav.navigate.geometry import to_local
 
 
 class PerceptionKnowledge:
@@ -65,31 +68,18 @@ class CostMapKnowledge:
         r = int(np.ceil(checked_radius(robot) / self.res))
         ox, oy = np.mgrid[-r:r + 1, -r:r + 1]
         keep = (ox * ox + oy * oy) * self.res ** 2 <= (checked_radius(robot) + self.res / 2) ** 2
-        self.offsets = np.stack([ox[keep], oy[keep]], axis=1)
+        self.offsets = np.ascontiguousarray(np.stack([ox[keep], oy[keep]], axis=1), dtype=np.int64)
 
     def observe(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
-        with np.errstate(invalid="ignore"):
-            valid = np.isfinite(depth) & (depth <= self.obstacle_range)
-        s = depth[valid].astype(np.float64)
-        rays = self.rays[valid]
-        z = self.camera.mount_z + s * rays[:, 2]
-        band = (z >= self.min_height) & (z <= self.robot.height)
-        local = np.zeros((int(band.sum()), 3))
-        local[:, 0] = self.camera.mount_x + s[band] * rays[band, 0]
-        local[:, 1] = s[band] * rays[band, 1]
-        world = to_world(local, pose)
-        ix = np.floor((world[:, 0] - self.x0) / self.res).astype(int)
-        iy = np.floor((world[:, 1] - self.y0) / self.res).astype(int)
-        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
-        new = np.zeros_like(self.occupied)
-        new[ix[inside], iy[inside]] = True
-        new &= ~self.occupied
-        self.occupied |= new
-        cx, cy = np.nonzero(new)
-        for dx, dy in self.offsets:
-            px, py = cx + dx, cy + dy
-            ok = (px >= 0) & (px < self.nx) & (py >= 0) & (py < self.ny)
-            self.inflated[px[ok], py[ok]] = True
+        """Mark the cells of the obstacle points in ``depth`` (H, W) metres, seen from ``pose``
+        (x, y, heading), and inflate every newly marked cell by the checked radius."""
+        image = np.ascontiguousarray(depth)
+        cos_th, sin_th = float(np.cos(pose[2])), float(np.sin(pose[2]))  # numpy's, as to_world takes them
+        # NumPy compares a float32 image with a Python float in float32: so does the kernel
+        limit = image.dtype.type(self.obstacle_range)
+        _mark(image, self.rays, limit, self.camera.mount_x, self.camera.mount_z, self.min_height,
+              self.robot.height, float(pose[0]), float(pose[1]), cos_th, sin_th, self.x0, self.y0, self.res,
+              self.occupied, self.inflated, self.offsets)
 
     def collides(self, world_poses: np.ndarray) -> np.ndarray:
         ix = np.floor((world_poses[..., 0] - self.x0) / self.res).astype(int)
@@ -103,6 +93,37 @@ class CostMapKnowledge:
         """(n,) index of each trajectory's first pose in an inflated cell (P when free) for
         world poses (n, P, 3), every candidate in one vectorised lookup."""
         return first_collision(self.collides(world_poses))
+
+
+@njit(cache=True, nogil=True)
+def _mark(depth: np.ndarray, rays: np.ndarray, limit: float, mount_x: float, mount_z: float, bottom: float,
+          top: float, px: float, py: float, c: float, s: float, x0: float, y0: float, res: float,
+          occupied: np.ndarray, inflated: np.ndarray, offsets: np.ndarray) -> None:  # pragma: no cover
+    """The cost map's marking, pixel by pixel: a return within ``limit`` metres whose point lies
+    between ``bottom`` and ``top`` metres up marks its cell of ``occupied`` (nx, ny) and, when the
+    cell is new, every cell at ``offsets`` (k, 2) around it in ``inflated``. The point's
+    arithmetic is numpy's for the same point, term for term: camera ``(mount_x, 0, mount_z) + s
+    ray`` in the robot frame, then the robot's pose (px, py) with heading cosine ``c`` and sine ``s``."""
+    nx, ny = occupied.shape
+    for v in range(depth.shape[0]):
+        for u in range(depth.shape[1]):
+            d = depth[v, u]
+            if not (math.isfinite(d) and d <= limit):
+                continue
+            dist = np.float64(d)
+            z = mount_z + dist * rays[v, u, 2]
+            if not (z >= bottom and z <= top):
+                continue
+            lx, ly = mount_x + dist * rays[v, u, 0], dist * rays[v, u, 1]
+            ix = math.floor(((px + c * lx - s * ly) - x0) / res)
+            iy = math.floor(((py + s * lx + c * ly) - y0) / res)
+            if ix < 0 or ix >= nx or iy < 0 or iy >= ny or occupied[ix, iy]:
+                continue
+            occupied[ix, iy] = True
+            for k in range(offsets.shape[0]):
+                qx, qy = ix + offsets[k, 0], iy + offsets[k, 1]
+                if 0 <= qx < nx and 0 <= qy < ny:
+                    inflated[qx, qy] = True
 
 
 KNOWLEDGE = ("perception", "costmap")
