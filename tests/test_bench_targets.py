@@ -161,6 +161,8 @@ def test_bench_check_exit_status_follows_the_printed_target():
     (("navigate", "--scenes", "0"), "--scenes must be >= 1"),
     (("navigate", "--runtime", "tensorrt"), "--runtime must be eager, torchscript, onnx"),
     (("inference", "--calls", "0"), "--calls must be >= 1"),
+    (("inference", "--archs", ","), "--archs must name each architecture once"),
+    (("inference", "--archs", "compact,compact"), "--archs must name each architecture once"),
     (("inference", "--archs", "resnet"), "--arch must be alexnet, compact or compact_small"),
     (("ddp", "--batch-size", "1"), "--batch-size must be >= 2"),
     (("generate", "--samples", "0", "--check"), "--samples must be >= 1"),

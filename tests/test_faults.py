@@ -445,3 +445,39 @@ def test_navigate_resume_reuses_finished_episodes(tmp_path):
     assert rows[:len(kept)] == kept and not partial.exists()
     again = cli(*args, "--out", str(out), "--resume")
     assert_one_line_error(again, "holds a complete run; nothing to resume")
+
+
+def test_a_ctrl_c_in_the_clean_up_after_the_stage_spoke_keeps_its_line(capsys):
+    """The race behind the two-quick-Ctrl-C test, made deterministic: the stage has raised its
+    line about what was kept, and a second Ctrl-C lands while a context manager (its engine, its
+    lock) is closing on the way out. The user still reads the stage's line, exit 130."""
+    import contextlib
+
+    import typer
+
+    from depthnav.cli_errors import user_errors
+    from depthnav.errors import Interrupted
+
+    @contextlib.contextmanager
+    def closing_engine():
+        try:
+            yield
+        finally:
+            raise KeyboardInterrupt  # the second Ctrl-C, while the engine shuts down
+
+    @user_errors
+    def generate_stage() -> None:
+        with closing_engine():
+            raise Interrupted("7 finished blocks are kept in out.partial; rerun the same command", "Ctrl-C")
+
+    handlers = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), sys.unraisablehook)
+    try:
+        with pytest.raises(typer.Exit) as stop:
+            generate_stage()
+    finally:  # the CLI wrapper holds Ctrl-C for good (its process is ending); this one is not
+        signal.signal(signal.SIGINT, handlers[0])
+        signal.signal(signal.SIGTERM, handlers[1])
+        sys.unraisablehook = handlers[2]
+    assert stop.value.exit_code == 130
+    assert capsys.readouterr().err.strip() == ("interrupted (Ctrl-C): 7 finished blocks are kept in out.partial; "
+                                               "rerun the same command")

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import typer
 
 from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind,
-                             last_opened, os_error_line, signal_name)
+                             interrupted_behind, last_opened, os_error_line, signal_name)
 
 EXTRAS = {"torch": ("PyTorch", "learn"), "torchvision": ("PyTorch", "learn"),
           "tensorboard": ("TensorBoard", "learn")}
@@ -100,6 +100,9 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt as exc:
+            said = interrupted_behind(exc)  # a second Ctrl-C cut into the clean-up after the stage's line
+            if said is not None:
+                raise _interrupted(said.signal_name, 143 if said.signal_name == "SIGTERM" else 130, str(said)) from None
             raise _interrupted(signal_name(exc), 143 if isinstance(exc, Terminated) else 130, stopped) from None
         except Exception as exc:
             behind = interrupt_behind(exc)

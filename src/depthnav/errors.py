@@ -70,6 +70,20 @@ def interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
+def interrupted_behind(exc: BaseException) -> Interrupted | None:
+    """The stage's :class:`Interrupted` (its line about what was kept) that ``exc`` was raised
+    while unwinding, if any: a second Ctrl-C landing in the clean-up after the stage has said
+    what it kept (closing its engine or its lock) must not replace that line."""
+    seen: set[int] = set()
+    node: BaseException | None = exc.__context__
+    while node is not None and id(node) not in seen:
+        if isinstance(node, Interrupted):
+            return node
+        seen.add(id(node))
+        node = node.__cause__ or node.__context__
+    return None
+
+
 def signal_name(exc: KeyboardInterrupt) -> str:
     """"SIGTERM" or "Ctrl-C", for the interrupt messages."""
     return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"

@@ -24,6 +24,7 @@ from depthnav.config import GenerateConfig
 from depthnav.deploy.export import file_model, importable
 from depthnav.deploy.modelfile import LoadedModel, embodiment_metadata, in_memory_model
 from depthnav.deploy.wrapper import DeployedModel
+from depthnav.errors import DepthnavError
 from depthnav.learn.checkpoint import untrained_model
 from depthnav.learn.timing import median_seconds
 
@@ -125,6 +126,9 @@ def latency_table(archs: tuple[str, ...] = ("compact", "compact_small"), calls: 
     ONNX Runtime is left out when it is not installed."""
     require_count("calls", calls)
     require_count("threads", threads)
+    if not archs or len(set(archs)) != len(archs):
+        raise DepthnavError(f"--archs must name each architecture once, e.g. compact,compact_small; got "
+                            f"{','.join(archs) or 'none'}")
     for arch in archs:
         require_arch(arch)
     previous = torch.get_num_threads()

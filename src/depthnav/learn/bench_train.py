@@ -98,7 +98,7 @@ class TrainBench:
         found = [Target("data path cost", 100 * self.data_path_cost, "<=", 5.0, " %", digits=1),
                  Target("35-epoch run, real / in-memory tensors (projected)", self.run_ratio(), "<=", 1.1,
                         "x", digits=2)]
-        if self.arch == "compact":
+        if self.arch != "alexnet":  # the compact family, for which the noise pass is a large share
             found.append(Target("kinect augmentation / training step", 100 * self.augment_cost, "<=", 10.0, " %",
                                 digits=1))
         if self.arch == "alexnet":
