@@ -99,6 +99,8 @@ class LatencyTable:
 
 RUNTIMES = {"eager": None, "torchscript file": "torchscript", "onnx file (ORT)": "onnx"}
 """Runtime name -> export format of the file it loads (None: the in-memory torch module)."""
+RUNTIME_OPTIONS = {fmt or "eager": runtime for runtime, fmt in RUNTIMES.items()}
+"""``--runtime`` values (eager, torchscript, onnx) -> the runtime's name in :data:`RUNTIMES`."""
 
 
 def runtime_model(arch: str, head: str, runtime: str, directory: Path, threads: int | None) -> LoadedModel:
@@ -132,7 +134,8 @@ def latency_table(archs: tuple[str, ...] = ("compact", "compact_small"), calls: 
     for arch in archs:
         require_arch(arch)
     previous = torch.get_num_threads()
-    h, w = GenerateConfig().camera.height, GenerateConfig().camera.width
+    camera = GenerateConfig().camera
+    h, w = camera.height, camera.width
     rng = np.random.default_rng(0)
     image = rng.uniform(0.4, 5.0, (1, h, w)).astype(np.float32)
     image[rng.random(image.shape) < 0.1] = np.nan

@@ -28,7 +28,7 @@ import torch
 
 from depthnav.bench_targets import Target, require_arch, require_count
 from depthnav.config import GenerateConfig, NavigateConfig
-from depthnav.deploy.bench_export import RUNTIMES, runtime_model
+from depthnav.deploy.bench_export import RUNTIME_OPTIONS, runtime_model
 from depthnav.errors import DepthnavError
 from depthnav.navigate.local import PLANNERS
 from depthnav.navigate.runner import EpisodeRunner
@@ -102,26 +102,22 @@ def competing_process() -> Iterator[subprocess.Popen]:
         busy.wait()
 
 
-RUNTIME_NAMES = {fmt or "eager": runtime for runtime, fmt in RUNTIMES.items()}
-"""--runtime values (eager, torchscript, onnx) -> the runtime's name in :data:`RUNTIMES`."""
-
-
 def run_benchmark(arch: str = "compact", barrels: int = 5, scenes: int = 3, runtime: str = "onnx") -> NavBench:
     """Every planner and knowledge mode over ``scenes`` scenes of ``barrels`` barrels, quiet and
     loaded, the learned planners' models run in ``runtime`` (eager, torchscript or onnx)."""
     require_arch(arch)
     require_count("barrels", barrels, minimum=0)
     require_count("scenes", scenes)
-    if runtime not in RUNTIME_NAMES:
-        raise DepthnavError(f"--runtime must be {', '.join(RUNTIME_NAMES)}; got {runtime!r}")
+    if runtime not in RUNTIME_OPTIONS:
+        raise DepthnavError(f"--runtime must be {', '.join(RUNTIME_OPTIONS)}; got {runtime!r}")
     cfg, embodiment = NavigateConfig(barrels=[barrels], scenes=scenes), GenerateConfig()
     torch.set_num_threads(cfg.threads)
     with tempfile.TemporaryDirectory() as tmp:
-        models = {head: runtime_model(arch, head, RUNTIME_NAMES[runtime], Path(tmp), cfg.threads)
+        models = {head: runtime_model(arch, head, RUNTIME_OPTIONS[runtime], Path(tmp), cfg.threads)
                   for head in ("collision_free", "best_angle")}
     runner = EpisodeRunner(cfg, embodiment, {})
     runner.models = models  # freshly initialised networks stand where the runner holds the user's model files
-    bench = NavBench(arch, barrels, scenes, RUNTIME_NAMES[runtime])
+    bench = NavBench(arch, barrels, scenes, RUNTIME_OPTIONS[runtime])
     for name in PLANNERS:
         for kind in (("perception",) if name == "naive" else KNOWLEDGE):
             _episodes(cfg, runner, name, kind, 1)  # compiles and warms every kernel first

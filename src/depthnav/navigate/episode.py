@@ -25,7 +25,7 @@ TIMING_PARTS = ("render", "mapping", "local", "inference", "generation", "checki
 """What an episode's clocks measure, seconds summed over the episode:
 
 - sensing: ``render`` (the depth image, sensor noise included) and ``mapping`` (the knowledge's
-  update from it: the cost map's marking and clearing, PiPS's image);
+  update from it: the cost map's marking, PiPS's image);
 - local planning: ``local`` (the planner's whole ``plan`` call), of which ``inference`` (the
   model), ``generation`` (candidate trajectories) and ``checking`` (collision checks) are parts,
   and ``fallback`` the share of generation and checking spent in a learned planner's fallback

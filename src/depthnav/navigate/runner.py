@@ -11,8 +11,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import os
-import time
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Any
