@@ -12,8 +12,6 @@ goal_tolerance: 0.3     # m
 timeout: 120.0          # s
 stuck_time: 5.0         # s: STUCK when moved < stuck_distance in this long
 stuck_distance: 0.05    # m
-recovery: false         # the paper ran without recovery behaviours
-recovery_turn: 0.6      # rad per rotate-in-place recovery
 renderer: analytic      # analytic (compiled, exact) | raycast (mj_multiRay, same images) | gl (MuJoCo OpenGL)
 forest:
   world_x: [-1.0, 9.0]  # m: a 10 x 6 m world, the robot at the origin
@@ -49,6 +47,9 @@ planner:                  # one section per part; each planner is built from its
   cartesian_period: 1.0     # s: cost-map planners replan this often
   perception_fraction: 0.6  # perception-space planners replan at this share of the trajectory
   check_period: 0.5         # s: ... and look for a collision on it this often
+  global_map: walls         # walls (the paper's floor plan) | seen (walls + what the robot's images marked)
+  recovery: none            # none (the paper's) | nav2 (clear, spin, wait, back up) | visual (scan, face the freest)
+  memory: none              # none (PiPS on the newest image) | egocylindrical (a 360 deg range image of all so far)
   score:                    # the critics every sampling planner and MPPI share
     goal_heading: 1.0
     path_heading: 0.3
@@ -77,8 +78,29 @@ planner:                  # one section per part; each planner is built from its
     resolution: 0.05        # m
     obstacle_range: 5.0     # m: farther points are not marked (Nav2's obstacle_max_range)
     min_height: 0.0         # m: marked from max(robot.floor_tolerance, this); 0.05-0.1 for a noisy sensor
+    clearing_range: 0.0     # m: ray-traced clearing up to this far (0: never clear; Nav2's 3.0)
   route:
     lookahead: 2.0          # m: the carrot's distance along the global path
     resolution: 0.05        # m: the global planner's grid
     rotate_threshold: 1.0   # rad: turn in place first towards a carrot this far off the heading
     clearance: 0.2          # m: the global path's extra distance from the walls
+    replan_period: 1.0      # s: with global_map seen, the global path is replanned this often (Nav2: 1 Hz)
+  nav2:                     # Nav2's default recoveries (planner.recovery: nav2)
+    spin_dist: 1.57         # rad
+    wait_duration: 5.0      # s
+    backup_dist: 0.30       # m
+    backup_speed: 0.05      # m/s
+    retries: 6              # recoveries per episode, then STUCK
+  visual:                   # depthnav's visual recovery (planner.recovery: visual)
+    step: 0.8               # rad between looks of the scan
+    free_range: 3.0         # m: depths scored up to this far
+    path_weight: 0.5        # score bonus towards the global path
+    backup_dist: 0.30       # m: backed up when the scan finds nothing
+    backup_speed: 0.1       # m/s
+    retries: 6
+  egocylindrical:           # the 360 deg range image of planner.memory: egocylindrical
+    width: 2048             # columns over the full circle
+    height: 320             # rows
+    vertical_fov: 1.5708    # rad
+    max_age: 60.0           # s: older points are forgotten
+    max_distance: 5.0       # m: farther points are forgotten

@@ -8,7 +8,7 @@ see exactly the sensor the model was trained for.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 from depthnav.config.loader import Point, Range, check_range, non_negative, positive
 from depthnav.config.noise import resolve_noise
@@ -130,6 +130,10 @@ class SectorConfig:
 class NavigateConfig:
     """Everything `depthnav navigate` needs."""
 
+    RENAMED: ClassVar[dict[str, str]] = {"recovery": "planner.recovery (none, nav2 or visual)",
+                                         "recovery_turn": "planner.visual.step"}
+    """Keys of earlier versions and what replaced them."""
+
     scenes: int = 50
     """Scenes per barrel count."""
     barrels: list[int] = field(default_factory=lambda: [3, 5, 7])
@@ -144,10 +148,6 @@ class NavigateConfig:
     """STUCK when the robot moved less than stuck_distance in this long, seconds."""
     stuck_distance: float = 0.05
     """See stuck_time, metres."""
-    recovery: bool = False
-    """Rotate in place when no candidate survives (off in the paper)."""
-    recovery_turn: float = 0.6
-    """Rotation of one recovery, radians."""
     renderer: Literal["gl", "raycast", "analytic"] = "analytic"
     """Depth renderer, as for generate: the compiled closed-form ray caster (the default: raycast's
     images to 1e-5 m, no OpenGL), mj_multiRay ray casting, or MuJoCo's offscreen OpenGL."""
@@ -175,8 +175,6 @@ class NavigateConfig:
         if self.threads > 256:
             raise ConfigError(f"threads must be at most 256; got {self.threads}")
         non_negative(self, "seed", "")
-        if self.recovery:
-            positive(self, "recovery_turn", "")
         if self.scenes > 1_000_000:
             raise ConfigError(f"scenes ({self.scenes}) must be at most 1,000,000 per barrel count")
         for name in ("goal_tolerance", "timeout", "stuck_time", "stuck_distance"):

@@ -128,11 +128,19 @@ class CostmapConfig:
     min_height: float = 0.0
     """Points are marked from max(robot.floor_tolerance, this) above the floor, metres: raise it
     (Nav2 configurations use 0.05-0.1 m) so a noisy sensor's floor is not mapped as obstacles."""
+    clearing_range: float = 0.0
+    """Ray-traced clearing (Nav2's obstacle layer): the cells each pixel's ray crosses before its
+    return, up to this far from the camera, are cleared; a ray with no return clears to this
+    range. 0 (the default, the paper's setting): nothing is ever cleared. Nav2's
+    raytrace_max_range is 3.0 m."""
 
     def validate(self, prefix: str) -> None:
         positive(self, "resolution", prefix)
         positive(self, "obstacle_range", prefix)
         non_negative(self, "min_height", prefix)
+        non_negative(self, "clearing_range", prefix)
+        if self.clearing_range > 100:
+            raise ConfigError(f"{prefix}clearing_range must be at most 100 m; got {self.clearing_range}")
         if self.resolution < 0.005:
             raise ConfigError(f"{prefix}resolution must be >= 0.005 m (finer ones only cost time and memory)")
 
@@ -153,14 +161,98 @@ class RouteConfig:
     clearance: float = 0.2
     """The global path keeps this much more than the robot's checked radius from the walls,
     metres (SPL's shortest path does not: it is the tightest a robot of that size can drive)."""
+    replan_period: float = 1.0
+    """With ``planner.global_map: seen``, the global path is planned again this often, simulated
+    seconds (Nav2's planner server: 1 Hz), and at once when the local planner finds no candidate."""
 
     def validate(self, prefix: str) -> None:
         positive(self, "lookahead", prefix)
+        positive(self, "replan_period", prefix)
         positive(self, "resolution", prefix)
         non_negative(self, "rotate_threshold", prefix)
         non_negative(self, "clearance", prefix)
         if self.resolution < 0.01 or self.lookahead > 100:
             raise ConfigError(f"{prefix}resolution must be >= 0.01 m and lookahead <= 100 m")
+
+
+@dataclass
+class Nav2RecoveryConfig:
+    """Nav2's default recoveries, in the order of its behaviour tree
+    (navigate_to_pose_w_replanning_and_recovery): clear the local map, spin, wait, back up; one
+    behaviour per failure, round robin, until ``retries`` have run."""
+
+    spin_dist: float = 1.57
+    """Spin: the turn in place, radians (Nav2's default)."""
+    wait_duration: float = 5.0
+    """Wait: seconds standing still (Nav2's default)."""
+    backup_dist: float = 0.30
+    """BackUp: metres driven straight back (Nav2's default); it stops short of a cell the global
+    map shows occupied."""
+    backup_speed: float = 0.05
+    """BackUp's speed, m/s (Nav2's default)."""
+    retries: int = 6
+    """Recoveries per episode before it ends STUCK (Nav2's NavigateRecovery number_of_retries)."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("spin_dist", "wait_duration", "backup_dist", "backup_speed", "retries"):
+            positive(self, name, prefix)
+        if self.retries > 1000 or self.wait_duration > 1000:
+            raise ConfigError(f"{prefix}retries and wait_duration must be at most 1000")
+
+
+@dataclass
+class VisualRecoveryConfig:
+    """depthnav's recovery for a narrow-field depth camera: turn in steps through a full circle,
+    looking at each heading (every look feeds the maps), score the free depth seen there, face
+    the freest heading that the global map leaves open, plan the global path again; if the local
+    planner still finds nothing, back up and try once more."""
+
+    step: float = 0.8
+    """Turn between two looks, radians (under the camera's 0.94 rad field of view, so the looks
+    overlap)."""
+    free_range: float = 3.0
+    """Depths are scored up to this far, metres (farther counts as this far)."""
+    path_weight: float = 0.5
+    """Score bonus per unit of cos(heading - the global path's direction): ties go towards the path."""
+    backup_dist: float = 0.30
+    """The back-up after a scan that found nothing, metres (as Nav2's BackUp)."""
+    backup_speed: float = 0.1
+    """Its speed, m/s."""
+    retries: int = 6
+    """Recoveries per episode before it ends STUCK."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("step", "free_range", "backup_dist", "backup_speed", "retries"):
+            positive(self, name, prefix)
+        non_negative(self, "path_weight", prefix)
+        if not 0.05 <= self.step <= 3.2:
+            raise ConfigError(f"{prefix}step must be in [0.05, 3.2] rad; got {self.step}")
+        if self.retries > 1000:
+            raise ConfigError(f"{prefix}retries must be at most 1000")
+
+
+@dataclass
+class EgocylindricalConfig:
+    """The egocentric cylindrical range image that perception-space checks use with
+    ``planner.memory: egocylindrical`` (the ivaROS egocylindrical package's idea)."""
+
+    width: int = 2048
+    """Columns over the full circle (ivaROS's default)."""
+    height: int = 320
+    """Rows over the vertical field of view (ivaROS's default)."""
+    vertical_fov: float = 1.5708
+    """Vertical field of view, radians, centred on the camera's height (ivaROS's default)."""
+    max_age: float = 60.0
+    """Points older than this are forgotten, simulated seconds."""
+    max_distance: float = 5.0
+    """Points farther than this from the robot are forgotten, metres."""
+
+    def validate(self, prefix: str) -> None:
+        for name in ("width", "height", "vertical_fov", "max_age", "max_distance"):
+            positive(self, name, prefix)
+        if self.width > 8192 or self.height > 2048 or self.vertical_fov >= 3.14:
+            raise ConfigError(f"{prefix}width must be at most 8192, height at most 2048 and vertical_fov "
+                              "under pi rad")
 
 
 @dataclass
@@ -188,6 +280,16 @@ class PlannerConfig:
     """Perception-space planners replan once this share of the trajectory is done."""
     check_period: float = 0.5
     """How often perception-space planners look for a collision on the current trajectory, s."""
+    global_map: Literal["walls", "seen"] = "walls"
+    """What the global path is planned on: the walls only (the paper's: a building's floor plan),
+    or the walls and every obstacle the robot's own depth images have marked (the cost map's
+    marking rules, inflated by the checked radius), replanned every ``route.replan_period``."""
+    recovery: Literal["none", "nav2", "visual"] = "none"
+    """What runs when the local planner finds no candidate: nothing (the paper's), Nav2's default
+    recoveries (``planner.nav2``) or depthnav's visual one (``planner.visual``)."""
+    memory: Literal["none", "egocylindrical"] = "none"
+    """What perception-space checks see: the newest depth image (the paper's PiPS), or an
+    egocentric 360 deg range image of every image so far (``planner.egocylindrical``)."""
     score: ScoreConfig = field(default_factory=ScoreConfig)
     exhaustive: ExhaustiveConfig = field(default_factory=ExhaustiveConfig)
     dwa: DWAConfig = field(default_factory=DWAConfig)
@@ -195,6 +297,9 @@ class PlannerConfig:
     mppi: MPPIConfig = field(default_factory=MPPIConfig)
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
     route: RouteConfig = field(default_factory=RouteConfig)
+    nav2: Nav2RecoveryConfig = field(default_factory=Nav2RecoveryConfig)
+    visual: VisualRecoveryConfig = field(default_factory=VisualRecoveryConfig)
+    egocylindrical: EgocylindricalConfig = field(default_factory=EgocylindricalConfig)
 
     def validate(self, prefix: str) -> None:
         for name in ("integration_dt", "cartesian_period", "check_period"):
@@ -203,5 +308,6 @@ class PlannerConfig:
             raise ConfigError(f"{prefix}integration_dt must be >= 0.001 s (finer ones only cost time)")
         if not 0 < self.perception_fraction <= 1:
             raise ConfigError(f"{prefix}perception_fraction must be in (0, 1]; got {self.perception_fraction}")
-        for name in ("score", "exhaustive", "dwa", "learned", "mppi", "costmap", "route"):
+        for name in ("score", "exhaustive", "dwa", "learned", "mppi", "costmap", "route", "nav2", "visual",
+                     "egocylindrical"):
             getattr(self, name).validate(f"{prefix}{name}.")

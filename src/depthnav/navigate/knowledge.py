@@ -51,17 +51,18 @@ class CostMapKnowledge:
     kind = "costmap"
 
     def __init__(self, robot: RobotConfig, camera: CameraConfig, bounds: tuple[float, float, float, float],
-                 costmap: CostmapConfig) -> None:
+                 costmap: CostmapConfig, margin: float = 1.0) -> None:
         """``bounds``: (x_min, x_max, y_min, y_max) of the world's floor, metres; the map reaches
-        1 m beyond it on every side."""
+        ``margin`` metres beyond it on every side (0: cell (0, 0) starts at (x_min, y_min), as the
+        global planner's grid)."""
         self.robot, self.camera = robot, camera
         self.res = costmap.resolution
         self.obstacle_range = costmap.obstacle_range
         self.min_height = max(robot.floor_tolerance, costmap.min_height)
         x_min, x_max, y_min, y_max = bounds
-        self.x0, self.y0 = x_min - 1.0, y_min - 1.0
-        self.nx = int(np.ceil((x_max - x_min + 2.0) / self.res))
-        self.ny = int(np.ceil((y_max - y_min + 2.0) / self.res))
+        self.x0, self.y0 = x_min - margin, y_min - margin
+        self.nx = max(1, math.ceil((x_max - x_min + 2.0 * margin) / self.res - 1e-9))
+        self.ny = max(1, math.ceil((y_max - y_min + 2.0 * margin) / self.res - 1e-9))
         self.occupied = np.zeros((self.nx, self.ny), bool)
         self.inflated = np.zeros((self.nx, self.ny), bool)
         self.rays = pixel_rays(camera)
