@@ -47,6 +47,7 @@ planner:                  # one section per part; each planner is built from its
   cartesian_period: 1.0     # s: cost-map planners replan this often
   perception_fraction: 0.6  # perception-space planners replan at this share of the trajectory
   check_period: 0.5         # s: ... and look for a collision on it this often
+  goal_approach: true       # face an off-heading goal in every world; a candidate reaching the goal ends there
   global_map: walls         # walls (the paper's floor plan) | seen (walls + what the robot's images marked)
   recovery: none            # none (the paper's) | nav2 (clear, spin, wait, back up) | visual (scan, face the freest)
   memory: none              # none (PiPS on the newest image) | egocylindrical (a 360 deg range image of all so far)
@@ -104,3 +105,4 @@ planner:                  # one section per part; each planner is built from its
     vertical_fov: 1.5708    # rad
     max_age: 60.0           # s: older points are forgotten
     max_distance: 5.0       # m: farther points are forgotten
+    clear_tolerance: 0.05   # m: a point is seen gone when its pixels show empty space this far beyond it

@@ -245,10 +245,15 @@ class EgocylindricalConfig:
     max_age: float = 60.0
     """Points older than this are forgotten, simulated seconds."""
     max_distance: float = 5.0
-    """Points farther than this from the robot are forgotten, metres."""
+    """Points farther than this from the cylinder's axis (the camera's optical centre) are
+    forgotten, metres."""
+    clear_tolerance: float = 0.05
+    """A stored point inside a new image's view is forgotten when the four pixels around it all
+    show empty space more than this far beyond it, metres (it absorbs the pixels' and the cells'
+    discretisation; raise it for a noisy sensor)."""
 
     def validate(self, prefix: str) -> None:
-        for name in ("width", "height", "vertical_fov", "max_age", "max_distance"):
+        for name in ("width", "height", "vertical_fov", "max_age", "max_distance", "clear_tolerance"):
             positive(self, name, prefix)
         if self.width > 8192 or self.height > 2048 or self.vertical_fov >= 3.14:
             raise ConfigError(f"{prefix}width must be at most 8192, height at most 2048 and vertical_fov "
@@ -280,6 +285,12 @@ class PlannerConfig:
     """Perception-space planners replan once this share of the trajectory is done."""
     check_period: float = 0.5
     """How often perception-space planners look for a collision on the current trajectory, s."""
+    goal_approach: bool = True
+    """Goal approach in every world: a goal (or carrot) more than ``route.rotate_threshold`` off
+    the heading is faced first, the forest included, and a candidate that enters the goal
+    tolerance before its first collision is free up to there, scored as reaching the goal and
+    ends there. false: depthnav 0.x's behaviour (no rotation shim in the forest; candidates
+    judged past the goal)."""
     global_map: Literal["walls", "seen"] = "walls"
     """What the global path is planned on: the walls only (the paper's: a building's floor plan),
     or the walls and every obstacle the robot's own depth images have marked (the cost map's

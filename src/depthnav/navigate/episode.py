@@ -14,6 +14,7 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, NavigateConfig
 from depthnav.navigate.local import Plan, Planner, wrap
+from depthnav.navigate.recovery import RECOVERY_BEHAVIOURS, Recoveries
 from depthnav.navigate.routing.route import Route
 from depthnav.navigate.geometry import World
 from depthnav.objects import SolidChecker
@@ -25,13 +26,14 @@ TIMING_PARTS = ("render", "mapping", "local", "inference", "generation", "checki
 """What an episode's clocks measure, seconds summed over the episode:
 
 - sensing: ``render`` (the depth image, sensor noise included) and ``mapping`` (the knowledge's
-  update from it: the cost map's marking, PiPS's image);
+  update from it: the cost map's marking and clearing, PiPS's image, the memory's insertion,
+  and the seen global map's marking);
 - local planning: ``local`` (the planner's whole ``plan`` call), of which ``inference`` (the
   model), ``generation`` (candidate trajectories) and ``checking`` (collision checks) are parts,
   and ``fallback`` the share of generation and checking spent in a learned planner's fallback
   stages; the rest of ``local`` is scoring;
-- ``global``: the route (the global path's A* and string pulling at the start and on recovery, the
-  carrot and its line of sight every replanning);
+- ``global``: the route (the global path's A* and string pulling at the start, on a period with
+  the seen map and on recovery, the carrot and its line of sight every replanning);
 - ``simulation``: moving the robot along its plan, the bumper check, the goal and stuck tests.
 """
 
@@ -54,7 +56,13 @@ class EpisodeResult:
     shortest: float = float("nan")
     """Shortest path from start to goal with every object in place, metres (SPL's reference)."""
     global_replans: int = 0
-    """Global replannings (the recovery, when enabled)."""
+    """Global replannings after the first plan (on the seen map's period, and on recovery)."""
+    global_plan_seconds: list[float] = field(default_factory=list)
+    """Wall seconds of each global replanning."""
+    recoveries: dict[str, int] = field(default_factory=lambda: dict.fromkeys(RECOVERY_BEHAVIOURS, 0))
+    """Recovery behaviours run, by name (:data:`depthnav.navigate.recovery.RECOVERY_BEHAVIOURS`)."""
+    recovery_seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(RECOVERY_BEHAVIOURS, 0.0))
+    """Simulated seconds spent in each recovery behaviour."""
     route: np.ndarray | None = None
     """(K, 2) the global path followed last, when recorded."""
     rotations: int = 0
@@ -78,43 +86,92 @@ class _Drive:
                  scene: World, route: Route, record: bool) -> None:
         self.cfg, self.planner, self.renderer, self.scene, self.route, self.record = (
             cfg, planner, renderer, scene, route, record)
-        self.robot, self.dt = embodiment.robot, embodiment.trajectory.pose_dt
+        self.robot, self.camera, self.dt = embodiment.robot, embodiment.camera, embodiment.trajectory.pose_dt
+        self.bumper = SolidChecker(embodiment.robot.radius, 0.0, embodiment.robot.height)
         self.pose = np.array(scene.start, dtype=float)
         self.v = self.w = self.t = 0.0
         self.plan: Plan | None = None
+        self.depth = np.zeros((embodiment.camera.height, embodiment.camera.width), np.float32)
         self.index = 0
         self.since_plan = self.since_check = 0.0
         self.result = EpisodeResult("TIMED_OUT", 0.0, 0.0, 0, 0)
         self.clocks = self.result.timings
         self.path = [self.pose.copy()]
+        recovery = cfg.planner.recovery
+        self.recoveries = Recoveries(recovery, cfg.planner) if recovery != "none" else None
+        self.stuck = StuckDetector(cfg.stuck_time, cfg.stuck_distance)
+        self.stuck.add(0.0, self.pose)
 
     def look(self) -> np.ndarray:
-        """Render the depth image at the robot's pose and hand it to the planner's knowledge."""
+        """Render the depth image at the robot's pose and hand it to the planner's knowledge and
+        the seen global map."""
         t0 = time.perf_counter()
         depth = self.renderer.render(None, tuple(self.pose))
         t1 = time.perf_counter()
-        self.planner.knowledge.observe(depth, tuple(self.pose))
+        self.planner.knowledge.observe(depth, tuple(self.pose), t=self.t)
+        self.route.observe(depth, tuple(self.pose), self.t)
         self.clocks["render"] += t1 - t0
         self.clocks["mapping"] += time.perf_counter() - t1
+        self.depth = depth
         return depth
 
+    def turn(self, angle: float, look_every: float = 0.0) -> None:
+        """Turn in place by ``angle`` radians at the robot's top turn rate, looking every
+        ``look_every`` radians of it (0: not at all)."""
+        steps = max(1, math.ceil(abs(angle) / look_every - 1e-9)) if look_every > 0 else 1
+        for _ in range(steps):
+            self.pose[2] += angle / steps
+            self.t += abs(angle / steps) / self.robot.max_turn_rate
+            if look_every > 0:
+                self.look()
+        self.v = self.w = 0.0
+        self.path.append(self.pose.copy())
+
     def face(self, target: np.ndarray) -> None:
-        """The rotation shim: a carrot far off the heading is faced by turning in place first
+        """The rotation shim: a target far off the heading is faced by turning in place first
         (the departure angles only reach max_angle either side of the heading)."""
         off = float(wrap(math.atan2(target[1] - self.pose[1], target[0] - self.pose[0]) - self.pose[2]))
         if abs(off) > self.cfg.planner.route.rotate_threshold:
-            self.pose[2] += off
-            self.t += abs(off) / self.robot.max_turn_rate
-            self.v = self.w = 0.0
+            self.turn(off)
             self.result.rotations += 1
 
+    def back_up(self, distance: float, speed: float) -> str | None:
+        """Drive straight back ``distance`` metres at ``speed`` m/s, one pose every pose_dt,
+        stopping before a pose the route's map shows occupied; COLLISION when the bumper hits."""
+        step = speed * self.dt
+        grid = self.route.grid
+        for _ in range(max(1, math.ceil(distance / step - 1e-9))):
+            back = self.pose - np.array([math.cos(self.pose[2]), math.sin(self.pose[2]), 0.0]) * step
+            if grid is not None and not grid.is_free(back[:2]):
+                break
+            self.pose = back
+            self.result.path_length += step
+            self.t += self.dt
+            self.path.append(self.pose.copy())
+            if self.bumper.check(self.pose[None], self.scene.solids)[0]:
+                return "COLLISION"
+        self.v = self.w = 0.0
+        self.look()
+        return None
+
+    def global_replan(self) -> None:
+        """Plan the global path again from here (timed as global planning, counted)."""
+        t0 = time.perf_counter()
+        if self.route.replan(self.pose[:2], self.t):
+            self.result.global_replans += 1
+        self.clocks["global"] += time.perf_counter() - t0
+
     def replan(self) -> None:
-        """Aim at the route's target, look, and plan from the current state."""
+        """Aim at the route's target (planning the global path first when the seen map's period
+        is due), look, and plan from the current state."""
         planner, result = self.planner, self.result
+        if self.route.due(self.t):
+            self.global_replan()
         t0 = time.perf_counter()
         target = self.route.target(self.pose[:2])
         self.clocks["global"] += time.perf_counter() - t0
-        if planner.stop_at_target and self.cfg.planner.route.rotate_threshold > 0:
+        approach = self.cfg.planner.goal_approach
+        if (planner.stop_at_target or approach) and self.cfg.planner.route.rotate_threshold > 0:
             self.face(target[0])
         depth = self.look()
         planner.set_target(*target)
@@ -131,21 +188,35 @@ class _Drive:
             result.candidates.append(self.plan.candidates)
         self.index, self.since_plan, self.since_check = 0, 0.0, 0.0
 
-    def without_plan(self) -> None:
-        """No safe candidate: recover (rotate, new global path) when enabled, else stand still;
-        then look and plan again."""
-        cfg = self.cfg
-        if cfg.recovery:
-            self.pose[2] += cfg.recovery_turn  # rotate in place, plan a new global path, look again
-            self.t += cfg.recovery_turn / self.robot.max_turn_rate
-            t0 = time.perf_counter()
-            self.route.replan(self.pose[:2])
-            self.clocks["global"] += time.perf_counter() - t0
-            self.result.global_replans += 1
-        else:
-            self.t += self.dt
+    def without_plan(self) -> str | None:
+        """No safe candidate: plan the global path again at once on the seen map, else recover
+        (the next behaviour) when enabled, else stand still a step; then look and plan again.
+        The outcome a recovery ended the episode with, or STUCK when none is left."""
         self.v = self.w = 0.0
+        if self.route.seen is not None and self.route.stale(self.pose[:2]):
+            self.global_replan()
+            self.replan()
+            if self.plan is not None:
+                return None
+        if self.recoveries is None:
+            self.t += self.dt
+            self.replan()
+            return None
+        return self.recover()
+
+    def recover(self) -> str | None:
+        """Run the next recovery behaviour, plan the global path again and replan; STUCK when
+        none is left, COLLISION when one hit something."""
+        assert self.recoveries is not None
+        if self.recoveries.exhausted:
+            return "STUCK"
+        outcome = self.recoveries.run_next(self)
+        if outcome is not None:
+            return outcome
+        self.global_replan()
+        self.stuck.reset(self.t, self.pose)
         self.replan()
+        return None
 
     def step(self) -> None:
         """Move one pose along the plan."""
@@ -160,16 +231,16 @@ class _Drive:
         self.since_check += self.dt
         self.path.append(self.pose.copy())
 
-    def advance(self, bumper: SolidChecker, goal: np.ndarray, stuck: "StuckDetector") -> str | None:
+    def advance(self, goal: np.ndarray) -> str | None:
         """One simulation step: move one pose, then the bumper, goal and stuck tests; the outcome
-        they reach, or None to go on."""
+        they reach, or None to go on (a recovery runs first when the robot is stuck)."""
         self.step()
-        if bumper.check(self.pose[None], self.scene.solids)[0]:
+        if self.bumper.check(self.pose[None], self.scene.solids)[0]:
             return "COLLISION"
         if np.hypot(*(goal - self.pose[:2])) <= self.cfg.goal_tolerance:
             return "SUCCEEDED"
-        if stuck.add(self.t, self.pose):
-            return "STUCK"
+        if self.stuck.add(self.t, self.pose):
+            return "STUCK" if self.recoveries is None else self.recover()
         return None
 
     def maybe_replan(self) -> None:
@@ -192,6 +263,10 @@ class _Drive:
     def finish(self, outcome: str) -> EpisodeResult:
         result = self.result
         result.outcome, result.time = outcome, self.t
+        result.global_plan_seconds = list(self.route.plan_seconds)
+        if self.recoveries is not None:
+            result.recoveries = dict(self.recoveries.counts)
+            result.recovery_seconds = dict(self.recoveries.seconds)
         if self.record:
             result.path = np.stack(self.path)
             result.route = self.route.path
@@ -208,25 +283,22 @@ def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planne
         scene: the episode's world (solids, start, goal).
         route: what the planner aims at along the way.
     """
-    bumper = SolidChecker(embodiment.robot.radius, 0.0, embodiment.robot.height)
     goal = np.asarray(scene.goal, dtype=float)
-    planner.stop_at_target = not scene.direct
+    planner.stop_at_target = route.routed
+    planner.goal_tolerance = cfg.goal_tolerance if cfg.planner.goal_approach else 0.0
     drive = _Drive(cfg, embodiment, planner, renderer, scene, route, record)
-    stuck = StuckDetector(cfg.stuck_time, cfg.stuck_distance)
-    stuck.add(0.0, drive.pose)
     drive.replan()
     while drive.t < cfg.timeout:
         if drive.plan is None or drive.index >= len(drive.plan.poses) - 1:
+            outcome = drive.without_plan() if drive.plan is None else drive.replan()
+            if outcome is not None:
+                return drive.finish(outcome)
             if drive.plan is None:
-                drive.without_plan()
-            else:
-                drive.replan()
-            if drive.plan is None:
-                if stuck.add(drive.t, drive.pose):
+                if drive.recoveries is None and drive.stuck.add(drive.t, drive.pose):
                     return drive.finish("STUCK")
                 continue
         t0 = time.perf_counter()
-        outcome = drive.advance(bumper, goal, stuck)
+        outcome = drive.advance(goal)
         drive.clocks["simulation"] += time.perf_counter() - t0
         if outcome is not None:
             return drive.finish(outcome)
@@ -242,6 +314,11 @@ class StuckDetector:
         self.times: list[float] = []
         self.points: list[np.ndarray] = []
         self.start = 0
+
+    def reset(self, t: float, pose: np.ndarray) -> None:
+        """Forget the poses so far and start again at ``pose`` at time ``t`` (after a recovery)."""
+        self.times, self.points, self.start = [], [], 0
+        self.add(t, pose)
 
     def add(self, t: float, pose: np.ndarray) -> bool:
         """Record the pose at time t; True when the robot is stuck."""

@@ -16,11 +16,13 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
 from depthnav.config.noise import noise_label
 from depthnav.errors import DepthnavError
+from depthnav.navigate.recovery import RECOVERY_BEHAVIOURS
 from depthnav.provenance import provenance
 
 TIMING_COLUMNS = {
@@ -39,14 +41,23 @@ TIMING_COLUMNS = {
 as wall ms per replanning: sensing (render + mapping), local planning (the planner's call, of which
 inference, generation and checking are parts and fallback the fallback stages' share), global
 planning (the route) and simulation (stepping, bumper, goal and stuck tests)."""
-TIMING_FIELDS = (*TIMING_COLUMNS, "warmup_s")
+GLOBAL_PLAN_FIELDS = ("global_replan_ms_p50", "global_replan_ms_p99")
+"""Wall ms of one global replanning (A* and string pulling on the walls or the seen map), median
+and 99th percentile over the episode's replannings (0 without any)."""
+TIMING_FIELDS = (*TIMING_COLUMNS, *GLOBAL_PLAN_FIELDS, "warmup_s")
 """The columns that are wall times, so differ from run to run (everything else is reproducible)."""
+RECOVERY_COUNTS = tuple(f"recoveries_{b}" for b in RECOVERY_BEHAVIOURS)
+"""How often each recovery behaviour ran in the episode."""
+RECOVERY_TIMES = tuple(f"recovery_{b}_s" for b in RECOVERY_BEHAVIOURS)
+"""Simulated seconds the episode spent in each recovery behaviour."""
 CSV_FIELDS = ("episode", "world", "planner", "knowledge", "density", "barrels", "scene", "scene_seed", "k", "outcome",
               "time_s", "path_length_m", "shortest_path_m", "spl", "collisions", "replannings", "global_replans",
-              "trajectories_checked", "checked_per_replanning", *TIMING_FIELDS, "inference_threads", "sensor_noise")
+              "trajectories_checked", "checked_per_replanning", *RECOVERY_COUNTS, *RECOVERY_TIMES, *TIMING_FIELDS,
+              "inference_threads", "sensor_noise")
 INT_FIELDS = ("episode", "barrels", "scene", "k", "collisions", "replannings", "global_replans", "trajectories_checked",
-              "inference_threads")
-FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", *TIMING_FIELDS)
+              *RECOVERY_COUNTS, "inference_threads")
+FLOAT_FIELDS = ("time_s", "path_length_m", "shortest_path_m", "spl", "checked_per_replanning", *RECOVERY_TIMES,
+                *TIMING_FIELDS)
 PARTIAL, FINAL = "episodes.csv.partial", "episodes.csv"
 EPISODES = "episodes.yaml"
 """The worlds the run drove, in the world-file format (``--world RUN/episodes.yaml`` replays them)."""
@@ -132,10 +143,21 @@ def row(cfg: NavigateConfig, spec: Any, r: Any) -> dict[str, Any]:
             "collisions": int(r.outcome == "COLLISION"), "replannings": r.replannings,
             "global_replans": r.global_replans, "trajectories_checked": r.trajectories_checked,
             "checked_per_replanning": round(r.trajectories_checked / n, 2),
+            **{f"recoveries_{b}": r.recoveries[b] for b in RECOVERY_BEHAVIOURS},
+            **{f"recovery_{b}_s": round(r.recovery_seconds[b], 2) for b in RECOVERY_BEHAVIOURS},
             **{column: round(1000 * sum(r.timings[part] for part in parts) / n, 3)
                for column, parts in TIMING_COLUMNS.items()},
+            **_percentiles_ms(r.global_plan_seconds),
             "warmup_s": round(r.warmup_seconds, 3),
             "inference_threads": r.threads, "sensor_noise": noise_label(cfg.sensor_noise)}
+
+
+def _percentiles_ms(seconds: list[float]) -> dict[str, float]:
+    """The global replanning's p50 and p99 columns from its wall seconds."""
+    if not seconds:
+        return dict.fromkeys(GLOBAL_PLAN_FIELDS, 0.0)
+    p50, p99 = np.percentile(1000 * np.asarray(seconds), [50, 99])
+    return {"global_replan_ms_p50": round(float(p50), 3), "global_replan_ms_p99": round(float(p99), 3)}
 
 
 def world_label(cfg: NavigateConfig) -> str:

@@ -34,6 +34,7 @@ from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
 from depthnav.navigate.models import ModelSetup, check_planner_steps
 from depthnav.navigate.routing.route import Route, shortest_length
+from depthnav.navigate.routing.seen import SeenMap
 from depthnav.navigate.worlds.world_file import episodes_yaml
 from depthnav.navigate.specs import EpisodeSpec, check_scenes, episode_specs, n_world_episodes, spec_world
 from depthnav.noise import NoisyRenderer, SensorNoise
@@ -115,7 +116,9 @@ class EpisodeRunner:
         planner = make_planner(spec.planner, cfg.planner, embodiment, knowledge, scene.goal,
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed, spec.k)
         t0 = time.perf_counter()
-        route = Route(scene, embodiment.robot, cfg.planner.route)
+        seen = SeenMap(scene, embodiment.robot, embodiment.camera, cfg.planner.costmap,
+                       cfg.planner.route.resolution) if cfg.planner.global_map == "seen" else None
+        route = Route(scene, embodiment.robot, cfg.planner.route, seen)
         routing = time.perf_counter() - t0
         renderer = self.renderer(scene)
         if self.noise is not None:  # the same scene gives every planner the same noise stream

@@ -43,6 +43,24 @@ def free_along(run: np.ndarray, first: np.ndarray) -> np.ndarray:
     return run[np.arange(len(run)), np.maximum(np.asarray(first) - 1, 0)]
 
 
+def reach_goal(poses: np.ndarray, first: np.ndarray, goal: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Goal approach: a candidate (S, P, 3) world poses that comes within ``tolerance`` metres
+    of ``goal`` (2,) before its first colliding pose ``first`` (S,) is free up to there and
+    ends there, whatever lies beyond (as Nav2's goal checker stops the robot in the tolerance).
+
+    Returns:
+        (first (S,), now one past the reaching pose for those that reach it; reached (S,) bool).
+        A ``tolerance`` of 0 reaches nothing.
+    """
+    first = np.asarray(first)
+    if tolerance <= 0:
+        return first, np.zeros(len(first), bool)
+    inside = np.hypot(poses[..., 0] - goal[0], poses[..., 1] - goal[1]) <= tolerance
+    at = np.where(inside.any(axis=1), inside.argmax(axis=1), poses.shape[1])
+    reached = at < first
+    return np.where(reached, at + 1, first), reached
+
+
 def free_length(poses: np.ndarray, first: np.ndarray) -> np.ndarray:
     """(S,) metres driven along poses (S, P, 3) before each one's first colliding pose ``first``."""
     return free_along(arc_lengths(poses), first)
@@ -74,6 +92,8 @@ class Planner(Protocol):
     name: str
     knowledge: Any
     """What it checks candidates against (:mod:`depthnav.navigate.knowledge`)."""
+    goal_tolerance: float
+    """Candidates that enter this far of the episode's goal end there (0: off)."""
     stop_at_target: bool
     """True when the target is a carrot on a global path: a plan then ends where it comes
     closest to the carrot, so the robot replans as the carrot moves on; False (the barrel
@@ -95,12 +115,17 @@ class TargetFollower:
 
     name = ""
     stop_at_target = False
+    goal_tolerance = 0.0
+    """Goal approach (:func:`reach_goal`) within this many metres of the episode's goal; 0 (the
+    default, and ``planner.goal_approach: false``) turns it off. The episode sets it."""
 
     def __init__(self, knowledge: Any, goal: tuple[float, float]) -> None:
         self.knowledge = knowledge
         self.last_checked = 0
         self.last_timings: dict[str, float] = {}
         goal_xy = np.asarray(goal, dtype=float)
+        self.final_goal = goal_xy
+        """(2,) the episode's goal, metres (the target may be a carrot short of it)."""
         self.set_target(goal_xy, np.zeros(2), goal_xy)
 
     def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, RobotConfig
 from depthnav.config.planner import PlannerConfig
-from depthnav.navigate.local.base import Plan, TargetFollower, free_length
+from depthnav.navigate.local.base import Plan, TargetFollower, free_length, reach_goal
 from depthnav.navigate.local.critics import CriticSet, Scored
 
 COLLISION_COST = 1000.0
@@ -139,11 +139,12 @@ class MPPIPlanner(TargetFollower):
         timings["generation"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        first = self.knowledge.first_collision(poses)
+        first, reached = reach_goal(poses, self.knowledge.first_collision(poses), self.final_goal,
+                                    self.goal_tolerance)
         timings["checking"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        blocked = (poses.shape[1] - first) / poses.shape[1]
+        blocked = np.where(reached, 0.0, (poses.shape[1] - first) / poses.shape[1])
         critic = self.critics(poses, blocked)
         spread = max(float(critic.max() - critic.min()), 1e-12)
         cost = (critic - critic.min()) / spread + COLLISION_COST * blocked
@@ -154,13 +155,14 @@ class MPPIPlanner(TargetFollower):
         timings["generation"] += time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        mean_first = self.knowledge.first_collision(mean_poses)
+        mean_first, mean_reached = reach_goal(mean_poses, self.knowledge.first_collision(mean_poses),
+                                              self.final_goal, self.goal_tolerance)
         timings["checking"] += time.perf_counter() - t0
 
-        if self._survives(mean_poses, mean_first)[0]:
+        if mean_reached[0] or self._survives(mean_poses, mean_first)[0]:
             chosen, chosen_poses, keep = mean[0], mean_poses[0], int(mean_first[0])
         else:
-            alive = self._survives(poses, first)
+            alive = self._survives(poses, first) | reached
             if not alive.any():
                 self.solution = self.solution_poses = None
                 return None

@@ -16,12 +16,24 @@ import numpy as np
 from depthnav.config import GenerateConfig
 from depthnav.config.planner import PlannerConfig
 from depthnav.navigate.geometry import to_world
-from depthnav.navigate.local.base import Plan, TargetFollower, arc_lengths, free_along
+from depthnav.navigate.local.base import Plan, TargetFollower, arc_lengths, free_along, reach_goal
 from depthnav.navigate.local.critics import CriticSet, Scored
 from depthnav.trajectory import initial_state, integrate
 
 SCORE_CRITICS = ("goal_heading", "path_heading", "path_distance", "goal_distance", "obstacle")
 """The paper's five terms, in the order they are added."""
+
+
+def knowledge_state(knowledge: Any) -> object:
+    """What identifies the knowledge's state: its ``version`` when it keeps one, else the bytes'
+    hash of what it checks against (the cost map's inflated cells, or the depth image)."""
+    version = getattr(knowledge, "version", None)
+    if version is not None:
+        return version
+    held = getattr(knowledge, "inflated", None)
+    held = getattr(knowledge, "depth", None) if held is None else held
+    seen_from = getattr(knowledge, "pose", None)  # where PiPS's image was taken
+    return None if held is None else (held.shape, hash(np.ascontiguousarray(held).tobytes()), seen_from)
 
 
 class SamplingPlanner(TargetFollower):
@@ -40,6 +52,8 @@ class SamplingPlanner(TargetFollower):
         self.pose_dt, self.max_angle = traj.pose_dt, traj.max_angle
         self.traj_cfg = type(traj)(**{**vars(traj), "integration_dt": cfg.integration_dt})
         self.critics = CriticSet(SCORE_CRITICS, cfg.score)
+        self._cache: dict[tuple, np.ndarray] = {}
+        self._cache_state: object = None
 
     # -- what a family says -----------------------------------------------------------------
     def stages(self, depth: np.ndarray, pose: tuple[float, float, float],
@@ -75,6 +89,21 @@ class SamplingPlanner(TargetFollower):
                 return found
         return None
 
+    def _checked(self, poses: np.ndarray, key: tuple) -> tuple[np.ndarray, int]:
+        """(the first colliding pose of each candidate (C,), the checks that ran) for candidates
+        (C, P, 3) from the state ``key``: a replanning from the same state against the same
+        knowledge (the robot standing still, its image or map unchanged) reuses the last answer
+        and runs no check."""
+        state = knowledge_state(self.knowledge)
+        if state != self._cache_state:
+            self._cache, self._cache_state = {}, state
+        first = self._cache.get(key)
+        if first is not None:
+            return first, 0
+        first = self.knowledge.first_collision(poses)
+        self._cache[key] = first
+        return first, len(poses)
+
     def _best(self, angles: np.ndarray | None, pose: tuple[float, float, float], v: float, w: float,
               timings: dict[str, float]) -> Plan | int:
         """The best surviving candidate of one stage, or the number of trajectories checked
@@ -85,15 +114,15 @@ class SamplingPlanner(TargetFollower):
         n, p = poses.shape[:2]
         if self.checks:
             t0 = time.perf_counter()
-            first = self.knowledge.first_collision(poses)
+            first, checked = self._checked(poses, (tuple(pose), v, w, None if angles is None else angles.tobytes()))
             timings["checking"] += time.perf_counter() - t0
-            checked = n
         else:
             first, checked = np.full(n, p), 0
+        first, reached = reach_goal(poses, first, self.final_goal, self.goal_tolerance)
         run = arc_lengths(poses)
         last = np.maximum(first - 1, 0)
         free = free_along(run, first)
-        alive = free >= self.cfg.score.min_free_distance if self.checks else np.ones(n, bool)
+        alive = (free >= self.cfg.score.min_free_distance) | reached if self.checks else np.ones(n, bool)
         if not alive.any():
             return checked
         # Score each candidate where its free part comes closest to the target (a trajectory that
@@ -101,12 +130,12 @@ class SamplingPlanner(TargetFollower):
         gap = np.linalg.norm(poses[..., :2] - self.goal, axis=-1)
         gap[np.arange(p)[None, :] > last[:, None]] = np.inf
         closest = gap.argmin(axis=1)
-        blocked = 1.0 - free / np.maximum(run[:, -1], 1e-9)
+        blocked = np.where(reached, 0.0, 1.0 - free / np.maximum(run[:, -1], 1e-9))
         cost = self.critics.total(Scored(poses[np.arange(n), closest][:, None], blocked, self.target))
         cost[~alive] = np.inf
         best = int(np.argmin(cost))
         end = int(last[best])
-        if self.stop_at_target:  # follow the carrot: stop where it comes closest, then plan again
+        if self.stop_at_target and not reached[best]:  # follow the carrot: stop nearest it, plan again
             least = int(np.searchsorted(run[best], self.cfg.score.min_free_distance))
             end = min(end, max(int(closest[best]), least))
         return Plan(poses[best, : end + 1], vel[best, : end + 1], poses, checked)
