@@ -136,6 +136,7 @@ def test_world_checks_the_bumper_against_walls():
     cfg = NavigateConfig()
     cfg.forest.world_x = (-1.0, 3.0)  # the wall stands 3 m ahead
     cfg.forest.goal = (2.5, 0.9)  # off the straight line: the naive planner never gets there
+    cfg.planner.goal_approach = False  # (with it, the rotation shim would face the goal beside it)
     knowledge = make_knowledge("perception", WORLD, cfg.forest.bounds, cfg.planner.costmap)
     planner = make_planner("naive", cfg.planner, WORLD, knowledge, cfg.forest.goal, StraightAhead())
     result = forest_episode(cfg, WORLD, planner, np.zeros((0, 4)), "raycast")
