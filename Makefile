@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check robustness architectures clean
+.PHONY: install system-packages demo test bench bench-check robustness architectures stack clean
 
 install: system-packages $(VENV)/.installed
 
@@ -130,6 +130,34 @@ architectures: install
 	  $(DEPTHNAV) navigate --model $(ARCH_DIR)/model_$$arch.onnx --planners learned_to_goal --barrels 5,7 --scenes 30 \
 	    --workers 2 --out $(ARCH_DIR)/nav_$$arch --overwrite || exit 1; \
 	done
+
+# The README's navigation-stack table (issue 21): every planner, both knowledge modes, under four
+# stacks (the paper's: walls-only map, no recovery, no memory; then the seen global map with Nav2's
+# recoveries; with depthnav's visual recovery; and with the egocylindrical memory and ray-traced
+# clearing too), in both Sector Worlds, the indoor world file and the forest at 7-16 barrels, and
+# with the Kinect noise model (the forest and the noisy world with the first and last stacks only:
+# 2,000 forest episodes a stack); the architectures recipe's compact model. A finished run is kept
+# (delete its directory to run it again). About an hour on 2 cores.
+STACK_DIR := data/stack
+STACK_MODEL := $(ARCH_DIR)/model_compact.onnx
+STACK_RUN := --model $(STACK_MODEL) --planners exhaustive,dwa,mppi,learned_to_goal,learned_gaussian --seed 1 \
+  --workers 2 --overwrite
+SEEN := --set planner.global_map=seen --set planner.learned.fallback=widen
+STACKS := "paper|" "nav2|$(SEEN) --set planner.recovery=nav2" "visual|$(SEEN) --set planner.recovery=visual" \
+  "memory|$(SEEN) --set planner.recovery=visual --set planner.memory=egocylindrical --set planner.costmap.clearing_range=3"
+STACK_WORLDS := "sector_sparse|--world sector_sparse" "sector_dense|--world sector_dense" \
+  "indoor|--world configs/worlds/indoor.yaml" "forest|--barrels 7,10,13,16 --scenes 50" \
+  "sector_sparse_kinect|--world sector_sparse --set sensor_noise=kinect --set planner.costmap.min_height=0.05"
+
+stack: install
+	test -f $(STACK_MODEL) || $(MAKE) architectures
+	for world in $(STACK_WORLDS); do for stack in $(STACKS); do \
+	  out=$(STACK_DIR)/$${world%%|*}/$${stack%%|*}; mkdir -p $(STACK_DIR)/$${world%%|*}; \
+	  case $$out in */forest/nav2|*/forest/visual|*_kinect/nav2|*_kinect/visual) continue;; esac; \
+	  test -f $$out/episodes.csv || $(DEPTHNAV) navigate $(STACK_RUN) $${world#*|} $${stack#*|} --out $$out \
+	    > /dev/null || exit 1; \
+	done; done
+	$(PY) -m depthnav.navigate.stack_table $(STACK_DIR)
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

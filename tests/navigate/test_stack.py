@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from depthnav.config import GenerateConfig, NavigateConfig
+from depthnav.navigate import stack_table
 from depthnav.navigate.knowledge import CostMapKnowledge
 from depthnav.navigate.local import make_planner
 from depthnav.navigate.local.base import reach_goal
@@ -131,3 +132,19 @@ def test_recoveries_give_up_after_their_retries(tmp_path):
     assert row["outcome"] == "STUCK"
     assert [row[f"recoveries_{b}"] for b in ("clear", "spin", "wait", "backup")] == ["1", "1", "1", "0"]
     assert float(row["recovery_wait_s"]) == pytest.approx(5.0)
+
+
+def test_the_stack_table_reads_the_runs(tmp_path):
+    """``make stack``'s table: one row per world, stack and knowledge mode, each planner's cell
+    its success with the Wilson interval, time to goal and SPL, from the run's own summary."""
+    _run(tmp_path, BEHIND, "exhaustive,dwa", knowledge="perception,costmap")
+    run = next(p for p in tmp_path.iterdir() if p.name.startswith("run"))
+    root = tmp_path / "stack"
+    (root / "behind" / "visual").mkdir(parents=True)
+    (root / "behind" / "visual" / "summary.json").write_text((run / "summary.json").read_text())
+    lines = stack_table.rows(root)
+    assert len(lines) == 2 + 2  # header, rule, perception, costmap
+    assert lines[2].startswith("| behind | visual | perception | 100 [")
+    cells = lines[3].strip("|").split("|")
+    assert cells[3].strip().startswith("100 [") and cells[4].strip().startswith("100 [") and cells[5].strip() == ""
+    assert stack_table.main([str(tmp_path / "missing")]) == 2

@@ -247,7 +247,8 @@ class _Drive:
         """Cost-map planners replan every cartesian_period; perception-space planners at
         perception_fraction of the plan, or when a look every check_period shows it blocked."""
         cfg, plan = self.cfg.planner, self.plan
-        assert plan is not None
+        if plan is None:  # a recovery (the robot was stuck) left it without one: the loop replans
+            return
         if self.planner.knowledge.kind == "costmap":
             if self.since_plan >= cfg.cartesian_period - 1e-9:
                 self.replan()
