@@ -103,6 +103,6 @@ planner:                  # one section per part; each planner is built from its
     width: 2048             # columns over the full circle
     height: 320             # rows
     vertical_fov: 1.5708    # rad
-    max_age: 60.0           # s: older points are forgotten
+    max_age: 60.0           # s: points not seen again for this long are forgotten
     max_distance: 5.0       # m: farther points are forgotten
     clear_tolerance: 0.05   # m: a point is seen gone when its pixels show empty space this far beyond it

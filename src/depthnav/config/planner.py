@@ -237,13 +237,18 @@ class EgocylindricalConfig:
     ``planner.memory: egocylindrical`` (the ivaROS egocylindrical package's idea)."""
 
     width: int = 2048
-    """Columns over the full circle (ivaROS's default)."""
+    """Columns over the full circle (ivaROS's default): 3.1 mrad each, finer than the camera's
+    5.8 to 7.2 mrad pixels, so every return of an image keeps a cell of its own and on one image
+    the memory's check is the camera check (1024 columns already merge returns; the check's cost
+    hardly depends on it, an image's insertion about linearly)."""
     height: int = 320
-    """Rows over the vertical field of view (ivaROS's default)."""
+    """Rows over the vertical field of view (ivaROS's default): 6.25e-3 in slope each, just finer
+    than the camera's rows (6.4e-3 to 7.2e-3)."""
     vertical_fov: float = 1.5708
     """Vertical field of view, radians, centred on the camera's height (ivaROS's default)."""
     max_age: float = 60.0
-    """Points older than this are forgotten, simulated seconds."""
+    """Points no image has shown (or confirmed) for longer than this are forgotten, simulated
+    seconds (observe's ``t``; without it every image is at t = 0 and nothing ages)."""
     max_distance: float = 5.0
     """Points farther than this from the cylinder's axis (the camera's optical centre) are
     forgotten, metres."""
