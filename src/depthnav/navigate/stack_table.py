@@ -1,6 +1,7 @@
 """The README's navigation-stack table from the runs of ``make stack``: one markdown row per world,
 barrel count, stack and knowledge mode, one column per planner, each cell the success rate with
-its 95% Wilson interval, the mean time to goal of the successes and SPL.
+its 95% Wilson interval, the mean time to goal of the successes, SPL and the trajectories
+checked per replanning.
 
 ``python -m depthnav.navigate.stack_table DIR`` reads ``DIR/WORLD/STACK/summary.json``.
 """
@@ -18,11 +19,11 @@ STACKS = ("paper", "nav2", "visual", "memory")
 
 
 def cell(entry: dict[str, Any]) -> str:
-    """``S% [lo, hi] · t s · SPL`` of one summary entry."""
+    """``S% [lo, hi] · t s · SPL · checks`` of one summary entry."""
     t = entry.get("time_to_goal_s")
     time_text = f"{t:.1f} s" if isinstance(t, (int, float)) and t == t else "-"
     return (f"{100 * entry['success']:.0f} [{100 * entry['ci_low']:.0f}, {100 * entry['ci_high']:.0f}] · "
-            f"{time_text} · {entry['spl']:.2f}")
+            f"{time_text} · {entry['spl']:.2f} · {entry['checked_per_replanning']:.0f}")
 
 
 def rows(root: Path) -> list[str]:
