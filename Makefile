@@ -135,8 +135,7 @@ architectures: install
 # stacks (the paper's: walls-only map, no recovery, no memory; then the seen global map with Nav2's
 # recoveries; with depthnav's visual recovery; and with the egocylindrical memory and ray-traced
 # clearing too), in both Sector Worlds, the indoor world file and the forest at 7-16 barrels, and
-# with the Kinect noise model (the forest and the noisy world with the first and last stacks only:
-# 2,000 forest episodes a stack); the architectures recipe's compact model. A finished run is kept
+# with the Kinect noise model; the architectures recipe's compact model. A finished run is kept
 # (delete its directory to run it again). About an hour on 2 cores.
 STACK_DIR := data/stack
 STACK_MODEL := $(ARCH_DIR)/model_compact.onnx
@@ -153,7 +152,6 @@ stack: install
 	test -f $(STACK_MODEL) || $(MAKE) architectures
 	for world in $(STACK_WORLDS); do for stack in $(STACKS); do \
 	  out=$(STACK_DIR)/$${world%%|*}/$${stack%%|*}; mkdir -p $(STACK_DIR)/$${world%%|*}; \
-	  case $$out in */forest/nav2|*/forest/visual|*_kinect/nav2|*_kinect/visual) continue;; esac; \
 	  test -f $$out/episodes.csv || $(DEPTHNAV) navigate $(STACK_RUN) $${world#*|} $${stack#*|} --out $$out \
 	    > /dev/null || exit 1; \
 	done; done
