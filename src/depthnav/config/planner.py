@@ -132,7 +132,10 @@ class CostmapConfig:
     """Ray-traced clearing (Nav2's obstacle layer): the cells each pixel's ray crosses before its
     return, up to this far from the camera, are cleared; a ray with no return clears to this
     range. 0 (the default, the paper's setting): nothing is ever cleared. Nav2's
-    raytrace_max_range is 3.0 m."""
+    raytrace_max_range is 3.0 m. Cells keep 16 height bins across the marking band and a ray
+    clears only the bins it passes through (a table top or a low box is not cleared by rays
+    under or over it); rays stop at the returns beside them and never clear what this image
+    marks (the rules in :mod:`depthnav.navigate.costmap_kernels`)."""
 
     def validate(self, prefix: str) -> None:
         positive(self, "resolution", prefix)
