@@ -131,18 +131,19 @@ architectures: install
 	    --workers 2 --out $(ARCH_DIR)/nav_$$arch --overwrite || exit 1; \
 	done
 
-# The README's navigation-stack table (issue 21): every planner, both knowledge modes, under four
-# stacks (the paper's: walls-only map, no recovery, no memory; then the seen global map with Nav2's
-# recoveries; with depthnav's visual recovery; and with the egocylindrical memory and ray-traced
-# clearing too), in both Sector Worlds, the indoor world file and the forest at 7-16 barrels, and
+# The README's navigation-stack table (issue 21): every planner, both knowledge modes, under five
+# stacks (the paper's: walls-only map, no recovery, no memory; the seen global map alone; with
+# Nav2's recoveries; with depthnav's visual recovery; and with the egocylindrical memory and
+# ray-traced clearing too), in both Sector Worlds, the indoor world file and the forest at 7-16 barrels, and
 # with the Kinect noise model; the architectures recipe's compact model. A finished run is kept
-# (delete its directory to run it again). About an hour on 2 cores.
+# (delete its directory to run it again). About an hour and a quarter on 2 cores.
 STACK_DIR := data/stack
 STACK_MODEL := $(ARCH_DIR)/model_compact.onnx
 STACK_RUN := --model $(STACK_MODEL) --planners exhaustive,dwa,mppi,learned_to_goal,learned_gaussian --seed 1 \
   --workers 2 --overwrite
 SEEN := --set planner.global_map=seen --set planner.learned.fallback=widen
-STACKS := "paper|" "nav2|$(SEEN) --set planner.recovery=nav2" "visual|$(SEEN) --set planner.recovery=visual" \
+STACKS := "paper|" "seen|$(SEEN)" "nav2|$(SEEN) --set planner.recovery=nav2" \
+  "visual|$(SEEN) --set planner.recovery=visual" \
   "memory|$(SEEN) --set planner.recovery=visual --set planner.memory=egocylindrical --set planner.costmap.clearing_range=3"
 STACK_WORLDS := "sector_sparse|--world sector_sparse" "sector_dense|--world sector_dense" \
   "indoor|--world configs/worlds/indoor.yaml" "forest|--barrels 7,10,13,16 --scenes 50" \

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 PLANNERS = ("exhaustive", "dwa", "mppi", "learned_to_goal", "learned_gaussian")
-STACKS = ("paper", "nav2", "visual", "memory")
+STACKS = ("paper", "seen", "nav2", "visual", "memory")
 """The stacks in table order (the Makefile's ``STACKS``)."""
 
 
