@@ -67,6 +67,30 @@ def band_bins(lo: float, hi: float, bottom: float, top: float, bin_height: float
 
 
 @njit(cache=True, nogil=True)
+def point_cell(d: float, ray: np.ndarray, limit: float, mount_x: float, mount_z: float, bottom: float, top: float,
+               px: float, py: float, c: float, s: float, x0: float, y0: float, res: float, nx: int,
+               ny: int) -> tuple[int, int, float]:  # pragma: no cover
+    """The cell (ix, iy) of an (nx, ny) grid that one pixel's return ``d`` metres along ``ray``
+    (3,) marks, and the point's height ``z`` metres; ix = -1 when it marks none (no return, or
+    beyond ``limit``, outside the band ``bottom`` to ``top``, off the grid). The arithmetic is
+    numpy's for the same point, term for term: camera ``(mount_x, 0, mount_z) + d ray`` in the
+    robot frame, then the pose (px, py) with heading cosine ``c`` and sine ``s``; a float32
+    return is compared with ``limit`` in float32, as numpy compares them."""
+    if not (math.isfinite(d) and d <= limit):
+        return -1, -1, 0.0
+    dist = np.float64(d)
+    z = mount_z + dist * ray[2]
+    if not (z >= bottom and z <= top):
+        return -1, -1, z
+    lx, ly = mount_x + dist * ray[0], dist * ray[1]
+    ix = math.floor(((px + c * lx - s * ly) - x0) / res)
+    iy = math.floor(((py + s * lx + c * ly) - y0) / res)
+    if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+        return -1, -1, z
+    return ix, iy, z
+
+
+@njit(cache=True, nogil=True)
 def locate(depth: np.ndarray, rays: np.ndarray, limit: float, mount_x: float, mount_z: float, bottom: float,
            top: float, bin_height: float, bins: int, px: float, py: float, c: float, s: float, x0: float,
            y0: float, res: float, cells: np.ndarray, bits: np.ndarray, stamps: np.ndarray,
@@ -74,26 +98,17 @@ def locate(depth: np.ndarray, rays: np.ndarray, limit: float, mount_x: float, mo
     """Find what each pixel of ``depth`` (H, W) metres marks: a return within ``limit`` whose
     point lies between ``bottom`` and ``top`` metres up marks its cell, whose flat index goes to
     ``cells`` (H, W) (-1: nothing), and the bins within one bin height of it, to ``bits``
-    (H, W). Every marked cell and its 8 neighbours get ``look`` in ``stamps`` (nx, ny). The
-    point's arithmetic is that of the cost map's marking without clearing, term for term
-    (camera ``(mount_x, 0, mount_z) + d ray`` in the robot frame, then the pose (px, py) with
-    heading cosine ``c`` and sine ``s``), so both mark the same cells."""
+    (H, W). Every marked cell and its 8 neighbours get ``look`` in ``stamps`` (nx, ny). Each
+    pixel's cell is :func:`point_cell`'s, as in the marking without clearing, so both mark the
+    same cells."""
     nx, ny = stamps.shape
     last = -1
     for v in range(depth.shape[0]):
         for u in range(depth.shape[1]):
             cells[v, u] = -1
-            d = depth[v, u]
-            if not (math.isfinite(d) and d <= limit):
-                continue
-            dist = np.float64(d)
-            z = mount_z + dist * rays[v, u, 2]
-            if not (z >= bottom and z <= top):
-                continue
-            lx, ly = mount_x + dist * rays[v, u, 0], dist * rays[v, u, 1]
-            ix = math.floor(((px + c * lx - s * ly) - x0) / res)
-            iy = math.floor(((py + s * lx + c * ly) - y0) / res)
-            if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            ix, iy, z = point_cell(depth[v, u], rays[v, u], limit, mount_x, mount_z, bottom, top, px, py, c, s,
+                                   x0, y0, res, nx, ny)
+            if ix < 0:
                 continue
             cells[v, u] = ix * ny + iy
             bits[v, u] = band_bins(z - bin_height, z + bin_height, bottom, top, bin_height, bins)

@@ -14,7 +14,7 @@ from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, RobotConfig
 from depthnav.config.planner import CostmapConfig
 from depthnav.labels import first_collision
-from depthnav.navigate.costmap_kernels import (HEIGHT_BINS, clear_image, locate, mark_cells, settle,
+from depthnav.navigate.costmap_kernels import (HEIGHT_BINS, clear_image, locate, mark_cells, point_cell, settle,
                                               tube_caps)
 from depthnav.navigate.geometry import to_local
 
@@ -165,23 +165,14 @@ def _mark(depth: np.ndarray, rays: np.ndarray, limit: float, mount_x: float, mou
           occupied: np.ndarray, inflated: np.ndarray, offsets: np.ndarray) -> None:  # pragma: no cover
     """The cost map's marking, pixel by pixel: a return within ``limit`` metres whose point lies
     between ``bottom`` and ``top`` metres up marks its cell of ``occupied`` (nx, ny) and, when the
-    cell is new, every cell at ``offsets`` (k, 2) around it in ``inflated``. The point's
-    arithmetic is numpy's for the same point, term for term: camera ``(mount_x, 0, mount_z) + s
-    ray`` in the robot frame, then the robot's pose (px, py) with heading cosine ``c`` and sine ``s``."""
+    cell is new, every cell at ``offsets`` (k, 2) around it in ``inflated``; the point's cell
+    is :func:`depthnav.navigate.costmap_kernels.point_cell`'s (numpy's arithmetic, term for term)."""
     nx, ny = occupied.shape
     for v in range(depth.shape[0]):
         for u in range(depth.shape[1]):
-            d = depth[v, u]
-            if not (math.isfinite(d) and d <= limit):
-                continue
-            dist = np.float64(d)
-            z = mount_z + dist * rays[v, u, 2]
-            if not (z >= bottom and z <= top):
-                continue
-            lx, ly = mount_x + dist * rays[v, u, 0], dist * rays[v, u, 1]
-            ix = math.floor(((px + c * lx - s * ly) - x0) / res)
-            iy = math.floor(((py + s * lx + c * ly) - y0) / res)
-            if ix < 0 or ix >= nx or iy < 0 or iy >= ny or occupied[ix, iy]:
+            ix, iy, _ = point_cell(depth[v, u], rays[v, u], limit, mount_x, mount_z, bottom, top, px, py, c, s, x0,
+                                   y0, res, nx, ny)
+            if ix < 0 or occupied[ix, iy]:
                 continue
             occupied[ix, iy] = True
             for k in range(offsets.shape[0]):
