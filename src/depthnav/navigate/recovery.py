@@ -25,6 +25,7 @@ from depthnav.camera import pixel_rays
 from depthnav.config import CameraConfig, RobotConfig
 from depthnav.config.planner import PlannerConfig
 from depthnav.navigate.grid import segments_free
+from depthnav.navigate.local.base import wrap
 
 RECOVERY_BEHAVIOURS = ("clear", "spin", "wait", "backup", "scan")
 """Every behaviour, in the CSV's column order."""
@@ -109,31 +110,29 @@ class Recoveries:
         step = 2 * math.pi / n
         target = drive.route.target(drive.pose[:2])[0]
         bearing = math.atan2(target[1] - drive.pose[1], target[0] - drive.pose[0])
-        grid = drive.route.grid
+        grid, rays = drive.route.grid, pixel_rays(drive.camera)
         best: tuple[float, float] | None = None
         for k in range(n):
             if k:
                 drive.turn(step)
             depth = drive.look() if k else drive.depth
             heading = float(drive.pose[2])
-            score = free_depth(depth, drive, visual.free_range) + visual.path_weight * math.cos(heading - bearing)
+            score = free_depth(depth, rays, drive, visual.free_range) + visual.path_weight * math.cos(heading - bearing)
             ahead = drive.pose[:2] + np.array([math.cos(heading), math.sin(heading)])
             if grid is not None and not segments_free(grid, drive.pose[:2], ahead[None])[0]:
                 score -= 1e3  # the map says a wall or a seen obstacle is right there
             if best is None or score > best[0]:
                 best = (score, heading)
         assert best is not None
-        offset = (best[1] - float(drive.pose[2]) + math.pi) % (2 * math.pi) - math.pi
-        drive.turn(offset)
+        drive.turn(float(wrap(best[1] - float(drive.pose[2]))))
         drive.look()
 
 
-def free_depth(depth: np.ndarray, drive: Drive, free_range: float) -> float:
-    """Mean over the middle half of the image's columns of the horizontal distance to the
+def free_depth(depth: np.ndarray, rays: np.ndarray, drive: Drive, free_range: float) -> float:
+    """Mean over the middle half of the image's columns of the z-depth (forward distance) to the
     nearest return inside the robot's height band, at most ``free_range`` metres (a column with
-    none counts as free to ``free_range``)."""
+    none counts as free to ``free_range``); ``rays`` (H, W, 3) are the camera's pixel rays."""
     camera, robot = drive.camera, drive.robot
-    rays = pixel_rays(camera)
     with np.errstate(invalid="ignore"):
         z = camera.mount_z + depth * rays[..., 2]
         obstacle = np.isfinite(depth) & (z >= robot.floor_tolerance) & (z <= robot.height)

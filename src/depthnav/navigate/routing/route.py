@@ -109,7 +109,6 @@ class Route:
         self.grid = known_grid(world, robot, resolution) if self.routed else None
         self.path = known_path(world, robot, resolution, clearance)
         self.carrot = Carrot(self.path, lookahead)
-        self.replans = 0
         self.plan_seconds: list[float] = []
         """Wall seconds of each global replan (the first plan, made before the episode, apart)."""
         self._planned = (0.0, 0)  # (simulated time, the seen map's version) of the last plan
@@ -168,7 +167,6 @@ class Route:
         if path is not None:
             self.path = path
             self.carrot = Carrot(self.path, self.lookahead)
-            self.replans += 1
         self.plan_seconds.append(time.perf_counter() - t0)
         return path is not None
 
