@@ -12,11 +12,12 @@ from numba import njit
 from depthnav.camera import pixel_rays
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import CameraConfig, GenerateConfig, LabelConfig, RobotConfig
-from depthnav.config.planner import CostmapConfig
+from depthnav.config.planner import CostmapConfig, EgocylindricalConfig
 from depthnav.labels import first_collision
 from depthnav.navigate.costmap_kernels import (HEIGHT_BINS, clear_image, locate, mark_cells, point_cell, settle,
                                               tube_caps)
 from depthnav.navigate.geometry import to_local
+from depthnav.navigate.memory import EgocylindricalKnowledge
 
 
 class PerceptionKnowledge:
@@ -185,9 +186,13 @@ KNOWLEDGE = ("perception", "costmap")
 
 
 def make_knowledge(kind: str, embodiment: GenerateConfig, bounds: tuple[float, float, float, float],
-                   costmap: CostmapConfig) -> PerceptionKnowledge | CostMapKnowledge:
-    """``perception`` (PiPS on the latest image) or ``costmap`` knowledge (over ``bounds``, the
-    world's floor) for the embodiment's robot and camera."""
+                   costmap: CostmapConfig, memory: EgocylindricalConfig | None = None
+                   ) -> PerceptionKnowledge | CostMapKnowledge | EgocylindricalKnowledge:
+    """``perception`` (PiPS on the latest image, or with ``memory`` on the egocylindrical
+    memory of every image so far) or ``costmap`` knowledge (over ``bounds``, the world's floor)
+    for the embodiment's robot and camera."""
+    if kind == "perception" and memory is not None:
+        return EgocylindricalKnowledge(embodiment.robot, embodiment.camera, embodiment.labels, memory)
     if kind == "perception":
         return PerceptionKnowledge(embodiment.robot, embodiment.camera, embodiment.labels)
     return CostMapKnowledge(embodiment.robot, embodiment.camera, bounds, costmap)

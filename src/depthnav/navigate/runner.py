@@ -31,7 +31,6 @@ from depthnav.navigate import results
 from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.geometry import World
 from depthnav.navigate.knowledge import make_knowledge
-from depthnav.navigate.memory import EgocylindricalKnowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
 from depthnav.navigate.models import ModelSetup, check_planner_steps
 from depthnav.navigate.routing.route import Route, shortest_length
@@ -111,11 +110,8 @@ class EpisodeRunner:
         and route (the route's first global plan is timed as global planning)."""
         embodiment = self.embodiment
         kind = "perception" if spec.knowledge == "none" else spec.knowledge
-        if kind == "perception" and cfg.planner.memory == "egocylindrical":
-            knowledge: Any = EgocylindricalKnowledge(embodiment.robot, embodiment.camera, embodiment.labels,
-                                                     cfg.planner.egocylindrical)
-        else:
-            knowledge = make_knowledge(kind, embodiment, scene.bounds, cfg.planner.costmap)
+        memory = cfg.planner.egocylindrical if cfg.planner.memory == "egocylindrical" else None
+        knowledge = make_knowledge(kind, embodiment, scene.bounds, cfg.planner.costmap, memory)
         key = scene.key or (spec.barrels, spec.scene)  # a replayed episode keeps its streams
         seed = streams.integer_seed("navigate/planner", cfg.seed, *key)
         planner = make_planner(spec.planner, cfg.planner, embodiment, knowledge, scene.goal,
