@@ -3,6 +3,7 @@
 # robot, camera, trajectory family and labels are not here: they come from the --model files.
 world: forest           # forest | sector_sparse | sector_dense | a YAML world file
 knowledge: [perception, costmap]  # each checked planner runs with each
+record_states: true     # RUN/states.h5: every replanning's pose, v, w and the worlds (generate --from-run)
 threads: 1              # intra-op inference threads per worker process (workers x threads <= cores)
 sensor_noise: none       # the robot's depth sensor: none | kinect | kinect_heavy | noise YAML
 scenes: 50

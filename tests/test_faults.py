@@ -23,6 +23,7 @@ from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.generate.stage import SampleGenerator, _manifest, generate
 from depthnav.navigate.results import TIMING_FIELDS
 from depthnav.paths import OutputLock
+from depthnav.states import read_states
 
 NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast",
             "--set", "planner.exhaustive.angles=20", "--set", "planner.dwa.turn_rates=2"]
@@ -443,6 +444,10 @@ def test_navigate_resume_reuses_finished_episodes(tmp_path):
     rows = _rows(out / "episodes.csv")
     assert rows == _rows(tmp_path / "straight" / "episodes.csv") and len(rows) == 12
     assert rows[:len(kept)] == kept and not partial.exists()
+    resumed_states, straight_states = (read_states(d / "states.h5") for d in (out, tmp_path / "straight"))
+    for key in ("pose", "velocity", "time", "solids"):  # the kept episodes' states survived the Ctrl-C
+        assert np.array_equal(getattr(resumed_states, key), getattr(straight_states, key)), key
+    assert not (out / "states.parts").exists()
     again = cli(*args, "--out", str(out), "--resume")
     assert_one_line_error(again, "holds a complete run; nothing to resume")
 

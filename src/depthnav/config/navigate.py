@@ -159,6 +159,9 @@ class NavigateConfig:
     """What the robot's depth sensor adds to the rendered images: a noise preset (none, kinect,
     kinect_heavy) or a noise YAML file. Every planner sees, checks against and maps the noisy
     image, as a real robot would; image n of an episode is keyed by (seed, the episode's scene, n)."""
+    record_states: bool = True
+    """Record every replanning's state (world pose, v, w) and each episode's world in
+    ``RUN/states.h5`` (48 bytes a replanning), the input of ``depthnav generate --from-run``."""
     knowledge: list[str] = field(default_factory=lambda: ["perception", "costmap"])
     """What the checked planners know, each run separately: perception (PiPS on the current
     image) and/or costmap (every obstacle point seen)."""

@@ -72,6 +72,13 @@ class EpisodeResult:
     plan_seconds: list[float] = field(default_factory=list)
     """Each replanning's local planning time (the planner's whole ``plan`` call: inference,
     generation, checking and scoring; sensing and the route apart), seconds."""
+    states: list[tuple[float, ...]] = field(default_factory=list)
+    """Each replanning's (time s, x m, y m, heading rad, v m/s, w rad/s): where its image was
+    taken and the speed its plan starts from (``record_states``)."""
+    solids: np.ndarray | None = None
+    """(n, 8) the episode's world (objects and walls), for ``RUN/states.h5``."""
+    goal: np.ndarray | None = None
+    """(2,) the episode's goal, metres."""
     warmup_seconds: float = 0.0
     """Wall seconds this process spent warming up compiled and scripted functions before this
     episode's clocks started (non-zero only on a process's first episode of a planner and
@@ -174,6 +181,7 @@ class _Drive:
         if (planner.stop_at_target or approach) and self.cfg.planner.route.rotate_threshold > 0:
             self.face(target[0])
         depth = self.look()
+        result.states.append((self.t, *(float(x) for x in self.pose), self.v, self.w))
         planner.set_target(*target)
         t0 = time.perf_counter()
         self.plan = planner.plan(depth, tuple(self.pose), self.v, self.w)

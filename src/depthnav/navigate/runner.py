@@ -17,10 +17,11 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from tqdm import tqdm
 
-from depthnav import objects
+from depthnav import objects, states
 from depthnav import rng as streams
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict
 from depthnav.config.noise import resolve_noise
@@ -39,6 +40,7 @@ from depthnav.navigate.worlds.world_file import episodes_yaml
 from depthnav.navigate.specs import EpisodeSpec, check_scenes, episode_specs, n_world_episodes, spec_world
 from depthnav.noise import NoisyRenderer, SensorNoise
 from depthnav.paths import prepare_output
+from depthnav.provenance import provenance
 from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
 
@@ -103,6 +105,7 @@ class EpisodeRunner:
         result.warmup_seconds = warmup
         result.threads = _inference_threads(list(self.models.values()))
         result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
+        result.solids, result.goal = scene.solids, np.asarray(scene.goal, float)
         return spec, result
 
     def _drive(self, spec: EpisodeSpec, scene: World, cfg: NavigateConfig, record: bool) -> EpisodeResult:
@@ -211,11 +214,35 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
             writer.writeheader()
             writer.writerows(rows)
             for spec, result in engine.map(task, pending, ordered=True):
+                if cfg.record_states:  # before the row: a kept row always has its states
+                    states.write_part(work, _episode_states(cfg, spec, result))
                 rows.append(results.row(cfg, spec, result))
                 writer.writerow(rows[-1])
                 fh.flush()
                 bar.update(1)
     finally:
         bar.close()
+    if cfg.record_states:
+        _assemble_states(work, len(specs), files)
     partial.replace(work / results.FINAL)
     return rows, work
+
+
+def _episode_states(cfg: NavigateConfig, spec: EpisodeSpec, result: EpisodeResult) -> states.EpisodeStates:
+    """What ``RUN/states.h5`` keeps of one finished episode."""
+    assert result.solids is not None
+    return states.EpisodeStates(spec.episode, spec.planner, spec.knowledge, results.world_label(cfg), spec.density,
+                                spec.barrels, spec.scene, result.outcome, np.asarray(result.goal, float),
+                                result.solids, np.asarray(result.states, float).reshape(-1, len(states.STATE_COLUMNS)))
+
+
+def _assemble_states(work: Path, n_episodes: int, files: dict[str, str]) -> None:
+    """Gather the episodes' states into ``RUN/states.h5``, naming the run's settings."""
+    missing = states.missing_parts(work, n_episodes)
+    if missing:
+        raise DepthnavError(f"{work} lacks the recorded states of episode {missing[0]} (and {len(missing) - 1} more); "
+                            "rerun with --overwrite")
+    run = yaml.safe_load(files["run.yaml"])
+    nav = yaml.safe_load(files["config.yaml"])
+    states.assemble(work, n_episodes, {**provenance(seed=nav["seed"]), "run": run, "world": nav["world"],
+                                       "renderer": nav["renderer"], "sensor_noise": nav["sensor_noise"]})
