@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check robustness architectures stack clean
+.PHONY: install system-packages demo test bench bench-check robustness architectures stack models dagger clean
 
 install: system-packages $(VENV)/.installed
 
@@ -157,6 +157,99 @@ stack: install
 	    > /dev/null || exit 1; \
 	done; done
 	$(PY) -m depthnav.navigate.stack_table $(STACK_DIR)
+
+# The models the README's tables use, from scratch with fixed seeds (issue 22): the compact
+# collision-free network on 8,000 start-pose samples of cans (the paper's scenes), of mixed objects,
+# and of mixed objects with --augment kinect, each checked on 1,000 held-out samples of its kind;
+# then the DAgger model (`make dagger`). Finished files are kept (delete one to make it again).
+MODELS := data/models
+MODEL_TRAIN := --config configs/train.yaml --arch compact --head collision_free --seed 0 --overwrite
+MODEL_SETS := "cans|" "mixed|--set scene.family=mixed"
+MODEL_RUNS := "cans|cans|none" "mixed|mixed|none" "mixed_kinect|mixed|kinect"
+
+models: install
+	mkdir -p $(MODELS)
+	for set in $(MODEL_SETS); do name=$${set%%|*}; \
+	  test -f $(MODELS)/$${name}_train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 8000 --seed 0 \
+	    $${set#*|} --out $(MODELS)/$${name}_train.h5 --workers 2 || exit 1; \
+	  test -f $(MODELS)/$${name}_test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 1000 --seed 0 \
+	    --split test $${set#*|} --out $(MODELS)/$${name}_test.h5 --workers 2 || exit 1; \
+	done
+	for run in $(MODEL_RUNS); do name=$${run%%|*}; rest=$${run#*|}; data=$${rest%%|*}; aug=$${rest#*|}; \
+	  test -f $(MODELS)/$$name.onnx || { \
+	    $(DEPTHNAV) train $(MODEL_TRAIN) --augment $$aug --data $(MODELS)/$${data}_train.h5 \
+	      --val $(MODELS)/$${data}_test.h5 --out $(MODELS)/run_$$name && \
+	    $(DEPTHNAV) export --checkpoint $(MODELS)/run_$$name/best.pt --out $(MODELS)/$$name.pt --overwrite && \
+	    $(DEPTHNAV) export --checkpoint $(MODELS)/run_$$name/best.pt --format onnx --out $(MODELS)/$$name.onnx \
+	      --overwrite; } || exit 1; \
+	done
+	$(MAKE) dagger
+
+# DAgger (Ross, Gordon and Bagnell 2011) with the commands of issue 22: iteration i drives model i
+# (learned to-goal, PiPS, the paper's stack) through the training worlds (the forest at 13 and 16
+# barrels and sector_sparse, seed 0), renders and labels every state it visited (`generate
+# --from-run`, with pose jitter), and trains model i+1 from scratch on the mixed start-pose set
+# plus every on-policy file so far. Model 0 is `make models`' mixed model. Then every model is
+# driven through held-out worlds (seed 1: sector_sparse, sector_dense, the indoor world file, the
+# forest at 13 and 16 barrels) and evaluated offline on start-pose and on-policy test images (a
+# seed-1 drive of model 0 in the training worlds), and `dagger_table` prints the README's table.
+DAGGER := data/dagger
+DAGGER_ITERATIONS := 2
+DAGGER_NAV := --planners learned_to_goal --knowledge perception --workers 2 --overwrite
+DAGGER_TRAIN_WORLDS := "forest|--barrels 13,16 --scenes 25" "sector_sparse|--world sector_sparse"
+DAGGER_EVAL_WORLDS := "sector_sparse|--world sector_sparse" "sector_dense|--world sector_dense" \
+  "indoor|--world configs/worlds/indoor.yaml" "forest|--barrels 13,16 --scenes 50"
+DAGGER_FROM_RUN := --jitter 0.05,0.05,0.05 --workers 2 --overwrite
+
+dagger: install
+	test -f $(MODELS)/mixed.pt || $(MAKE) models
+	mkdir -p $(DAGGER)/iter0 $(DAGGER)/eval
+	cp $(MODELS)/mixed.pt $(DAGGER)/iter0/model.pt
+	$(MAKE) dagger-test-set
+	data="--data $(MODELS)/mixed_train.h5"; weights=1; vals="--val $(MODELS)/mixed_test.h5"; \
+	for world in $(DAGGER_TRAIN_WORLDS); do vals="$$vals --val $(DAGGER)/eval/onpolicy_test_$${world%%|*}.h5"; done; \
+	for i in $$(seq 0 $$(( $(DAGGER_ITERATIONS) - 1 ))); do it=$(DAGGER)/iter$$i; next=$(DAGGER)/iter$$(( i + 1 )); \
+	  mkdir -p $$next; \
+	  for world in $(DAGGER_TRAIN_WORLDS); do name=$${world%%|*}; \
+	    test -f $$it/nav_$$name/states.h5 || $(DEPTHNAV) navigate --model $$it/model.pt $(DAGGER_NAV) --seed 0 \
+	      $${world#*|} --out $$it/nav_$$name > /dev/null || exit 1; \
+	    test -f $$it/onpolicy_$$name.h5 || $(DEPTHNAV) generate --from-run $$it/nav_$$name $(DAGGER_FROM_RUN) \
+	      --out $$it/onpolicy_$$name.h5 || exit 1; \
+	    data="$$data --data $$it/onpolicy_$$name.h5"; weights="$$weights,1"; \
+	  done; \
+	  test -f $$next/model.pt || { $(DEPTHNAV) train $(MODEL_TRAIN) $$data --data-weights $$weights \
+	      $$vals --out $$next/run && \
+	    $(DEPTHNAV) export --checkpoint $$next/run/best.pt --out $$next/model.pt --overwrite; } || exit 1; \
+	done
+	cp $(DAGGER)/iter$(DAGGER_ITERATIONS)/model.pt $(MODELS)/dagger.pt
+	$(MAKE) dagger-eval
+
+# The held-out on-policy test images (model 0's seed-1 drives of the training worlds), and every
+# DAgger model's offline metrics and held-out drives.
+dagger-test-set: install
+	mkdir -p $(DAGGER)/eval
+	for world in $(DAGGER_TRAIN_WORLDS); do name=$${world%%|*}; \
+	  test -f $(DAGGER)/eval/test_nav_$$name/states.h5 || $(DEPTHNAV) navigate --model $(DAGGER)/iter0/model.pt \
+	    $(DAGGER_NAV) --seed 1 $${world#*|} --out $(DAGGER)/eval/test_nav_$$name > /dev/null || exit 1; \
+	  test -f $(DAGGER)/eval/onpolicy_test_$$name.h5 || $(DEPTHNAV) generate --from-run $(DAGGER)/eval/test_nav_$$name \
+	    --split test --workers 2 --out $(DAGGER)/eval/onpolicy_test_$$name.h5 || exit 1; \
+	done
+
+dagger-eval: install
+	checkpoints="--checkpoint $(MODELS)/run_mixed/best.pt"; \
+	for i in $$(seq 1 $(DAGGER_ITERATIONS)); do checkpoints="$$checkpoints --checkpoint $(DAGGER)/iter$$i/run/best.pt"; done; \
+	$(DEPTHNAV) evaluate $$checkpoints --data $(MODELS)/mixed_test.h5 --json $(DAGGER)/eval/offline_0start.json \
+	  > /dev/null || exit 1; \
+	for world in $(DAGGER_TRAIN_WORLDS); do name=$${world%%|*}; \
+	  $(DEPTHNAV) evaluate $$checkpoints --data $(DAGGER)/eval/onpolicy_test_$$name.h5 \
+	    --json $(DAGGER)/eval/offline_onpolicy_$$name.json > /dev/null || exit 1; \
+	done
+	for i in $$(seq 0 $(DAGGER_ITERATIONS)); do for world in $(DAGGER_EVAL_WORLDS); do name=$${world%%|*}; \
+	  out=$(DAGGER)/eval/iter$$i/$$name; mkdir -p $(DAGGER)/eval/iter$$i; \
+	  test -f $$out/episodes.csv || $(DEPTHNAV) navigate --model $(DAGGER)/iter$$i/model.pt $(DAGGER_NAV) --seed 1 \
+	    $${world#*|} --out $$out > /dev/null || exit 1; \
+	done; done
+	$(PY) -m depthnav.navigate.dagger_table $(DAGGER) $$(test -d $(STACK_DIR) && echo $(STACK_DIR))
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

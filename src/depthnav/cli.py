@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -17,6 +18,8 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figure
 app.add_typer(bench_app, name="bench")
 
 DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
+_NUMBER_LIST = re.compile(r"[0-9.eE+-]+(,[0-9.eE+-]+)*")
+"""A comma list of numbers: ``train --weights`` given mixture weights."""
 DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
 DEFAULT_NAVIGATE_CONFIG = Path("configs/navigate.yaml")
 
@@ -51,13 +54,26 @@ def generate(
     resume: bool = typer.Option(False, help="Finish an interrupted run of the same command."),
     overwrite: bool = typer.Option(False, help="Replace an existing --out (and any interrupted run)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set scene.n_cans=5"),
+    from_run: Optional[Path] = typer.Option(None, help="Make the samples from the states a `depthnav navigate` "
+                                            "run visited (its --out directory; its robot, camera and "
+                                            "renderer): on-policy data, schema version 2."),
+    every: Optional[int] = typer.Option(None, help="With --from-run: every N-th recorded state (default 1)."),
+    jitter: Optional[str] = typer.Option(None, help="With --from-run: std of a pose jitter X,Y,HEADING "
+                                         "(m, m, rad), e.g. 0.05,0.05,0.05 (default none)."),
 ) -> None:
     """Build scenes, render depth, label the 51 departure angles and write one HDF5 file."""
+    overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
+    if from_run is not None:
+        from depthnav.generate.from_run import run as run_from_run
+
+        typer.echo(run_from_run(from_run, overrides, out, workers, resume, overwrite, every, jitter,
+                                {"--samples": samples, "--config": config, "--shard-size": shard_size or None,
+                                 "--dask": dask}))
+        return
     from depthnav.generate.stage import run
 
-    overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
     typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite,
-                   shard_size, dask))
+                   shard_size, dask, every=every, jitter=jitter))
 
 
 @app.command()
@@ -79,17 +95,24 @@ def inspect(
 @app.command()
 @user_errors
 def train(
-    data: Path = typer.Option(..., help="Training file from `depthnav generate`."),
-    val: Path = typer.Option(..., help="Held-out file (generate it with --split test)."),
+    data: list[Path] = typer.Option(..., help="Training file from `depthnav generate`; repeat --data to train on "
+                                    "several (same image size, angles, robot, camera and labels)."),
+    val: list[Path] = typer.Option(..., help="Held-out file (generate it with --split test); repeat --val to "
+                                   "validate on each every epoch (the first chooses best.pt)."),
+    data_weights: Optional[str] = typer.Option(None, help="One weight >= 0 per --data, comma-separated (default: "
+                                               "all 1): file i gives each epoch round(w_i x n_i) of its n_i "
+                                               "samples (drawn afresh each epoch), so 0.5 counts it half."),
     out: Path = typer.Option(..., help="Run directory for checkpoints and TensorBoard logs."),
     config: Optional[Path] = typer.Option(None, help="YAML config (default: configs/train.yaml when "
-                                          "present, else the built-in paper defaults)."),
+                                          "present, else the built-in defaults)."),
     head: Optional[str] = typer.Option(None, help="regression | best_angle | collision_free."),
     arch: Optional[str] = typer.Option(None, help="alexnet | compact | compact_small."),
     labels: Optional[str] = typer.Option(None, help="perception (the paper's) | world."),
-    weights: Optional[str] = typer.Option(None, help="imagenet | none | PATH to an AlexNet state dict."),
+    weights: Optional[str] = typer.Option(None, help="imagenet | none | PATH to an AlexNet state dict; a comma "
+                                          "list of numbers (e.g. 1,0.5) is read as --data-weights."),
     epochs: Optional[int] = typer.Option(None, help="Epochs (overrides the config)."),
-    batch_size: Optional[int] = typer.Option(None, help="Batch size (overrides the config)."),
+    batch_size: Optional[int] = typer.Option(None, help="Batch size (overrides the config; default 64, the "
+                                             "paper's 600 suits only tens of thousands of samples)."),
     lr: Optional[float] = typer.Option(None, help="Adam learning rate (overrides the config)."),
     seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
     device: Optional[str] = typer.Option(None, help="auto | cpu | cuda."),
@@ -103,13 +126,19 @@ def train(
                                "labels (warns, recorded in the checkpoints' provenance)."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set dropout=0.3"),
 ) -> None:
-    """Fine-tune a network on a dataset, evaluating on the held-out file after every epoch."""
+    """Fine-tune a network on one or more datasets, evaluating on each held-out file after every epoch."""
+    from depthnav.errors import DepthnavError
     from depthnav.learn.train import run
 
+    if weights is not None and _NUMBER_LIST.fullmatch(weights) and not Path(weights).exists():
+        if data_weights is not None:
+            raise DepthnavError("--weights (as mixture weights) and --data-weights both given; pass one of them")
+        weights, data_weights = None, weights  # the issue's `--weights 1,0.5`: mixture weights, not AlexNet's
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
                                   freeze_backbone=freeze_backbone, augment=augment)
-    text = run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force)
+    text = run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force,
+               data_weights)
     if text:  # under torchrun only rank 0 has anything to say
         typer.echo(text)
 

@@ -3,7 +3,10 @@
 ``data/README.md`` is the written spec of this schema; keep the two in step and bump
 SCHEMA_VERSION on any change a reader would notice. A mixed-scene file (``scene.family: mixed``)
 stores its scenes as ``scene/solids`` and ``scene/object_index`` instead of ``scene/obstacles``;
-everything else, and every cans file, is as in version 1.
+everything else, and every cans file, is as in version 1. A file made from a navigate run's
+states (``generate --from-run``) is version 2 (:data:`FROM_RUN_VERSION`): a mixed-scene file
+whose trajectories differ per sample, with the ``state/*`` arrays (:data:`STATE_KEYS`) and the
+``from_run`` root attribute; every other file stays version 1, byte for byte.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import json
 import posixpath
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +30,10 @@ from depthnav.stats import PixelStats
 
 SCHEMA = "depthnav.dataset"
 SCHEMA_VERSION = 1
+"""The version of a file made from start poses (plain ``generate``)."""
+FROM_RUN_VERSION = 2
+"""The version of a file made from a navigate run's states (``generate --from-run``)."""
+READABLE_VERSIONS = (SCHEMA_VERSION, FROM_RUN_VERSION)
 
 DEPTH = "depth"
 OBSTACLES = "scene/obstacles"
@@ -40,6 +48,23 @@ LABEL_FIELDS = ("last_free_index", "last_free_pose", "distance")
 STATS = "stats"
 CAMERA = "camera"
 ROBOT = "robot"
+STATE_VELOCITY = "state/velocity"
+STATE_WORLD_POSE = "state/world_pose"
+STATE_SOURCE = "state/source"
+STATE_KEYS = {STATE_VELOCITY: (2, "<f8"), STATE_WORLD_POSE: (3, "<f8"), STATE_SOURCE: (2, "<i8")}
+"""The per-sample arrays of a from-run file: path -> (columns, dtype)."""
+FROM_RUN = "from_run"
+"""Root attribute of a from-run file: JSON naming the run it was made from."""
+
+
+@dataclass(frozen=True)
+class FromRunFile:
+    """What a from-run file (schema version 2) has beyond a mixed-scene file."""
+
+    solid_slots: int
+    """Rows of ``scene/solids`` per sample: the most solids of any of its samples."""
+    from_run: str
+    """The ``from_run`` attribute, JSON."""
 
 
 def label_key(checker: str, name: str) -> str:
@@ -52,10 +77,11 @@ def scene_keys(family: str = "cans") -> list[str]:
     return [SOLIDS, OBJECT_INDEX] if family == "mixed" else [OBSTACLES]
 
 
-def per_sample_keys(family: str = "cans") -> list[str]:
+def per_sample_keys(family: str = "cans", version: int = SCHEMA_VERSION) -> list[str]:
     """Paths of every per-sample array except the depth images (leading dimension: sample), for a
-    file of scene ``family``."""
-    return scene_keys(family) + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS]
+    file of scene ``family`` and schema ``version``."""
+    states = list(STATE_KEYS) if version == FROM_RUN_VERSION else []
+    return scene_keys(family) + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS] + states
 
 
 def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -102,18 +128,25 @@ class DatasetWriter:
     """Writes one dataset file; fill every sample with :meth:`write_block`, then :meth:`finish`."""
 
     def __init__(self, path: Path, cfg: GenerateConfig, n_cans: int, angles: np.ndarray,
-                 poses: np.ndarray, times: np.ndarray, provenance: dict[str, Any]) -> None:
+                 poses: np.ndarray, times: np.ndarray, provenance: dict[str, Any],
+                 from_run: FromRunFile | None = None) -> None:
+        """Args:
+            from_run: write a from-run file (version 2) with these solid rows and attribute.
+        """
         n, h, w = cfg.samples, cfg.camera.height, cfg.camera.width
+        version = SCHEMA_VERSION if from_run is None else FROM_RUN_VERSION
         self.file = h5py.File(path, "w")
         f = self.file
         f.attrs["schema"] = SCHEMA
-        f.attrs["schema_version"] = SCHEMA_VERSION
+        f.attrs["schema_version"] = version
         f.attrs["n_samples"] = n
         f.attrs["seed"] = cfg.seed
         f.attrs["split"] = cfg.split
         f.attrs["renderer"] = cfg.renderer
         f.attrs["config"] = config_yaml(cfg)
         f.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
+        if from_run is not None:
+            f.attrs[FROM_RUN] = from_run.from_run
         depth = f.create_dataset(DEPTH, shape=(n, h, w), dtype="<f4", chunks=(1, h, w),
                                  compression="gzip",
                                  compression_opts=cfg.compression_level, fillvalue=np.nan)
@@ -121,9 +154,9 @@ class DatasetWriter:
         depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
         rows = min(cfg.block_size, n)  # per-sample arrays: one chunk per written block, gzip
         packed = {"compression": "gzip", "compression_opts": cfg.compression_level}
-        self.family = cfg.scene.family
-        if self.family == "mixed":
-            _create_solids(f, n, cfg.scene.solid_slots, rows, packed)
+        self.keys = per_sample_keys(cfg.scene.family, version)
+        if cfg.scene.family == "mixed":
+            _create_solids(f, n, cfg.scene.solid_slots if from_run is None else from_run.solid_slots, rows, packed)
         else:
             obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
                                          **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
@@ -141,6 +174,8 @@ class DatasetWriter:
             f.create_dataset(label_key(checker, "distance"), shape=(n, n_angles), dtype="<f4",
                              chunks=(rows, n_angles), **packed)
             f[label_key(checker, "distance")].attrs["units"] = "m"
+        for key, (columns, dtype) in (STATE_KEYS.items() if from_run is not None else ()):
+            f.create_dataset(key, shape=(n, columns), dtype=dtype, chunks=(rows, columns), **packed)
         f.create_dataset(ANGLES, data=angles).attrs["units"] = "rad"
         f.create_dataset(POSES, data=poses).attrs["columns"] = ["x", "y", "heading"]
         f.create_dataset(TIMES, data=times).attrs["units"] = "s"
@@ -158,14 +193,14 @@ class DatasetWriter:
 
         Args:
             chunks: each sample's depth image encoded by :func:`deflate_chunk`.
-            arrays: every key of :func:`per_sample_keys` (of the file's scene family) with a
-                leading dimension of len(chunks).
+            arrays: every key of :func:`per_sample_keys` (of the file's scene family and
+                version) with a leading dimension of len(chunks).
         """
         depth = self.file[DEPTH]
         for i, chunk in enumerate(chunks):
             depth.id.write_direct_chunk((start + i, 0, 0), chunk)
         stop = start + len(chunks)
-        for key in per_sample_keys(self.family):
+        for key in self.keys:
             self.file[key][start:stop] = arrays[key]
 
     def finish(self, stats: PixelStats) -> None:
@@ -265,21 +300,22 @@ def open_dataset(path: Path) -> h5py.File:
         raise DepthnavError(f"{path} is not a depthnav dataset (no '{SCHEMA}' schema attribute); "
                             "give a file written by `depthnav generate`")
     version = int(f.attrs.get("schema_version", -1))
-    if version != SCHEMA_VERSION:
+    if version not in READABLE_VERSIONS:
         f.close()
         raise DepthnavError(f"{path} has dataset schema version {version}, this depthnav reads "
-                            f"{SCHEMA_VERSION}; regenerate it with this version")
+                            f"{', '.join(map(str, READABLE_VERSIONS))}; regenerate it with this version")
     try:
         cfg: GenerateConfig | None = stored_config(f)
     except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
         cfg = None  # the consistency check below says so, once the arrays are known to be there
-    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(cfg.scene.family if cfg else "cans"))  # labels: per use
+    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(cfg.scene.family if cfg else "cans"),  # labels: per use
+                *(STATE_KEYS if version == FROM_RUN_VERSION else ()))
     missing = [k for k in required if k not in f]
     if missing or not f.attrs.get("complete", False):
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
                             "regenerate it with `depthnav generate --overwrite`")
-    problem = _inconsistency(f, cfg)
+    problem = _inconsistency(f, cfg, version)
     if problem:
         f.close()
         raise DepthnavError(f"{path} is damaged ({problem}); regenerate it with `depthnav generate --overwrite`")
@@ -304,23 +340,26 @@ def _missing_shards(f: h5py.File, path: Path) -> str | None:
             "directory, or regenerate it with `depthnav generate --overwrite`")
 
 
-def _inconsistency(f: h5py.File, cfg: GenerateConfig | None) -> str | None:
-    """What disagrees inside an opened file (its stored config ``cfg``, None when unreadable, its
-    sample count and array shapes), or None."""
+def _inconsistency(f: h5py.File, cfg: GenerateConfig | None, version: int) -> str | None:
+    """What disagrees inside an opened file of schema ``version`` (its stored config ``cfg``, None
+    when unreadable, its sample count and array shapes), or None."""
     if cfg is None:
         return "its stored config cannot be read"
     n = int(f.attrs.get("n_samples", -1))
     a, p = cfg.trajectory.n_angles, int(round(cfg.trajectory.horizon / cfg.trajectory.pose_dt)) + 1
     expected = {DEPTH: (n, cfg.camera.height, cfg.camera.width), ANGLES: (a,), POSES: (a, p, 3)}
-    if cfg.scene.family == "mixed":
-        expected[SOLIDS] = (n, cfg.scene.solid_slots, len(SOLID_COLUMNS))
-        expected[OBJECT_INDEX] = (n, cfg.scene.solid_slots)
+    if cfg.scene.family == "mixed":  # a from-run file has as many solid rows as its fullest world
+        slots = f[SOLIDS].shape[1] if version == FROM_RUN_VERSION and f[SOLIDS].ndim == 3 else cfg.scene.solid_slots
+        expected[SOLIDS] = (n, slots, len(SOLID_COLUMNS))
+        expected[OBJECT_INDEX] = (n, slots)
     else:
         expected[OBSTACLES] = (n, cfg.scene.n_cans, 4)
     for checker in CHECKERS:
         expected[label_key(checker, "last_free_index")] = (n, a)
         expected[label_key(checker, "last_free_pose")] = (n, a, 3)
         expected[label_key(checker, "distance")] = (n, a)
+    for key, (columns, _) in (STATE_KEYS.items() if version == FROM_RUN_VERSION else ()):
+        expected[key] = (n, columns)
     for key, shape in expected.items():
         if key in f and tuple(f[key].shape) != shape:
             return f"{key} has shape {tuple(f[key].shape)}, its config and n_samples say {shape}"

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 STREAMS_VERSION = 2
-"""Bumped whenever a stream's tag, arity or meaning changes (results drawn from it change)."""
+"""Bumped whenever a stream's tag, arity or meaning changes (results drawn from it change). A new
+stream with a key of its own (``generate/jitter``) changes no existing draw, so it bumps nothing."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ STREAMS: dict[str, Stream] = {
     "navigate/noise": Stream(13, 3, "barrel count, scene, image"),
     "inspect/noise": Stream(14, 1, "sample"),
     "predict/noise": Stream(15, 1, "frame"),
+    "generate/jitter": Stream(16, 2, "split tag, sample"),
 }
 """Every stream: name -> (tag, arity). Entropy is the run's seed (``sector/layout/*``: the
 layout's ``sector.world_seed``; ``evaluate/noise`` and ``predict/noise``: ``--noise-seed``)."""

@@ -33,12 +33,14 @@ def test_dataset_without_the_labels_asked_for(tmp_path, tiny_dataset, tiny_val):
     assert not (tmp_path / "r").exists()
 
 
-def test_schema_version_mismatch(tmp_path, tiny_dataset, tiny_val):
-    copy = tmp_path / "v2.h5"
+def test_unreadable_schema_version(tmp_path, tiny_dataset, tiny_val):
+    """Versions 1 and 2 train together (tests/learn/test_mixture.py); one this depthnav does not
+    read is refused."""
+    copy = tmp_path / "v99.h5"
     shutil.copy(tiny_val, copy)
     with h5py.File(copy, "a") as f:
-        f.attrs["schema_version"] = 2
-    assert_one_line_error(_train(tiny_dataset, copy, tmp_path / "r"), "schema version 2")
+        f.attrs["schema_version"] = 99
+    assert_one_line_error(_train(tiny_dataset, copy, tmp_path / "r"), "schema version 99")
 
 
 def test_image_size_mismatch(tmp_path, tiny_dataset):

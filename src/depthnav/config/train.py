@@ -44,12 +44,21 @@ class TrainConfig:
     """AlexNet initial weights: imagenet (torch hub cache), none (random), or a state-dict path."""
     epochs: int = 35
     """Training epochs (the paper's loss levelled off after about 35)."""
-    batch_size: int = 600
-    """Training batch size (the paper's)."""
+    batch_size: int = 64
+    """Training batch size. 64 gives a 2,000-sample file 32 optimiser steps an epoch, enough to
+    learn in a few epochs; the paper's 600 takes 4 there (and learns only the prior), so keep it
+    for paper-sized data (tens of thousands of samples)."""
     eval_batch_size: int = 256
     """Batch size for evaluation and feature caching."""
     lr: float = 1e-3
-    """Adam learning rate."""
+    """Adam learning rate (the peak, under a schedule)."""
+    lr_schedule: Literal["constant", "cosine"] = "constant"
+    """How the learning rate moves after the warm-up: constant, or cosine (half a cosine from
+    lr down to 0 over the run's epochs; a resumed run that changes --epochs stretches the rest
+    of the decay over the new total)."""
+    warmup_steps: int = 0
+    """Optimiser steps over which the learning rate rises linearly from lr / warmup_steps to lr
+    (0: none)."""
     weight_decay: float = 0.0
     """Adam weight decay."""
     neck_width: int = 1024
@@ -77,16 +86,22 @@ class TrainConfig:
     """Depth-sensor noise applied on the fly to the training images: a preset (none, kinect,
     kinect_heavy) or a noise YAML file (see :mod:`depthnav.config.noise`); drawn afresh for each
     sample and epoch from the run seed; the labels stay the clean scene's. Validation stays clean."""
+    few_steps_warning: int = 100
+    """A fresh run that will take fewer optimiser steps than this in all (epochs x ceil(samples /
+    batch_size)) warns, in one line, that it is too short to learn. Measured on 2,000 samples,
+    6 epochs, compact: 24 steps (batch 600) learn only the prior (ROC AUC 0.68), 96 (batch 128)
+    reach 0.96, 192 (batch 64) 0.99. 0: never warn."""
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def validate(self) -> None:
         for name in ("epochs", "batch_size", "eval_batch_size", "lr", "neck_width"):
             positive(self, name, "")
         for name, most in (("epochs", 100_000), ("neck_width", 65_536), ("num_workers", 64),
-                           ("batch_size", 1_000_000), ("eval_batch_size", 1_000_000)):
+                           ("batch_size", 1_000_000), ("eval_batch_size", 1_000_000), ("warmup_steps", 1_000_000)):
             if getattr(self, name) > most:
                 raise ConfigError(f"{name} must be at most {most}; got {getattr(self, name)}")
-        for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb"):
+        for name in ("weight_decay", "tie_tolerance", "seed", "num_workers", "log_images", "memory_budget_mb",
+                     "warmup_steps", "few_steps_warning"):
             non_negative(self, name, "")
         if not self.lr >= 1e-8:  # too small to move the weights (too large is caught as a NaN loss)
             raise ConfigError(f"lr must be at least 1e-8 (Adam; the paper's is 1e-3); got {self.lr}")

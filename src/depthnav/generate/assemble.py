@@ -23,7 +23,7 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, to_dict
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import DatasetWriter, write_virtual
+from depthnav.dataset import DatasetWriter, FromRunFile, write_virtual
 from depthnav.generate.partial import PartialRun
 from depthnav.generate.shards import (Node, ShardLayout, ShardWriter, block_chunks, block_stats, prune_shards,
                                       publish_shards, shard_dir)
@@ -78,11 +78,14 @@ class Assembler:
     """
 
     def __init__(self, cfg: GenerateConfig, partial: PartialRun, poses: np.ndarray, out: Path,
-                 layout: ShardLayout | None = None) -> None:
+                 layout: ShardLayout | None = None, from_run: FromRunFile | None = None) -> None:
         """Args:
-            poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on.
+            poses: (n_angles, n_poses, 3) the trajectory family the labels were computed on (of
+                a from-run file: the family at rest it stores).
             layout: the shards to write, for a sharded dataset at ``out``.
+            from_run: write a from-run file (one file, no shards).
         """
+        assert layout is None or from_run is None, "a from-run file is not sharded"
         self.cfg, self.partial, self.out, self.layout = cfg, partial, out, layout
         self.tmp = partial.root / "assembled.h5"
         self.provenance = run_provenance(cfg)
@@ -93,7 +96,7 @@ class Assembler:
             shutil.rmtree(partial.root / layout.directory, ignore_errors=True)  # assembled again from the parts
             (partial.root / layout.directory).mkdir()
         else:
-            self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, *self.family, self.provenance)
+            self.writer = DatasetWriter(self.tmp, cfg, cfg.scene.n_cans, *self.family, self.provenance, from_run)
         self.tree = StatsTree(n_blocks(cfg))
         self.available: set[int] = set()
         self.next_block = 0

@@ -12,10 +12,11 @@ import numpy as np
 from depthnav.camera import project_floor_points
 from depthnav.config import GenerateConfig
 from depthnav.config.noise import noise_label, resolve_noise
-from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, OBSTACLES, POSES, SOLIDS, STATS, label_key,
-                              open_dataset, stored_config)
+from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, FROM_RUN, OBSTACLES, POSES, SOLIDS, STATE_VELOCITY, STATS,
+                              label_key, open_dataset, stored_config)
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
+from depthnav.generate.on_policy import rollout_poses
 from depthnav.labels import collision_free
 from depthnav.noise import SensorNoise
 from depthnav.objects import CYLINDER, HALF_A, KIND, X, Y, box_corners, unpad_solids
@@ -50,8 +51,10 @@ def summarize(path: Path) -> Summary:
     with open_dataset(path) as f:
         threshold = float(f["labels"].attrs["collision_free_threshold"])
         attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()
-                 if k not in ("config", "provenance")}
+                 if k not in ("config", "provenance", FROM_RUN)}
         attrs["provenance"] = json.loads(f.attrs["provenance"])
+        if FROM_RUN in f.attrs:
+            attrs[FROM_RUN] = json.loads(f.attrs[FROM_RUN])
         checkers: dict[str, dict[str, Any]] = {}
         free = {}
         for key in (STATS + "/mean", STATS + "/std", STATS + "/valid_fraction"):
@@ -87,6 +90,12 @@ def format_summary(s: Summary) -> str:
         f"  mean valid-pixel fraction {s.mean_valid_fraction:.3f}",
         "  config:",
     ]
+    if FROM_RUN in a:  # made from a navigate run's states
+        run = a[FROM_RUN]
+        lines.insert(3, f"  from run {run['run']} ({run['selected']} of its {run['run_states']} states, every "
+                        f"{run['every']}, jitter {run['jitter']}; world {run['world']}, planners "
+                        f"{', '.join(run.get('planners', []))}): sample i's trajectories start from "
+                        "state/velocity[i]")
     if "shards" in a:  # a sharded dataset: virtual datasets over its shard files
         shards = json.loads(a["shards"])
         lines.insert(3, f"  sharded: virtual datasets over {len(shards)} files in {Path(shards[0]).parent}/")
@@ -170,7 +179,10 @@ def _read_sample(path: Path, index: int) -> _Sample:
             raise DepthnavError(f"--index {index} is out of range; {path} holds samples 0..{n - 1}")
         cfg = stored_config(f)
         scene = unpad_solids(f[SOLIDS][index]) if cfg.scene.family == "mixed" else f[OBSTACLES][index]
-        return _Sample(cfg, f[DEPTH][index], scene, f[POSES][:],
+        # a from-run file's sample i was labelled on the rollout from its own (v, w)
+        poses = (rollout_poses(cfg.trajectory, cfg.robot, f[STATE_VELOCITY][index]) if STATE_VELOCITY in f
+                 else f[POSES][:])
+        return _Sample(cfg, f[DEPTH][index], scene, poses,
                        {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS},
                        {c: f[label_key(c, "distance")][index] for c in CHECKERS},
                        float(f["labels"].attrs["collision_free_threshold"]))

@@ -13,7 +13,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, Protocol
 
 import numpy as np
 import yaml
@@ -22,7 +22,7 @@ from tqdm import tqdm
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, config_yaml,
+from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml,
                               deflate_chunk, label_key, open_dataset, pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.labels import label_from_collisions
@@ -113,15 +113,22 @@ class SampleGenerator:
             t7 = time.perf_counter()
             for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)):
                 t[stage] += dt
-        t0 = time.perf_counter()
-        stats = PixelStats.of(np.stack(images))
-        t["stats"] += time.perf_counter() - t0
-        out = {k: np.stack(v) for k, v in columns.items()}
-        out["depth_chunks"] = np.frombuffer(b"".join(chunks), dtype=np.uint8)
-        out["depth_offsets"] = np.cumsum([0] + [len(c) for c in chunks]).astype(np.int64)
-        out["stats_count"], out["stats_mean"], out["stats_m2"] = stats.count, stats.mean, stats.m2
-        out["stats_n_images"] = np.array(stats.n_images)
-        return out
+        return block_arrays(images, chunks, columns, t)
+
+
+def block_arrays(images: list[np.ndarray], chunks: list[bytes], columns: dict[str, list[np.ndarray]],
+                 timings: dict[str, float]) -> dict[str, np.ndarray]:
+    """A block's part arrays: the per-sample ``columns`` stacked, the encoded depth ``chunks``
+    and the statistics of the stored ``images`` (their time added to ``timings['stats']``)."""
+    t0 = time.perf_counter()
+    stats = PixelStats.of(np.stack(images))
+    timings["stats"] += time.perf_counter() - t0
+    out = {k: np.stack(v) for k, v in columns.items()}
+    out["depth_chunks"] = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+    out["depth_offsets"] = np.cumsum([0] + [len(c) for c in chunks]).astype(np.int64)
+    out["stats_count"], out["stats_mean"], out["stats_m2"] = stats.count, stats.mean, stats.m2
+    out["stats_n_images"] = np.array(stats.n_images)
+    return out
 
 
 @dataclass
@@ -136,10 +143,18 @@ class GenerateResult:
     """Seconds per stage summed over every worker, plus 'assemble' in the main process."""
 
 
+class BlockMaker(Protocol):
+    """What makes a run's blocks: :class:`SampleGenerator`, or a from-run file's generator."""
+
+    timings: dict[str, float]
+
+    def block(self, block: int) -> dict[str, np.ndarray]: ...
+
+
 class BlockWorker:
     """One process's worker: makes a block and writes it as a part file of the partial run."""
 
-    def __init__(self, generator: SampleGenerator, partial: PartialRun) -> None:
+    def __init__(self, generator: BlockMaker, partial: PartialRun) -> None:
         self.generator, self.partial = generator, partial
 
     def __call__(self, block: int) -> tuple[int, int, dict[str, float]]:
@@ -161,16 +176,19 @@ def _manifest(cfg: GenerateConfig) -> dict[str, object]:
     return {"schema_version": SCHEMA_VERSION, "config": config_yaml(cfg)}
 
 
-def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> PartialRun:
-    """Decide what to do with an existing output or partial run; return the partial run to fill.
+def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool,
+             manifest: dict[str, object] | None = None) -> PartialRun:
+    """Decide what to do with an existing output or partial run; return the partial run to fill
+    (``manifest``: what identifies the run, :func:`_manifest` unless given).
 
     An existing ``out`` is only replaced at the very end (the assembled file is renamed over it),
     so an interrupted ``--overwrite`` keeps the old file."""
+    manifest = _manifest(cfg) if manifest is None else manifest
     partial = PartialRun(partial_dir(out))
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     if resume and out.is_file():
-        if partial.exists and partial.manifest() == _manifest(cfg):
+        if partial.exists and partial.manifest() == manifest:
             return partial  # an interrupted --overwrite: finish it, then replace the old file
         open_dataset(out).close()  # a foreign or damaged file fails here with its reason
         raise DepthnavError(f"{out} is already complete; nothing to resume "
@@ -179,7 +197,7 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
     if partial.exists:
         if overwrite:
             partial.remove()
-        elif partial.manifest() != _manifest(cfg):
+        elif partial.manifest() != manifest:
             raise DepthnavError(f"{partial.root} holds an interrupted run with a different config, "
                                 "seed or sample count; rerun with its settings, or pass "
                                 "--overwrite to start over")
@@ -187,7 +205,7 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool) -> P
             return partial
     elif resume:
         raise DepthnavError(f"nothing to resume for {out} (no {partial.root}); run without --resume")
-    partial.create(_manifest(cfg))
+    partial.create(manifest)
     return partial
 
 
@@ -291,9 +309,9 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: En
 
 
 def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, task: Task, poses: np.ndarray,
-          progress: bool, layout: ShardLayout | None = None) -> GenerateResult:
+          progress: bool, layout: ShardLayout | None = None, from_run: FromRunFile | None = None) -> GenerateResult:
     """Generate the blocks not yet on disk (as they finish, on any engine) and assemble the file
-    in this process."""
+    in this process (a from-run file with ``from_run``)."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
     pending = [b for b in range(total_blocks) if b not in done]
@@ -301,7 +319,7 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, t
     started = time.perf_counter()
     bar = tqdm(total=cfg.samples, initial=_samples_in(cfg, done), unit="sample", desc="generate",
                disable=not progress, smoothing=0.1)
-    assembler = Assembler(cfg, partial, poses, out, layout)
+    assembler = Assembler(cfg, partial, poses, out, layout, from_run)
     try:
         assembler.ready(done)
         for block, count, spent in engine.map(task, pending, ordered=False):
@@ -363,9 +381,11 @@ def _fill_dask(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Dask
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(reused), timings)
 
 
-def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool,
-        overwrite: bool, shard_size: int = 0, dask: str | None = None) -> str:
+def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool, overwrite: bool,
+        shard_size: int = 0, dask: str | None = None, every: int | None = None, jitter: str | None = None) -> str:
     """`depthnav generate`: load the config, generate, and return the lines to print."""
+    if every is not None or jitter is not None:
+        raise DepthnavError("--every and --jitter choose and perturb a navigate run's states; add --from-run RUN")
     cfg = load_config(GenerateConfig, config, overrides)
     result = generate(cfg, out, workers=workers, resume=resume, overwrite=overwrite, progress=True,
                       shard_size=shard_size, dask=dask)

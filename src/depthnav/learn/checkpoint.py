@@ -2,10 +2,13 @@
 
 A checkpoint is a dict saved with ``torch.save`` holding only tensors and plain Python values
 (so it loads with ``weights_only=True``): the model and optimiser state, the epoch, the CPU RNG
-state, the resolved TrainConfig (YAML), the training file's full generation config (YAML: the
-robot, camera, scene, trajectory and labels the model was trained for), its normalisation stats,
-the angle grid, the label choice and threshold, the training-set prior (the trivial baseline),
-validation metrics and provenance.
+state, the resolved TrainConfig (YAML), the training data's full generation config (YAML: the
+robot, camera, scene, trajectory and labels the model was trained for), its normalisation stats
+(merged over every training file), the angle grid, the label choice and threshold, the
+training-set prior (the trivial baseline), the training files (``datasets``: path, seed, split,
+samples and weight each; ``dataset``: the first), the held-out files (``val_datasets``;
+``val_dataset``: the first, which chooses ``best.pt``), the learning-rate schedule, validation
+metrics and provenance.
 """
 
 from __future__ import annotations
@@ -55,9 +58,13 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     return ckpt
 
 
+LEGACY_SETTINGS = {"lr_schedule": "constant", "warmup_steps": 0}
+"""What a checkpoint written before these settings existed trained with (so it resumes as it ran)."""
+
+
 def checkpoint_config(ckpt: dict[str, Any]) -> TrainConfig:
     """The resolved training config stored in a checkpoint."""
-    return from_dict(TrainConfig, yaml.safe_load(ckpt["config"]))
+    return from_dict(TrainConfig, {**LEGACY_SETTINGS, **yaml.safe_load(ckpt["config"])})
 
 
 def checkpoint_embodiment(ckpt: dict[str, Any]) -> GenerateConfig:

@@ -19,7 +19,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from depthnav.config import GenerateConfig, embodiment_differences
-from depthnav.dataset import ANGLES, CAMERA, DEPTH, STATS, label_key, open_dataset, stored_config
+from depthnav.dataset import ANGLES, CAMERA, DEPTH, READABLE_VERSIONS, STATS, label_key, open_dataset, stored_config
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
 from depthnav.noise import SensorNoise
@@ -43,6 +43,8 @@ class DatasetMeta:
     mean: np.ndarray
     std: np.ndarray
     valid_fraction: np.ndarray
+    count: np.ndarray
+    """(H, W) int64 valid values per pixel behind ``mean`` and ``std`` (what merging weighs them by)."""
     distance: np.ndarray
     """(N, A) the chosen checker's free distance per angle, metres."""
     embodiment: GenerateConfig
@@ -68,7 +70,14 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
             schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
             split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
             mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
-            distance=_finite(f[key][:], path, key), embodiment=stored_config(f))
+            count=_counts(f[STATS], n), distance=_finite(f[key][:], path, key), embodiment=stored_config(f))
+
+
+def _counts(stats: h5py.Group, n: int) -> np.ndarray:
+    """(H, W) int64 valid values per pixel: ``stats/count``, or valid_fraction x n for a file without it."""
+    if "count" in stats:
+        return stats["count"][:].astype(np.int64)
+    return np.rint(stats["valid_fraction"][:] * n).astype(np.int64)
 
 
 def _finite(values: np.ndarray, path: Path, key: str) -> np.ndarray:
@@ -77,22 +86,32 @@ def _finite(values: np.ndarray, path: Path, key: str) -> np.ndarray:
     return values
 
 
+COMPATIBLE_SCHEMA_VERSIONS = frozenset(READABLE_VERSIONS)
+"""Dataset schema versions that train and validate together: every version
+:func:`depthnav.dataset.open_dataset` reads (1: start-pose files; 2: on-policy files from
+``generate --from-run``, the same arrays plus ``state/...``)."""
+
+
+def check_same_grid(a: DatasetMeta, b: DatasetMeta) -> None:
+    """Refuse two files whose samples cannot meet in one run: schema versions outside
+    :data:`COMPATIBLE_SCHEMA_VERSIONS`, different image sizes or angle grids."""
+    if not {a.schema_version, b.schema_version} <= COMPATIBLE_SCHEMA_VERSIONS:
+        raise DepthnavError(f"schema versions differ: {a.path} is {a.schema_version}, {b.path} is "
+                            f"{b.schema_version}; regenerate one of them")
+    if a.image_size != b.image_size:
+        raise DepthnavError(f"image sizes differ: {a.path} is {a.image_size}, {b.path} is "
+                            f"{b.image_size}; generate both with the same camera")
+    if not np.allclose(a.angles, b.angles):
+        raise DepthnavError(f"{a.path} and {b.path} use different angle grids; generate both "
+                            "with the same trajectory config")
+
+
 def check_compatible(train: DatasetMeta, val: DatasetMeta, force: bool = False) -> list[str]:
     """Refuse a validation file that cannot be compared with the training file; with ``force``
     a different robot, camera intrinsics or labels (same image size and angles) is accepted and
     returned as the lines to warn about and record."""
-    if train.schema_version != val.schema_version:
-        raise DepthnavError(f"schema versions differ: {train.path} is {train.schema_version}, "
-                            f"{val.path} is {val.schema_version}; regenerate one of them")
-    if train.image_size != val.image_size:
-        raise DepthnavError(f"image sizes differ: {train.path} is {train.image_size}, {val.path} is "
-                            f"{val.image_size}; generate both with the same camera")
-    if not np.allclose(train.angles, val.angles):
-        raise DepthnavError(f"{train.path} and {val.path} use different angle grids; generate both "
-                            "with the same trajectory config")
-    if (train.seed, train.split) == (val.seed, val.split):
-        raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
-                            f"{val.split}); make the held-out file with --split test")
+    check_same_grid(train, val)
+    check_held_out(train, val)
     differ = embodiment_differences(train.embodiment, val.embodiment)
     if not differ:
         return []
@@ -102,6 +121,26 @@ def check_compatible(train: DatasetMeta, val: DatasetMeta, force: bool = False) 
         raise DepthnavError(message + "; generate both with the same robot, camera, trajectory and labels, "
                             "or pass --force")
     return [message]
+
+
+def check_held_out(train: DatasetMeta, val: DatasetMeta) -> None:
+    """Refuse a validation file drawn from the training file's scenes (same seed and split)."""
+    if (train.seed, train.split) == (val.seed, val.split):
+        raise DepthnavError(f"{val.path} has the same scenes as {train.path} (seed {val.seed}, split "
+                            f"{val.split}); make the held-out file with --split test")
+
+
+def check_training_files(metas: list[DatasetMeta]) -> None:
+    """Refuse training files that cannot be mixed: each must share the first's image size, angle
+    grid and embodiment (robot, camera, trajectory, labels)."""
+    first = metas[0]
+    for meta in metas[1:]:
+        check_same_grid(first, meta)
+        differ = embodiment_differences(first.embodiment, meta.embodiment)
+        if differ:
+            raise DepthnavError(f"{first.path} and {meta.path} were generated for different embodiments "
+                                f"({'; '.join(differ[:4])}); generate every --data with the same robot, "
+                                "camera, trajectory and labels")
 
 
 def targets_for(meta: DatasetMeta, head: str, tie_tolerance: float) -> np.ndarray:
@@ -139,7 +178,7 @@ class DepthDataset(Dataset):
         self._file: h5py.File | None = None
         self.images: torch.Tensor | None = _read_all(self.path) if in_memory else None
         self.noise = noise
-        self.epoch: int | None = 0 if noise is not None and STREAMS[noise.stream].arity == 2 else None
+        self.epoch: int | None = first_epoch(noise)
         """Keys the noise of each sample with the sample (and, for a stream keyed by (epoch,
         sample) such as ``train/augment``, this epoch); set it before each epoch's loader."""
 
@@ -155,16 +194,20 @@ class DepthDataset(Dataset):
         depth, target = self.__getitems__([index])
         return depth[0], target[0]
 
-    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
-        """The batch of ``indices`` (any order, no repeats): ((B, H, W) depth, (B, ...) targets),
-        with each image's noise (when set) drawn for its index and the current epoch."""
-        images, targets = self._clean(indices)
-        if self.noise is not None:
-            keys = [(int(i),) if self.epoch is None else (self.epoch, int(i)) for i in indices]
-            images = torch.from_numpy(self.noise.batch(images.numpy(), keys))
-        return images, targets
+    @property
+    def in_memory(self) -> bool:
+        """Whether the images were decompressed into memory (then no loader workers are needed)."""
+        return self.images is not None
 
-    def _clean(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch of ``indices`` (any order; a repeated index repeats its sample): ((B, H, W)
+        depth, (B, ...) targets), with each image's noise (when set) drawn for its index and the
+        current epoch."""
+        images, targets = self.clean(indices)
+        return noisy(self.noise, self.epoch, images, indices), targets
+
+    def clean(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch of ``indices`` without noise: ((B, H, W) depth, (B, ...) targets)."""
         idx = torch.as_tensor(indices, dtype=torch.int64)
         if self.images is not None:
             return self.images[idx], self.targets[idx]
@@ -190,6 +233,20 @@ class DepthDataset(Dataset):
         state = dict(self.__dict__)
         state["_file"] = None
         return state
+
+
+def first_epoch(noise: SensorNoise | None) -> int | None:
+    """0 when ``noise`` is keyed by (epoch, sample), as ``train/augment`` is; None otherwise."""
+    return 0 if noise is not None and STREAMS[noise.stream].arity == 2 else None
+
+
+def noisy(noise: SensorNoise | None, epoch: int | None, images: torch.Tensor, indices: list[int]) -> torch.Tensor:
+    """``images`` (B, H, W) with each one's noise drawn for its sample index (and ``epoch``, for a
+    stream keyed by both); ``images`` itself without ``noise``."""
+    if noise is None:
+        return images
+    keys = [(int(i),) if epoch is None else (epoch, int(i)) for i in indices]
+    return torch.from_numpy(noise.batch(images.numpy(), keys))
 
 
 def _read_all(path: Path, block: int = 500) -> torch.Tensor:
@@ -223,7 +280,7 @@ def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, generator: tor
     the batches (a torchrun rank's share), batches come whole from ``__getitems__`` when the
     dataset has it, and worker processes only read from the file."""
     batched = hasattr(dataset, "__getitems__")
-    in_memory = getattr(dataset, "images", None) is not None
+    in_memory = bool(getattr(dataset, "in_memory", False))
     workers = 0 if in_memory else num_workers
     sizes: dict[str, Any] = ({"batch_sampler": batch_sampler} if batch_sampler is not None else
                              {"batch_size": batch_size, "shuffle": shuffle})

@@ -20,6 +20,7 @@ from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, 
 from depthnav.learn.data import DatasetMeta, DepthDataset, make_loader, read_meta
 from depthnav.learn.head_metrics import baseline_outputs, head_metrics
 from depthnav.learn.model import scores
+from depthnav.learn.run_directory import trained_files
 from depthnav.learn.timing import median_seconds
 from depthnav.noise import SensorNoise
 from depthnav.paths import require_new_file
@@ -112,12 +113,16 @@ def _check_embodiment(path: Path, data: Path, ckpt: dict[str, Any], meta: Datase
                                 + ("" if shapes_differ else ", or pass --force"))
         print(f"warning: {message}; evaluated anyway (--force)", file=sys.stderr)
         forced.append(message)
-    trained_on = ckpt["dataset"]
-    if (trained_on["seed"], trained_on["split"], trained_on["n_samples"]) == (meta.seed, meta.split, meta.n_samples):
-        line = (f"{data} is the file {path} was trained on (seed {meta.seed}, split {meta.split}); these "
+    files = trained_files(ckpt)
+    for trained_on in files:
+        if (trained_on["seed"], trained_on["split"], trained_on["n_samples"]) != (meta.seed, meta.split, meta.n_samples):
+            continue
+        which = "the file" if len(files) == 1 else "one of the files"
+        line = (f"{data} is {which} {path} was trained on (seed {meta.seed}, split {meta.split}); these "
                 "metrics are not held-out")
         print(f"warning: {line}", file=sys.stderr)
         forced.append(line)
+        break
     return forced
 
 

@@ -31,6 +31,17 @@ def head_metrics(head: str, outputs: np.ndarray, distance: np.ndarray, angles: n
     return {**best_angle_metrics(outputs, best, angles), **ranked}
 
 
+MAIN_METRICS: dict[str, tuple[str, ...]] = {"collision_free": ("top5_precision", "roc_auc"),
+                                            "best_angle": ("top5_accuracy", "angle_mae"),
+                                            "regression": ("mae", "top5_accuracy")}
+"""The metrics a run's summary names for each head's held-out files (angle_mae and mae: radians)."""
+
+
+def main_metrics_line(head: str, metrics: dict[str, Any]) -> str:
+    """``"top5_precision 0.9913, roc_auc 0.9921"``: the head's main metrics, 4 decimals."""
+    return ", ".join(f"{key} {float(metrics[key]):.4f}" for key in MAIN_METRICS[head])
+
+
 def training_prior(head: str, distance: np.ndarray, angles: np.ndarray, threshold: float,
                    tie_tolerance: float) -> dict[str, Any]:
     """The trivial baseline learned from the training set, in plain lists."""

@@ -21,6 +21,7 @@ from depthnav.config import TrainConfig
 from depthnav.errors import DepthnavError
 from depthnav.learn.data import DepthDataset, make_loader
 from depthnav.learn.distributed import RankBatches, Ranks, gather_rows, global_mean, loss_weight
+from depthnav.learn.mixture import MixedDataset, Mixture, MixtureBatches
 from depthnav.learn.model import DepthNavNet, loss_fn, scores
 from depthnav.learn.run_directory import LAST
 from depthnav.rng import epoch_seed
@@ -54,7 +55,7 @@ def cached_features(model: DepthNavNet, dataset: Dataset, batch_size: int,
     return torch.cat(out)
 
 
-def shared_features(model: DepthNavNet, dataset: DepthDataset, cfg: TrainConfig, device: torch.device,
+def shared_features(model: DepthNavNet, dataset: Dataset, cfg: TrainConfig, device: torch.device,
                     progress: bool, ranks: Ranks, name: str) -> torch.Tensor:
     """Every image's backbone features, each rank computing every world-th image's."""
     mine = torch.utils.data.Subset(dataset, range(ranks.rank, len(dataset), ranks.world))
@@ -78,14 +79,19 @@ def forward_module(model: DepthNavNet, frozen: bool) -> nn.Module:
     return _FromFeatures(model) if frozen else model
 
 
-def epoch_loader(train_set: Dataset, cfg: TrainConfig, epoch: int, ranks: Ranks) -> DataLoader:
+def epoch_loader(train_set: Dataset, cfg: TrainConfig, epoch: int, ranks: Ranks,
+                 mixture: Mixture | None = None) -> DataLoader:
     """The epoch's training batches: torch's shuffle seeded by the run seed and the epoch (under
-    torchrun, this rank's share of the one-process run's batches); each image's noise is drawn
-    afresh each epoch."""
-    generator = torch.Generator().manual_seed(epoch_seed(cfg.seed, epoch))
-    if isinstance(train_set, DepthDataset):
+    torchrun, this rank's share of the one-process run's batches), or with unequal file weights
+    the ``mixture``'s draw from the same seed; each image's noise is drawn afresh each epoch."""
+    seed = epoch_seed(cfg.seed, epoch)
+    generator = torch.Generator().manual_seed(seed)
+    if isinstance(train_set, (DepthDataset, MixedDataset)):
         train_set.epoch = epoch
     workers = 0 if cfg.freeze_backbone else cfg.num_workers
+    if mixture is not None and not mixture.plain:
+        return make_loader(train_set, cfg.batch_size, False, generator, workers,
+                           batch_sampler=MixtureBatches(mixture, cfg.batch_size, seed, ranks))
     if ranks.distributed:
         return make_loader(train_set, cfg.batch_size, False, generator, workers,
                            batch_sampler=RankBatches(len(train_set), cfg.batch_size, epoch_seed(cfg.seed, epoch),
@@ -113,10 +119,11 @@ def validate(model: DepthNavNet, loader: DataLoader, frozen: bool, device: torch
 def train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.optim.Optimizer,
                     frozen: bool, device: torch.device, amp: bool, epoch: int, steps_per_epoch: int,
                     logger: Any, progress: bool, out: Path, forward: Callable[[torch.Tensor], torch.Tensor],
-                    ranks: Ranks = Ranks()) -> float:
+                    ranks: Ranks = Ranks(), lr_at: Callable[[int], float] | None = None) -> float:
     """One epoch through ``forward`` (the model, or its DistributedDataParallel wrapper); the mean
-    training loss over every rank's samples. A loss that is not finite stops the run with one
-    line naming the last good checkpoint in the run directory ``out``."""
+    training loss over every rank's samples. ``lr_at`` gives the learning rate of each global
+    step (:func:`depthnav.learn.schedule.learning_rate`; None: the optimiser's own). A loss that
+    is not finite stops the run with one line naming the last good checkpoint in ``out``."""
     model.train()
     if frozen:
         model.backbone.eval()
@@ -138,6 +145,9 @@ def train_one_epoch(model: DepthNavNet, loader: DataLoader, optimizer: torch.opt
                                     f"stopped and {kept}")
             optimizer.zero_grad(set_to_none=True)
             (loss * loss_weight(len(y), ranks)).backward()  # 1 on one rank
+            if lr_at is not None:
+                for group in optimizer.param_groups:
+                    group["lr"] = lr_at(epoch * steps_per_epoch + step)
             optimizer.step()
             total += value * len(y)
             count += len(y)

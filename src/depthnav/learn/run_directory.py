@@ -25,7 +25,7 @@ LAST, BEST = "last.pt", "best.pt"
 """The checkpoints in a run directory: the latest epoch's, and the best validation loss's."""
 
 RESUME_FREE = frozenset({"epochs", "lr", "device", "num_workers", "memory_budget_mb", "log_images",
-                         "eval_batch_size"})
+                         "eval_batch_size", "few_steps_warning"})
 """Settings a resumed run may change: they only change speed, logging or how long it runs."""
 
 
@@ -66,15 +66,32 @@ def check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
     return saved
 
 
-def check_resume_data(ckpt: dict[str, Any], meta: DatasetMeta) -> None:
-    """A resumed run must read the data it was trained on: the same embodiment and the same file."""
-    saved = ckpt["dataset"]
-    differ = embodiment_differences(checkpoint_embodiment(ckpt), meta.embodiment)
-    differ += [f"{key} {saved[key]!r} vs {value!r}" for key, value in
-               (("seed", meta.seed), ("split", meta.split), ("n_samples", meta.n_samples)) if saved[key] != value]
-    if differ:
-        raise DepthnavError(f"--data {meta.path} is not the file this run was trained on ({'; '.join(differ[:4])}); "
-                            f"resume with {saved['path']} or start a new --out")
+def trained_files(ckpt: dict[str, Any]) -> list[dict[str, Any]]:
+    """The training files a checkpoint records (path, schema_version, seed, split, n_samples,
+    weight), in --data order; a checkpoint from before several files were possible names one,
+    of weight 1."""
+    if "datasets" in ckpt:
+        return list(ckpt["datasets"])
+    return [{**ckpt["dataset"], "weight": 1.0}]
+
+
+def check_resume_data(ckpt: dict[str, Any], metas: list[DatasetMeta], weights: list[float]) -> None:
+    """A resumed run must read the data it was trained on: the same embodiment and the same
+    files, in the same order, with the same weights."""
+    saved = trained_files(ckpt)
+    if len(saved) != len(metas):
+        raise DepthnavError(f"the run was trained on {len(saved)} --data files ({', '.join(s['path'] for s in saved)}), "
+                            f"not {len(metas)}; resume with the same --data list or start a new --out")
+    differ = embodiment_differences(checkpoint_embodiment(ckpt), metas[0].embodiment)
+    for i, (was, meta, weight) in enumerate(zip(saved, metas, weights)):
+        differ += [f"{key} {was[key]!r} vs {value!r}" for key, value in
+                   (("seed", meta.seed), ("split", meta.split), ("n_samples", meta.n_samples)) if was[key] != value]
+        if differ:
+            raise DepthnavError(f"--data {meta.path} is not the file this run was trained on ({'; '.join(differ[:4])}); "
+                                f"resume with {was['path']} or start a new --out")
+        if float(was["weight"]) != weight:
+            raise DepthnavError(f"the run weighted --data {was['path']} by {float(was['weight']):g}, not {weight:g}; "
+                                "resume with the same --data-weights or start a new --out")
 
 
 def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
@@ -132,10 +149,13 @@ def kept(run_dir: Path, out: Path) -> str:
 
 def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
             best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
-            data: Path, noise: NoiseConfig, forced: list[str] | None = None) -> dict[str, Any]:
+            files: list[dict[str, Any]], noise: NoiseConfig, forced: list[str] | None = None) -> dict[str, Any]:
     """The checkpoint of epoch ``epoch``: the model and optimiser state, the CPU RNG state, the
-    resolved config, the training file's generation config and stats, its prior, the epoch's
-    record and provenance (plain values and tensors, so it loads with weights_only=True)."""
+    resolved config, the training data's generation config and (merged) stats, its prior, the
+    training files (``files``: :func:`depthnav.learn.mixture.file_records`; ``dataset`` is the
+    first, as a one-file run always recorded it), the epoch's record and provenance (plain values
+    and tensors, so it loads with weights_only=True)."""
+    first = {key: value for key, value in files[0].items() if key != "weight"}
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
         "rng": torch.get_rng_state(), "best_val_loss": best_loss, "config": dump_yaml(cfg),
@@ -146,8 +166,7 @@ def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConf
         "image_size": list(meta.image_size), "camera": meta.camera,
         "stats": {"mean": torch.from_numpy(meta.mean), "std": torch.from_numpy(meta.std),
                   "valid_fraction": torch.from_numpy(meta.valid_fraction)},
-        "dataset": {"path": str(data), "schema_version": meta.schema_version, "seed": meta.seed,
-                    "split": meta.split, "n_samples": meta.n_samples},
+        "dataset": first, "datasets": files,
         "prior": prior, "metrics": _plain(record),
         "augment": {"setting": cfg.augment, "noise": to_dict(noise)},
         "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),

@@ -40,6 +40,19 @@ def draw_angles(depth: np.ndarray, truth: np.ndarray, predicted: np.ndarray, cam
     return (img * 255).astype(np.uint8)
 
 
+def file_labels(paths: list[str]) -> list[str]:
+    """A TensorBoard label per file: its stem, with ``_2``, ``_3``... for stems already used."""
+    labels: list[str] = []
+    for path in paths:
+        stem, n = Path(path).stem, 1
+        label = stem
+        while label in labels:
+            n += 1
+            label = f"{stem}_{n}"
+        labels.append(label)
+    return labels
+
+
 class RunLogger:
     def __init__(self, log_dir: Path, cfg: TrainConfig, steps_per_epoch: int, start_epoch: int) -> None:
         from torch.utils.tensorboard import SummaryWriter  # tensorboard: heavy, and only for training
@@ -61,10 +74,12 @@ class RunLogger:
         w.add_scalar("train/lr", record["lr"], step)
         w.add_scalar("perf/train_samples_per_s", record["samples_per_s"], step)
         w.add_scalar("perf/epoch_seconds", record["epoch_seconds"], step)
-        for key in SCALARS:
-            value = record["metrics"].get(key)
-            if value is not None and not (isinstance(value, float) and math.isnan(value)):
-                w.add_scalar(f"val/{key}", value, step)
+        self._metrics("val", record["metrics"], step)
+        by_file = record.get("val_by_file", {})
+        if len(by_file) > 1:  # val/ holds the first file's; each file's under val_by_file/STEM/
+            for label, entry in zip(file_labels(list(by_file)), by_file.values()):
+                w.add_scalar(f"val_by_file/{label}/loss", entry["val_loss"], step)
+                self._metrics(f"val_by_file/{label}", entry["metrics"], step)
         n = min(self.cfg.log_images, len(outputs))
         if n == 0:
             return
@@ -77,6 +92,12 @@ class RunLogger:
             truth, pred = self._per_angle(outputs[i], targets[i], angles)
             pictures.append(draw_angles(self._images[i], truth, pred, val.embodiment.camera, angles))
         w.add_images("images/val_true_top_pred_bottom", np.stack(pictures), step, dataformats="NCHW")
+
+    def _metrics(self, prefix: str, metrics: dict[str, Any], step: int) -> None:
+        for key in SCALARS:
+            value = metrics.get(key)
+            if value is not None and not (isinstance(value, float) and math.isnan(value)):
+                self.writer.add_scalar(f"{prefix}/{key}", value, step)
 
     def _per_angle(self, output: Any, target: Any, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         head = self.cfg.head

@@ -1,10 +1,14 @@
-"""`depthnav train`: fine-tune a network on a generated dataset, evaluating after every epoch.
+"""`depthnav train`: fine-tune a network on generated datasets, evaluating after every epoch.
 
+One or several training files (mixed by per-file weights, :mod:`depthnav.learn.mixture`) and
+one or several held-out files, each validated every epoch (the first chooses ``best.pt``).
 Runs are deterministic on the CPU: the initialisation, each epoch's shuffle (seeded by the run
-seed and the epoch) and dropout (the CPU RNG state is checkpointed) are reproduced exactly, so a
-resumed run ends with the same weights as an uninterrupted one. The stage sets the run up here and
-runs its epochs; one epoch's passes are in :mod:`depthnav.learn.loop`, the run directory's
-checkpoints and resume checks in :mod:`depthnav.learn.run_directory`.
+seed and the epoch), the learning rate (a function of the step, :mod:`depthnav.learn.schedule`)
+and dropout (the CPU RNG state is checkpointed) are reproduced exactly, so a resumed run ends
+with the same weights as an uninterrupted one. The stage sets the run up here and runs its
+epochs; its inputs are checked in :mod:`depthnav.learn.inputs`, one epoch's passes are in
+:mod:`depthnav.learn.loop`, the run directory's checkpoints and resume checks in
+:mod:`depthnav.learn.run_directory`.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import torch
@@ -25,15 +29,16 @@ from depthnav.config import TrainConfig, load_config
 from depthnav.config.noise import NoiseConfig, resolve_noise
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.learn.checkpoint import build_model
-from depthnav.learn.data import (MIB, DatasetMeta, DepthDataset, check_compatible, images_nbytes, make_loader,
-                                 read_meta, targets_for)
-from depthnav.learn.distributed import RankBatches, Ranks, launched, start, stop, wrap
-from depthnav.learn.head_metrics import head_metrics, training_prior
+from depthnav.learn.data import MIB, DatasetMeta, DepthDataset, images_nbytes, make_loader, targets_for
+from depthnav.learn.distributed import Ranks, launched, start, stop, wrap
+from depthnav.learn.head_metrics import head_metrics, main_metrics_line, training_prior
+from depthnav.learn.inputs import TrainInputs, as_paths, check_inputs, few_steps_warning
 from depthnav.learn.loop import (epoch_loader, forward_module, peak_rss_mib, pick_device, shared_features,
                                  train_one_epoch, validate)
+from depthnav.learn.mixture import MixedDataset, file_records, parse_weights
 from depthnav.learn.model import DepthNavNet
-from depthnav.learn.run_directory import (BEST, LAST, check_resume, check_resume_data, kept, payload,
-                                          resume_checkpoint, write_pair)
+from depthnav.learn.run_directory import BEST, LAST, kept, payload, write_pair
+from depthnav.learn.schedule import learning_rate, total_steps
 from depthnav.learn.tensorboard_log import RunLogger
 from depthnav.learn.weights import load_alexnet_weights
 from depthnav.noise import SensorNoise
@@ -53,21 +58,21 @@ class TrainResult:
 class _Run:
     """A training run once its inputs are checked and its model built: what its epochs use."""
 
-    cfg: TrainConfig
+    inputs: TrainInputs
     ranks: Ranks
     device: torch.device
     model: DepthNavNet
     optimizer: torch.optim.Optimizer
-    train_meta: DatasetMeta
-    val_meta: DatasetMeta
     run_dir: Path
     """Where the checkpoints go: ``out``, or ``OUT.new`` while an overwrite is under way."""
-    data: Path
-    val: Path
-    forced: list[str]
-    """Embodiment mismatches of ``val`` accepted with --force."""
-    ckpt: dict[str, Any] | None
-    """The checkpoint resumed from (None for a fresh run)."""
+
+    @property
+    def cfg(self) -> TrainConfig:
+        return self.inputs.cfg
+
+    @property
+    def ckpt(self) -> dict[str, Any] | None:
+        return self.inputs.ckpt
 
     @property
     def amp(self) -> bool:
@@ -80,8 +85,9 @@ class _Data:
     """A run's training and validation samples, as its epochs read them."""
 
     train_set: Dataset
-    val_set: Dataset
-    val_targets: np.ndarray
+    val_sets: list[Dataset]
+    """One per --val file, in order."""
+    val_targets: list[np.ndarray]
     noise: NoiseConfig
     """The resolved training-image augmentation."""
     in_memory: bool
@@ -90,9 +96,22 @@ class _Data:
     """Seconds spent caching the frozen backbone's features (0 without --freeze-backbone)."""
 
 
-def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = False,
-          overwrite: bool = False, progress: bool = True, force: bool = False) -> TrainResult:
-    """Train ``cfg`` on ``data``, evaluate on ``val`` every epoch, checkpoint into ``out``.
+@dataclass
+class _Files:
+    """The files a run was asked to read."""
+
+    data: list[Path]
+    val: list[Path]
+    weights: list[float] | None
+    """One per ``data`` file (None: all 1)."""
+
+
+def train(cfg: TrainConfig, data: Path | Sequence[Path], val: Path | Sequence[Path], out: Path,
+          resume: bool = False, overwrite: bool = False, progress: bool = True, force: bool = False,
+          weights: Sequence[float] | None = None) -> TrainResult:
+    """Train ``cfg`` on ``data`` (one file or several, mixed by ``weights``: one per file,
+    default all 1, see :mod:`depthnav.learn.mixture`), evaluate on each ``val`` file every epoch
+    (the first chooses ``best.pt``), checkpoint into ``out``.
 
     ``out`` is locked for the run (a second run on it is refused). An ``overwrite`` trains into
     ``OUT.new`` and replaces ``out`` only when the run is complete. ``force`` accepts a ``val``
@@ -102,22 +121,23 @@ def train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool = Fal
     out = Path(out)
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
+    files = _Files(as_paths(data, "--data"), as_paths(val, "--val"), None if weights is None else list(weights))
     ranks = launched()
     try:
         if not ranks.main:
-            return _train(cfg, data, val, out, resume, overwrite, False, force, ranks)
-        return _train_locked(cfg, data, val, out, resume, overwrite, progress, force, ranks)
+            return _train(cfg, files, out, resume, overwrite, False, force, ranks)
+        return _train_locked(cfg, files, out, resume, overwrite, progress, force, ranks)
     finally:
         stop()
 
 
-def _train_locked(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
+def _train_locked(cfg: TrainConfig, files: _Files, out: Path, resume: bool, overwrite: bool,
                   progress: bool, force: bool, ranks: Ranks) -> TrainResult:
     with OutputLock(out):
         replacing = overwrite and not resume and out.is_dir()
         existed = out.exists()
         try:
-            return _train(cfg, data, val, out, resume, overwrite, progress, force, ranks)
+            return _train(cfg, files, out, resume, overwrite, progress, force, ranks)
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 raise Interrupted(kept(aside(out) if replacing else out, out), signal_name(exc)) from None
@@ -141,20 +161,26 @@ def _loader_killed_by(exc: RuntimeError) -> str | None:
     return "Ctrl-C" if "Interrupt" in text else "SIGTERM"
 
 
-def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, overwrite: bool,
+def _train(cfg: TrainConfig, files: _Files, out: Path, resume: bool, overwrite: bool,
            progress: bool, force: bool = False, ranks: Ranks = Ranks()) -> TrainResult:
-    cfg, train_meta, val_meta, forced, ckpt = _check_inputs(cfg, data, val, out, resume, force, ranks)
+    inputs = check_inputs(cfg, files.data, files.val, out, resume, force, ranks, files.weights)
+    cfg, ckpt, mixture = inputs.cfg, inputs.ckpt, inputs.mixture
     device = pick_device(cfg.device)
     start(ranks, device)
     state = load_alexnet_weights(cfg.weights) if cfg.arch == "alexnet" and ckpt is None else None
     run_dir = out
     if ckpt is None and ranks.main:  # inputs checked first
-        run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True, inputs=(data, val))
-    if cfg.batch_size > train_meta.n_samples and ranks.main:
-        print(f"warning: batch_size {cfg.batch_size} exceeds the {train_meta.n_samples} samples of {data}: each "
+        run_dir = prepare_output(out, overwrite=overwrite, directory=True, resumable=True,
+                                 inputs=(*files.data, *files.val))
+    if cfg.batch_size > mixture.epoch_samples and ranks.main:
+        where = files.data[0] if len(files.data) == 1 else "the --data files"
+        print(f"warning: batch_size {cfg.batch_size} exceeds the {mixture.epoch_samples} samples of {where}: each "
               "epoch is a single batch", file=sys.stderr)
-    model, optimizer = _model_and_optimizer(cfg, train_meta, state, device, ckpt)
-    run = _Run(cfg, ranks, device, model, optimizer, train_meta, val_meta, run_dir, data, val, forced, ckpt)
+    warning = few_steps_warning(cfg, mixture, ranks) if ckpt is None and ranks.main else None
+    if warning is not None:
+        print(warning, file=sys.stderr)
+    model, optimizer = _model_and_optimizer(cfg, inputs.train_meta, state, device, ckpt)
+    run = _Run(inputs, ranks, device, model, optimizer, run_dir)
     sets = _load_data(run, progress)
     if ckpt is not None:
         torch.set_rng_state(ckpt["rng"])  # after feature caching, which draws no random numbers
@@ -162,25 +188,6 @@ def _train(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, ove
     if ranks.main:
         replace_directory(run_dir, out)
     return result
-
-
-def _check_inputs(cfg: TrainConfig, data: Path, val: Path, out: Path, resume: bool, force: bool,
-                  ranks: Ranks) -> tuple[TrainConfig, DatasetMeta, DatasetMeta, list[str], dict[str, Any] | None]:
-    """The config to train (a resumed run's own), both files' metadata, the embodiment mismatches
-    accepted with ``force`` (warned on rank 0) and the checkpoint resumed from."""
-    cfg.validate()
-    if cfg.batch_size < ranks.world:
-        raise DepthnavError(f"batch_size {cfg.batch_size} is the global batch and must be at least the "
-                            f"{ranks.world} training processes; raise --batch-size")
-    train_meta, val_meta = read_meta(data, cfg.labels), read_meta(val, cfg.labels)
-    forced = check_compatible(train_meta, val_meta, force)
-    for line in forced if ranks.main else []:
-        print(f"warning: {line}; trained anyway (--force, recorded in the checkpoints)", file=sys.stderr)
-    ckpt = resume_checkpoint(out, resume)
-    if ckpt is not None:
-        cfg = check_resume(cfg, ckpt)
-        check_resume_data(ckpt, train_meta)
-    return cfg, train_meta, val_meta, forced, ckpt
 
 
 def _model_and_optimizer(cfg: TrainConfig, meta: DatasetMeta, state: dict[str, torch.Tensor] | None,
@@ -206,57 +213,64 @@ def _model_and_optimizer(cfg: TrainConfig, meta: DatasetMeta, state: dict[str, t
 
 
 def _load_data(run: _Run, progress: bool) -> _Data:
-    """The samples: decompressed into memory when both files' images fit memory_budget_mb, else
-    read batch by batch; the training images noisy when augmented; with a frozen backbone, the
-    cached features instead of the images (each rank caches its share; every rank gets all)."""
-    cfg, train_meta, val_meta = run.cfg, run.train_meta, run.val_meta
-    train_targets = targets_for(train_meta, cfg.head, cfg.tie_tolerance)
-    val_targets = targets_for(val_meta, cfg.head, cfg.tie_tolerance)
-    dataset_bytes = images_nbytes(train_meta) + images_nbytes(val_meta)
+    """The samples: decompressed into memory when every file's images fit memory_budget_mb, else
+    read batch by batch; several training files as one :class:`MixedDataset`; the training
+    images noisy when augmented; with a frozen backbone, the cached features instead of the
+    images (each rank caches its share; every rank gets all)."""
+    cfg, metas, val_metas = run.cfg, run.inputs.train_metas, run.inputs.val_metas
+    val_targets = [targets_for(meta, cfg.head, cfg.tie_tolerance) for meta in val_metas]
+    dataset_bytes = sum(images_nbytes(meta) for meta in [*metas, *val_metas])
     in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
     noise = resolve_noise(cfg.augment, "augment")
-    augment = SensorNoise(noise, train_meta.embodiment.camera, "train/augment", cfg.seed) if noise.active else None
-    train_set: Dataset = DepthDataset(train_meta.path, train_targets, in_memory, augment)
-    val_set: Dataset = DepthDataset(val_meta.path, val_targets, in_memory)
+    augment = SensorNoise(noise, metas[0].embodiment.camera, "train/augment", cfg.seed) if noise.active else None
+    parts = [DepthDataset(meta.path, targets_for(meta, cfg.head, cfg.tie_tolerance), in_memory,
+                          augment if len(metas) == 1 else None) for meta in metas]
+    train_set: Dataset = parts[0] if len(parts) == 1 else MixedDataset(parts, augment)
+    val_sets: list[Dataset] = [DepthDataset(meta.path, targets, in_memory) for meta, targets in zip(val_metas, val_targets)]
     feature_seconds = 0.0
     if cfg.freeze_backbone:
         t0 = time.perf_counter()
-        train_set = TensorDataset(shared_features(run.model, train_set, cfg, run.device, progress, run.ranks, "train"),
-                                  train_set.targets)
-        val_set = TensorDataset(shared_features(run.model, val_set, cfg, run.device, progress, run.ranks, "val"),
-                                val_set.targets)
+        train_set, *val_sets = [
+            TensorDataset(shared_features(run.model, dataset, cfg, run.device, progress, run.ranks, name),
+                          dataset.targets)
+            for dataset, name in [(train_set, "train"), *((v, "val") for v in val_sets)]]
         feature_seconds = time.perf_counter() - t0
-    return _Data(train_set, val_set, val_targets, noise, in_memory, dataset_bytes, feature_seconds)
+    return _Data(train_set, val_sets, val_targets, noise, in_memory, dataset_bytes, feature_seconds)
 
 
 def _epochs(run: _Run, sets: _Data, progress: bool, out: Path) -> TrainResult:
     """Every epoch not yet run: train on every rank; on rank 0 validate, log and checkpoint."""
-    cfg, ranks, ckpt, frozen = run.cfg, run.ranks, run.ckpt, run.cfg.freeze_backbone
-    val_loader = make_loader(sets.val_set, cfg.eval_batch_size, shuffle=False, num_workers=cfg.num_workers)
-    meta = run.train_meta
+    cfg, ranks, ckpt, frozen, mixture = run.cfg, run.ranks, run.ckpt, run.cfg.freeze_backbone, run.inputs.mixture
+    val_loaders = [make_loader(v, cfg.eval_batch_size, shuffle=False, num_workers=cfg.num_workers)
+                   for v in sets.val_sets]
+    meta = run.inputs.train_meta
     prior = training_prior(cfg.head, meta.distance, meta.angles, meta.threshold, cfg.tie_tolerance)
     start_epoch = int(ckpt["epoch"]) + 1 if ckpt is not None else 0
     best_loss = float(ckpt["best_val_loss"]) if ckpt is not None else math.inf
     best_epoch = int(ckpt.get("best_epoch", -1)) if ckpt is not None else -1
-    steps_per_epoch = len(RankBatches(len(sets.train_set), cfg.batch_size, 0, ranks))  # one rank: ceil(n / batch)
+    steps_per_epoch = mixture.steps(cfg.batch_size, ranks)  # one rank: ceil(epoch samples / batch)
+    steps = total_steps(cfg, steps_per_epoch)
     logger: Any = RunLogger(run.run_dir / "tb", cfg, steps_per_epoch, start_epoch) if ranks.main else _Silent()
     trainer = wrap(forward_module(run.model, frozen), ranks, run.device)
     result = TrainResult(out, 0, best_loss)
     try:
         for epoch in range(start_epoch, cfg.epochs):
-            loader = epoch_loader(sets.train_set, cfg, epoch, ranks)
+            loader = epoch_loader(sets.train_set, cfg, epoch, ranks, mixture)
             t0 = time.perf_counter()
             train_loss = train_one_epoch(run.model, loader, run.optimizer, frozen, run.device, run.amp, epoch,
-                                         steps_per_epoch, logger, progress, run.run_dir, trainer, ranks)
+                                         steps_per_epoch, logger, progress, run.run_dir, trainer, ranks,
+                                         lambda step: learning_rate(cfg, step, steps))
             epoch_seconds = time.perf_counter() - t0
             if not ranks.main:
                 continue  # rank 0 validates and writes; the others go on to the next epoch
-            record, outputs = _validate_epoch(run, sets, val_loader, epoch, train_loss, epoch_seconds)
-            logger.epoch(record, outputs, run.val_meta, sets.val_targets)
+            record, outputs = _validate_epoch(run, sets, val_loaders, epoch, train_loss, epoch_seconds)
+            logger.epoch(record, outputs, run.inputs.val_metas[0], sets.val_targets[0])
             result.history.append(record)
             if record["val_loss"] < best_loss:
                 best_loss, best_epoch = record["val_loss"], epoch
-            _checkpoint(run, sets, prior, record, epoch, best_loss, best_epoch)
+            schedule = {"lr_schedule": cfg.lr_schedule, "warmup_steps": cfg.warmup_steps, "total_steps": steps,
+                        "step": (epoch + 1) * steps_per_epoch}
+            _checkpoint(run, sets, prior, record, epoch, best_loss, best_epoch, schedule)
             result.epochs_run += 1
             result.best_val_loss = best_loss
     finally:
@@ -267,30 +281,40 @@ def _epochs(run: _Run, sets: _Data, progress: bool, out: Path) -> TrainResult:
     return result
 
 
-def _validate_epoch(run: _Run, sets: _Data, val_loader: DataLoader, epoch: int, train_loss: float,
+def _validate_epoch(run: _Run, sets: _Data, val_loaders: list[DataLoader], epoch: int, train_loss: float,
                     epoch_seconds: float) -> tuple[dict[str, Any], np.ndarray]:
-    """The epoch's record (losses, throughput, memory and the validation metrics) and the
-    activated validation outputs."""
-    cfg, val_meta = run.cfg, run.val_meta
-    outputs, val_loss = validate(run.model, val_loader, cfg.freeze_backbone, run.device, run.amp)
-    metrics = head_metrics(cfg.head, outputs, val_meta.distance, val_meta.angles, val_meta.threshold,
-                           cfg.tie_tolerance)
-    return {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss,
-            "samples_per_s": len(sets.train_set) / epoch_seconds, "epoch_seconds": epoch_seconds,
+    """The epoch's record (losses, throughput, memory, the first held-out file's loss and
+    metrics, and ``val_by_file``: every held-out file's, by path) and the first file's activated
+    validation outputs."""
+    cfg = run.cfg
+    by_file: dict[str, dict[str, Any]] = {}
+    first: np.ndarray | None = None
+    for meta, loader in zip(run.inputs.val_metas, val_loaders):
+        outputs, val_loss = validate(run.model, loader, cfg.freeze_backbone, run.device, run.amp)
+        metrics = head_metrics(cfg.head, outputs, meta.distance, meta.angles, meta.threshold, cfg.tie_tolerance)
+        by_file[str(meta.path)] = {"val_loss": val_loss, "metrics": metrics}
+        first = outputs if first is None else first
+    assert first is not None  # at least one --val file
+    main = by_file[str(run.inputs.val_metas[0].path)]
+    return {"epoch": epoch, "train_loss": train_loss, "val_loss": main["val_loss"],
+            "samples_per_s": run.inputs.mixture.epoch_samples / epoch_seconds, "epoch_seconds": epoch_seconds,
             "feature_cache_seconds": sets.feature_seconds, "lr": run.optimizer.param_groups[0]["lr"],
             "in_memory": sets.in_memory, "dataset_mib": sets.dataset_bytes / MIB, "peak_rss_mib": peak_rss_mib(),
-            "metrics": metrics}, outputs
+            "metrics": main["metrics"], "val_by_file": by_file}, first
 
 
 def _checkpoint(run: _Run, sets: _Data, prior: dict[str, Any], record: dict[str, Any], epoch: int,
-                best_loss: float, best_epoch: int) -> None:
+                best_loss: float, best_epoch: int, schedule: dict[str, Any]) -> None:
     """Write the epoch's ``last.pt`` (and ``best.pt`` when it is the best) into the run directory."""
-    saved = payload(run.model, run.optimizer, run.cfg, epoch, best_loss, run.train_meta, prior, record, run.data,
-                    sets.noise, run.forced)
+    inputs = run.inputs
+    files = file_records(inputs.train_metas, list(inputs.mixture.weights))
+    saved = payload(run.model, run.optimizer, run.cfg, epoch, best_loss, inputs.train_meta, prior, record, files,
+                    sets.noise, inputs.forced)
     saved["best_epoch"] = best_epoch
-    val_meta = run.val_meta
-    saved["val_dataset"] = {"path": str(run.val), "seed": val_meta.seed, "split": val_meta.split,
-                            "n_samples": val_meta.n_samples}
+    saved["schedule"] = schedule
+    held_out = [{"path": str(m.path), "seed": m.seed, "split": m.split, "n_samples": m.n_samples}
+                for m in inputs.val_metas]
+    saved["val_dataset"], saved["val_datasets"] = held_out[0], held_out
     write_pair(run.run_dir, saved)
 
 
@@ -303,11 +327,13 @@ class _Silent:
     epoch = close = step
 
 
-def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: Path, resume: bool,
-        overwrite: bool, force: bool = False) -> str:
-    """`depthnav train`: load the config, train, and return the lines to print."""
+def run(config: Path | None, overrides: list[str], data: Path | list[Path], val: Path | list[Path], out: Path,
+        resume: bool, overwrite: bool, force: bool = False, data_weights: str | None = None) -> str:
+    """`depthnav train`: load the config, train, and return the lines to print (``data_weights``:
+    the --data-weights text, "1,0.5")."""
     cfg = load_config(TrainConfig, config, overrides)
-    result = train(cfg, data, val, out, resume=resume, overwrite=overwrite, force=force)
+    result = train(cfg, data, val, out, resume=resume, overwrite=overwrite, force=force,
+                   weights=parse_weights(data_weights))
     if not launched().main:
         return ""  # rank 0 prints
     lines = []
@@ -318,5 +344,8 @@ def run(config: Path | None, overrides: list[str], data: Path, val: Path, out: P
         where = "decompressed into memory" if last["in_memory"] else "read from HDF5 (over memory_budget_mb)"
         lines.append(f"data: {last['dataset_mib']:.0f} MiB of images, {where}; peak resident memory "
                      f"{last['peak_rss_mib']:.0f} MiB; last epoch {last['samples_per_s']:.0f} samples/s")
+        lines.append(f"held-out metrics of the last epoch ({cfg.head}):")
+        lines += [f"  {path}: {main_metrics_line(cfg.head, entry['metrics'])}, val loss {entry['val_loss']:.4f}"
+                  for path, entry in last["val_by_file"].items()]
     lines.append(f"checkpoints in {out} (best: {out / BEST}); TensorBoard: tensorboard --logdir {out / 'tb'}")
     return "\n".join(lines)
