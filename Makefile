@@ -93,7 +93,7 @@ robustness: install
 	test -f $(ROBUST)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --renderer gl --samples 1000 \
 	  --seed 0 --split test --out $(ROBUST)/test.h5 --workers 2
 	for aug in none kinect; do \
-	  $(DEPTHNAV) train --config configs/train.yaml --arch compact --head collision_free --epochs 12 --seed 0 \
+	  $(DEPTHNAV) train --config configs/train.yaml --arch compact --head collision_free --epochs 12 --batch-size 600 --seed 0 \
 	    --augment $$aug --data $(ROBUST)/train.h5 --val $(ROBUST)/test.h5 --out $(ROBUST)/run_$$aug --overwrite && \
 	  $(DEPTHNAV) export --checkpoint $(ROBUST)/run_$$aug/best.pt --out $(ROBUST)/model_$$aug.pt --overwrite || exit 1; \
 	done
@@ -117,7 +117,7 @@ architectures: install
 	test -f $(ARCH_DIR)/test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml --samples 1000 --seed 0 \
 	  --split test --out $(ARCH_DIR)/test.h5 --workers 2
 	for arch in compact compact_small; do \
-	  $(DEPTHNAV) train --config configs/train.yaml --arch $$arch --head collision_free --epochs 12 --seed 0 \
+	  $(DEPTHNAV) train --config configs/train.yaml --arch $$arch --head collision_free --epochs 12 --batch-size 600 --seed 0 \
 	    --data $(ARCH_DIR)/train.h5 --val $(ARCH_DIR)/test.h5 --out $(ARCH_DIR)/run_$$arch --overwrite && \
 	  $(DEPTHNAV) export --checkpoint $(ARCH_DIR)/run_$$arch/best.pt --out $(ARCH_DIR)/model_$$arch.pt --overwrite && \
 	  $(DEPTHNAV) export --checkpoint $(ARCH_DIR)/run_$$arch/best.pt --format onnx --out $(ARCH_DIR)/model_$$arch.onnx \
@@ -163,7 +163,7 @@ stack: install
 # and of mixed objects with --augment kinect, each checked on 1,000 held-out samples of its kind;
 # then the DAgger model (`make dagger`). Finished files are kept (delete one to make it again).
 MODELS := data/models
-MODEL_TRAIN := --config configs/train.yaml --arch compact --head collision_free --seed 0 --overwrite
+MODEL_TRAIN := --config configs/train.yaml --arch compact --head collision_free --epochs 12 --seed 0 --overwrite
 MODEL_SETS := "cans|" "mixed|--set scene.family=mixed"
 MODEL_RUNS := "cans|cans|none" "mixed|mixed|none" "mixed_kinect|mixed|kinect"
 
@@ -191,7 +191,8 @@ models: install
 # --from-run`, with pose jitter), and trains model i+1 from scratch on the mixed start-pose set
 # plus every on-policy file so far. Model 0 is `make models`' mixed model. Then every model is
 # driven through held-out worlds (seed 1: sector_sparse, sector_dense, the indoor world file, the
-# forest at 13 and 16 barrels) and evaluated offline on start-pose and on-policy test images (a
+# forest at 13 and 16 barrels) under the paper's stack and the full one of `make stack` (seen map,
+# visual recovery, memory), and evaluated offline on start-pose and on-policy test images (a
 # seed-1 drive of model 0 in the training worlds), and `dagger_table` prints the README's table.
 DAGGER := data/dagger
 DAGGER_ITERATIONS := 2
@@ -200,6 +201,8 @@ DAGGER_TRAIN_WORLDS := "forest|--barrels 13,16 --scenes 25" "sector_sparse|--wor
 DAGGER_EVAL_WORLDS := "sector_sparse|--world sector_sparse" "sector_dense|--world sector_dense" \
   "indoor|--world configs/worlds/indoor.yaml" "forest|--barrels 13,16 --scenes 50"
 DAGGER_FROM_RUN := --jitter 0.05,0.05,0.05 --workers 2 --overwrite
+DAGGER_STACKS := "paper|" "memory|$(SEEN) --set planner.recovery=visual --set planner.memory=egocylindrical \
+  --set planner.costmap.clearing_range=3"
 
 dagger: install
 	test -f $(MODELS)/mixed.pt || $(MAKE) models
@@ -244,11 +247,11 @@ dagger-eval: install
 	  $(DEPTHNAV) evaluate $$checkpoints --data $(DAGGER)/eval/onpolicy_test_$$name.h5 \
 	    --json $(DAGGER)/eval/offline_onpolicy_$$name.json > /dev/null || exit 1; \
 	done
-	for i in $$(seq 0 $(DAGGER_ITERATIONS)); do for world in $(DAGGER_EVAL_WORLDS); do name=$${world%%|*}; \
-	  out=$(DAGGER)/eval/iter$$i/$$name; mkdir -p $(DAGGER)/eval/iter$$i; \
+	for i in $$(seq 0 $(DAGGER_ITERATIONS)); do for stack in $(DAGGER_STACKS); do for world in $(DAGGER_EVAL_WORLDS); do \
+	  out=$(DAGGER)/eval/iter$$i/$${stack%%|*}/$${world%%|*}; mkdir -p $(DAGGER)/eval/iter$$i/$${stack%%|*}; \
 	  test -f $$out/episodes.csv || $(DEPTHNAV) navigate --model $(DAGGER)/iter$$i/model.pt $(DAGGER_NAV) --seed 1 \
-	    $${world#*|} --out $$out > /dev/null || exit 1; \
-	done; done
+	    $${world#*|} $${stack#*|} --out $$out > /dev/null || exit 1; \
+	done; done; done
 	$(PY) -m depthnav.navigate.dagger_table $(DAGGER) $$(test -d $(STACK_DIR) && echo $(STACK_DIR))
 
 clean:

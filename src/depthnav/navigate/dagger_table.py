@@ -1,8 +1,9 @@
-"""The README's DAgger table from the files of ``make dagger``: one row per iteration (model 0 is
-the start-pose model), with the on-policy samples it was trained on, its offline top-5 precision
-and ROC AUC on start-pose and on-policy test images, and the learned to-goal planner's closed-loop
-success (95% Wilson interval) and checks per replanning in each held-out world; then the best
-classical planner of ``make stack``'s paper rows in the same worlds, when given.
+"""The README's DAgger tables from the files of ``make dagger``: offline, one row per model (model
+0 is the start-pose model) with the on-policy samples it was trained on and its top-5 precision
+and ROC AUC on start-pose and on-policy test images; closed loop, one row per stack and held-out
+world with the learned to-goal planner's success (95% Wilson interval) and checks per
+replanning for each model, and the best classical planner of ``make stack`` in the same stack and
+world, when its directory is given.
 
 ``python -m depthnav.navigate.dagger_table DAGGER_DIR [STACK_DIR]``.
 """
@@ -30,16 +31,17 @@ def _offline(root: Path) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def _worlds(root: Path, iteration: int) -> dict[str, list[dict[str, Any]]]:
-    """Held-out world -> the learned planner's summary entries (one per barrel count)."""
+def _closed_loop(root: Path, iteration: int) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """(stack, held-out world) -> model ``iteration``'s summary entries (one per barrel count),
+    from ``eval/iter<i>/<stack>/<world>/summary.json``."""
     found = {}
-    for summary in sorted((root / "eval" / f"iter{iteration}").glob("*/summary.json")):
-        found[summary.parent.name] = json.loads(summary.read_text())
+    for summary in sorted((root / "eval" / f"iter{iteration}").glob("*/*/summary.json")):
+        found[(summary.parent.parent.name, summary.parent.name)] = json.loads(summary.read_text())
     return found
 
 
 def _label(world: str, entry: dict[str, Any]) -> str:
-    return f"{world} {entry['barrels']}" if world == "forest" else world
+    return f"forest, {entry['barrels']} barrels" if world == "forest" else world
 
 
 def success_cell(entry: dict[str, Any]) -> str:
@@ -58,39 +60,60 @@ def _onpolicy_samples(root: Path, iteration: int) -> int:
     return total
 
 
-def rows(root: Path, stack: Path | None = None) -> list[str]:
-    """The table's markdown lines."""
+def _iterations(root: Path) -> list[int]:
+    return sorted(int(p.name[4:]) for p in (root / "eval").glob("iter*") if p.name[4:].isdigit())
+
+
+def _model_name(i: int) -> str:
+    return f"DAgger {i}" if i else "start-pose (0)"
+
+
+def offline_rows(root: Path) -> list[str]:
+    """The offline table: one row per model, top-5 precision / ROC AUC on each test set."""
     offline = _offline(root)
-    iterations = sorted(int(p.name[4:]) for p in (root / "eval").glob("iter*") if p.name[4:].isdigit())
-    worlds = _worlds(root, iterations[0]) if iterations else {}
-    columns = [_label(w, e) for w, entries in worlds.items() for e in entries]
-    head = ["model", "on-policy samples"] + [f"top-5 / AUC, {n.replace('_', ' ')}" for n in offline] + columns
+    head = ["model", "on-policy samples"] + [f"top-5 / AUC, {n.replace('_', ' ')}" for n in offline]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for i in iterations:
-        cells = [f"DAgger {i}" if i else "start-pose (0)", str(_onpolicy_samples(root, i))]
+    for i in _iterations(root):
+        cells = [_model_name(i), str(_onpolicy_samples(root, i))]
         for name in offline:
             m = offline[name][i] if i < len(offline[name]) else None
             cells.append(f"{m['top5_precision']:.3f} / {m['roc_auc']:.3f}" if m else "")
-        for entries in _worlds(root, i).values():
-            cells += [success_cell(e) for e in entries]
         lines.append("| " + " | ".join(cells) + " |")
-    if stack is not None:
-        lines.append(_classical(stack, worlds, len(offline)))
     return lines
 
 
-def _classical(stack: Path, worlds: dict[str, list[dict[str, Any]]], n_offline: int) -> str:
-    """The best classical planner's row (``make stack``'s paper stack, PiPS) in the same worlds."""
-    cells = ["best classical (paper stack)", ""] + [""] * n_offline
-    for world, entries in worlds.items():
-        path = stack / world / "paper" / "summary.json"
-        found = json.loads(path.read_text()) if path.is_file() else []
-        for entry in entries:
-            rivals = [e for e in found if e["planner"] in CLASSICAL and e["knowledge"] == "perception"
-                      and e.get("barrels") == entry.get("barrels")]
-            best = max(rivals, key=lambda e: e["success"], default=None)
-            cells.append(f"{best['planner']} {success_cell(best)}" if best else "")
-    return "| " + " | ".join(cells) + " |"
+def closed_loop_rows(root: Path, stack: Path | None = None) -> list[str]:
+    """The closed-loop table: one row per stack and held-out world (and barrel count), one
+    column per model, then the best classical planner of ``make stack`` in that stack and world."""
+    iterations = _iterations(root)
+    runs = {i: _closed_loop(root, i) for i in iterations}
+    head = ["stack", "world"] + [_model_name(i) for i in iterations] + (["best classical"] if stack else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, entries in (runs[iterations[0]].items() if iterations else []):
+        for j, entry in enumerate(entries):
+            cells = [key[0], _label(key[1], entry)]
+            for i in iterations:
+                found = runs[i].get(key, [])
+                cells.append(success_cell(found[j]) if j < len(found) else "")
+            if stack is not None:
+                cells.append(_classical(stack, key, entry))
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def rows(root: Path, stack: Path | None = None) -> list[str]:
+    """Both tables' markdown lines, a blank line between."""
+    return offline_rows(root) + [""] + closed_loop_rows(root, stack)
+
+
+def _classical(stack: Path, key: tuple[str, str], entry: dict[str, Any]) -> str:
+    """The best classical planner (PiPS) of ``make stack``'s run of the same stack and world."""
+    path = stack / key[1] / key[0] / "summary.json"
+    found = json.loads(path.read_text()) if path.is_file() else []
+    rivals = [e for e in found if e["planner"] in CLASSICAL and e["knowledge"] == "perception"
+              and e.get("barrels") == entry.get("barrels")]
+    best = max(rivals, key=lambda e: e["success"], default=None)
+    return f"{best['planner']} {success_cell(best)}" if best else ""
 
 
 def main(argv: list[str]) -> int:
