@@ -201,6 +201,9 @@ DAGGER_TRAIN_WORLDS := "forest|--barrels 13,16 --scenes 25" "sector_sparse|--wor
 DAGGER_EVAL_WORLDS := "sector_sparse|--world sector_sparse" "sector_dense|--world sector_dense" \
   "indoor|--world configs/worlds/indoor.yaml" "forest|--barrels 13,16 --scenes 50"
 DAGGER_FROM_RUN := --jitter 0.05,0.05,0.05 --workers 2 --overwrite
+# Each on-policy file counts this many times per epoch (a drive yields about 1,000 states against
+# the 8,000 start-pose samples: at 4 they are about a third of every epoch).
+DAGGER_WEIGHT := 4
 DAGGER_STACKS := "paper|" "memory|$(SEEN) --set planner.recovery=visual --set planner.memory=egocylindrical \
   --set planner.costmap.clearing_range=3"
 
@@ -218,7 +221,7 @@ dagger: install
 	      $${world#*|} --out $$it/nav_$$name > /dev/null || exit 1; \
 	    test -f $$it/onpolicy_$$name.h5 || $(DEPTHNAV) generate --from-run $$it/nav_$$name $(DAGGER_FROM_RUN) \
 	      --out $$it/onpolicy_$$name.h5 || exit 1; \
-	    data="$$data --data $$it/onpolicy_$$name.h5"; weights="$$weights,1"; \
+	    data="$$data --data $$it/onpolicy_$$name.h5"; weights="$$weights,$(DAGGER_WEIGHT)"; \
 	  done; \
 	  test -f $$next/model.pt || { $(DEPTHNAV) train $(MODEL_TRAIN) $$data --data-weights $$weights \
 	      $$vals --out $$next/run && \

@@ -234,6 +234,7 @@ def bad_runs(tmp_path_factory):
     ("good", ["--jitter", "0.1,0.1"], "must be three non-negative numbers"),
     ("good", ["--jitter", "0.1,-1,0"], "must be three non-negative numbers"),
     ("good", ["--jitter", "a,b,c"], "must be three non-negative numbers"),
+    ("good", ["--jitter", "1e308,1e308,1e308"], "at most 5,5,3.14159"),  # overflowed to inf poses
     ("good", ["--samples", "5"], "--samples contradicts --from-run"),
     ("good", ["--config", str(TINY)], "--config contradicts --from-run"),
     ("good", ["--set", "robot.radius=0.2"], "only seed, split, renderer"),
@@ -244,6 +245,27 @@ def test_bad_input_is_one_line(bad_runs, run_dir, tmp_path, run, extra, pattern)
     out = tmp_path / "x.h5"
     assert_one_line_error(cli("generate", "--from-run", str(path), "--out", str(out), *extra), pattern)
     assert not out.exists() and not partial_dir(out).exists()
+
+
+def test_a_states_file_of_another_run_is_refused(tmp_path):
+    """A states.h5 copied in from a run of another seed (or planners) is not this run's."""
+    mine = make_run(tmp_path / "mine", [(world(), STATES)])
+    theirs = make_run(tmp_path / "theirs", [(world(), STATES[:3])], seed=4)
+    shutil.copy(theirs / "states.h5", mine / "states.h5")
+    with pytest.raises(DepthnavError, match="recorded by another run \\(seed 4, this run's 0\\)"):
+        plan_from_run(mine)
+    (theirs / "run.yaml").write_text(yaml.safe_dump({"planners": ["dwa"]}))
+    (theirs / "config.yaml").write_text(dump_yaml(NavigateConfig(seed=4, renderer="analytic")))
+    with pytest.raises(DepthnavError, match="planners"):
+        plan_from_run(theirs)
+
+
+def test_the_runs_own_states_file_is_not_an_output(run_dir, tmp_path):
+    run = shutil.copytree(run_dir, tmp_path / "run")
+    before = (run / "states.h5").read_bytes()
+    with pytest.raises(DepthnavError, match="is the run's own states.h5"):
+        generate_from_run(run, run / ".." / "run" / "states.h5", overwrite=True, progress=False)
+    assert (run / "states.h5").read_bytes() == before and not partial_dir(run / "states.h5").exists()
 
 
 def test_bad_output_and_options_without_a_run(run_dir, tmp_path):

@@ -34,6 +34,7 @@ import h5py
 import numpy as np
 
 from depthnav.errors import DepthnavError
+from depthnav.objects.solids import SOLID_COLUMNS
 
 SCHEMA = "depthnav.states"
 SCHEMA_VERSION = 1
@@ -163,6 +164,8 @@ class RunStates:
 def read_states(path: Path) -> RunStates:
     """Read and check a ``states.h5``; one-line errors for a missing, foreign or damaged file."""
     path = Path(path)
+    if path.is_dir():
+        raise DepthnavError(f"{path} is a directory, not a states file; rerun the navigate run")
     if not path.is_file():
         raise DepthnavError(f"{path} does not exist: the run recorded no states; rerun it with this "
                             "depthnav's `depthnav navigate` (record_states: true, the default)")
@@ -188,13 +191,33 @@ def _text(value: Any) -> str:
 
 
 def _check(states: RunStates) -> None:
-    offsets, solid_offsets = states.episodes["state_offsets"], states.episodes["solid_offsets"]
-    problems = []
-    if len(offsets) != len(states.episodes["episode"]) + 1 or offsets[-1] != states.n_states:
-        problems.append("its state offsets do not match its states")
-    if solid_offsets[-1] != len(states.solids):
-        problems.append("its solid offsets do not match its solids")
-    if not (np.isfinite(states.pose).all() and np.isfinite(states.velocity).all()):
-        problems.append("its poses or velocities are not finite")
-    if problems:
-        raise DepthnavError(f"{states.path} is damaged ({problems[0]}); rerun the navigate run")
+    """Refuse a file whose arrays do not fit together (shapes, offsets) or hold non-finite values."""
+    problem = _shape_problem(states) or _offset_problem(states)
+    if problem is None and not all(np.isfinite(a).all() for a in (states.pose, states.velocity, states.solids)):
+        problem = "its poses, velocities or solids are not finite"
+    if problem is not None:
+        raise DepthnavError(f"{states.path} is damaged ({problem}); rerun the navigate run")
+
+
+def _shape_problem(states: RunStates) -> str | None:
+    n_states, n_episodes = states.n_states, len(states.episodes["episode"])
+    expected = {"states/pose": (states.pose, (n_states, 3)), "states/velocity": (states.velocity, (n_states, 2)),
+                "solids": (states.solids, (len(states.solids), len(SOLID_COLUMNS))),
+                "episodes/goal": (states.episodes["goal"], (n_episodes, 2)),
+                "states/time": (states.time, (n_states,))}
+    expected.update({f"episodes/{k}": (states.episodes[k], (n_episodes,)) for k in (*TEXT_FIELDS, *INT_FIELDS)})
+    for name, (array, shape) in expected.items():
+        if array.shape != shape:
+            return f"{name} has shape {array.shape}, not {shape}"
+    return None
+
+
+def _offset_problem(states: RunStates) -> str | None:
+    n_episodes = len(states.episodes["episode"])
+    for key, total, what in (("state_offsets", states.n_states, "states"), ("solid_offsets", len(states.solids),
+                                                                            "solids")):
+        offsets = states.episodes[key]
+        if (offsets.shape != (n_episodes + 1,) or offsets[0] != 0 or offsets[-1] != total
+                or (np.diff(offsets) < 0).any()):
+            return f"its {key.replace('_', ' ')} do not match its {what}"
+    return None

@@ -70,3 +70,20 @@ def test_best_angle_and_regression_metrics():
     assert m["angle_mae"] == pytest.approx(0.016 / 2)
     r = regression_metrics(np.array([angles[5] + 0.001, 0.2]), np.array([5, 25]), angles)
     assert r["top1_accuracy"] == 0.5 and r["mae"] == pytest.approx((0.001 + 0.2) / 2)
+
+
+def test_top_k_of_achievable_counts_what_a_perfect_ranking_could_get():
+    """Image 0 has 2 free angles and the ranking finds 1 of them in its top 5 (top-5 precision
+    1/5, of achievable 1/2); image 1 has none (left out); image 2 has 6 and the top 5 are all
+    free (1). The mean over the two images with a free angle: 0.75."""
+    truth = np.zeros((3, 8), int)
+    truth[0, [0, 7]] = 1
+    truth[2, :6] = 1
+    p = np.tile(np.linspace(1.0, 0.2, 8), (3, 1))
+    p[0, 0] = 0.0  # image 0: free angle 0 ranked last, free angle 7 first
+    p[0, 7] = 0.99
+    m = collision_free_metrics(p, truth)
+    assert m["top5_precision"] == pytest.approx((1 / 5 + 0 + 5 / 5) / 3)
+    assert m["top5_of_achievable"] == pytest.approx((1 / 2 + 1) / 2)
+    assert m["images_with_free"] == pytest.approx(2 / 3)
+    assert np.isnan(collision_free_metrics(p[1:2], truth[1:2])["top5_of_achievable"])

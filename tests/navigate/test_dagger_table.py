@@ -33,13 +33,14 @@ def test_the_tables_read_each_model_s_runs_samples_and_offline_metrics(tmp_path,
     assert cli("navigate", "--planners", "exhaustive,dwa", "--knowledge", "perception", "--barrels", "3",
                "--scenes", "2", "--out", str(classical)).returncode == 0
     offline = dagger_table.offline_rows(tmp_path)
-    assert offline[0] == "| model | on-policy samples | top-5 / AUC, start |" and len(offline) == 4
+    assert offline[0] == "| model | on-policy samples | start: AUC · top-5 · of achievable |" and len(offline) == 4
     metrics = [v for k, v in json.loads((tmp_path / "eval" / "offline_0start.json").read_text())["columns"].items()
                if not k.startswith("baseline")][0]
     states = int(made.stdout.split()[1])  # "wrote N samples ..."
     for i, line in enumerate(offline[2:]):
         assert _cells(line)[1:] == [str(states if i else 0),  # model 1 was trained on model 0's states
-                                    f"{metrics['top5_precision']:.3f} / {metrics['roc_auc']:.3f}"]
+                                    f"{metrics['roc_auc']:.3f} · {metrics['top5_precision']:.3f} · "
+                                    f"{metrics['top5_of_achievable']:.3f}"]
     loop = dagger_table.closed_loop_rows(tmp_path, tmp_path / "stack")
     assert loop[0] == "| stack | world | start-pose (0) | DAgger 1 | best classical |" and len(loop) == 3
     summary = json.loads((first / "summary.json").read_text())[0]

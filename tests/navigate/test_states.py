@@ -11,7 +11,7 @@ from depthnav.errors import DepthnavError
 from depthnav.navigate.models import ModelSetup
 from depthnav.navigate.runner import run_navigation
 from depthnav.navigate.specs import episode_specs, spec_world
-from depthnav.states import STATES_FILE, read_states
+from depthnav.states import STATES_FILE, EpisodeStates, assemble, read_states, write_part
 
 
 def _run(tmp_path, name, **overrides):
@@ -55,3 +55,30 @@ def test_a_foreign_or_damaged_states_file_is_refused(tmp_path):
         f.attrs["schema"] = "something.else"
     with pytest.raises(DepthnavError, match="not a complete depthnav states file"):
         read_states(tmp_path / STATES_FILE)
+
+
+def _tiny_states(root):
+    root.mkdir()
+    rows = np.array([[0.0, 0, 0, 0, 0, 0], [1.0, 1, 0, 0, 0.5, 0]])
+    for e in range(2):
+        write_part(root, EpisodeStates(e, "exhaustive", "perception", "forest", "sparse", 3, e, "SUCCEEDED",
+                                       np.array([8.0, 0.0]), np.ones((2, 8)), rows))
+    return assemble(root, 2, {"seed": 0})
+
+
+@pytest.mark.parametrize("damage, pattern", [
+    (lambda f: (f.__delitem__("states/pose"), f.create_dataset("states/pose", data=np.zeros((3, 3)))),
+     "states/pose has shape \\(3, 3\\), not \\(4, 3\\)"),
+    (lambda f: f["episodes/state_offsets"].__setitem__(1, 9), "state offsets do not match"),
+    (lambda f: f["episodes/solid_offsets"].__setitem__(1, 10**6), "solid offsets do not match"),
+    (lambda f: f["solids"].__setitem__((0, 1), np.nan), "solids are not finite"),
+])
+def test_a_file_whose_arrays_do_not_fit_together_is_refused(tmp_path, damage, pattern):
+    """Shapes, offsets (monotone, from 0 to the row count) and finiteness are checked on reading,
+    so a damaged file is one line, not an IndexError or another episode's world."""
+    path = _tiny_states(tmp_path / "run")
+    assert read_states(path).n_states == 4
+    with h5py.File(path, "r+") as f:
+        damage(f)
+    with pytest.raises(DepthnavError, match=pattern):
+        read_states(path)

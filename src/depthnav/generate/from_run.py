@@ -33,6 +33,7 @@ from depthnav.generate.partial import PartialRun, partial_dir
 from depthnav.generate.stage import BlockWorker, GenerateResult, _fill, _interrupted, _prepare
 from depthnav.paths import OutputLock
 from depthnav.sensor import make_renderer
+from depthnav.states import STATES_FILE
 from depthnav.trajectory import trajectory_poses
 
 SETTABLE = ("seed", "split", "renderer", "noise", "block_size", "compression_level")
@@ -131,6 +132,9 @@ def generate_from_run(run_dir: Path, out: Path, every: int = 1, jitter: str | No
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise DepthnavError(f"--out {out} should end in .h5 (an HDF5 dataset file)")
     plan = plan_from_run(run_dir, every, jitter, overrides)
+    if out.resolve() == (Path(run_dir) / STATES_FILE).resolve():
+        raise DepthnavError(f"--out {out} is the run's own {STATES_FILE}, which this command reads; choose "
+                            "another path")
     cfg = plan.cfg
     local = FromRunGenerator(cfg, plan.samples, plan.mixed_objects) if workers == 1 else None  # probes the renderer
     if local is None and cfg.renderer == "gl":

@@ -20,6 +20,9 @@ from depthnav.states import PARTS_DIR, STATES_FILE, RunStates, read_states
 
 RUN_FILES = ("embodiment.yaml", "config.yaml", "run.yaml")
 """The settings files every navigate run directory holds."""
+JITTER_MAX = (5.0, 5.0, 3.14159)
+"""The largest jitter stds (x m, y m, heading rad): past them a jittered pose leaves the world
+(and a huge one overflows to an infinite pose)."""
 REMEDY = "give the --out directory of a `depthnav navigate` run"
 
 
@@ -74,7 +77,20 @@ def read_run(path: Path) -> NavigateRun:
         raise DepthnavError(f"--from-run {path} is an unfinished navigate run (it holds {PARTS_DIR}/ but no "
                             f"{STATES_FILE}); finish it with `depthnav navigate --resume` and the same options")
     states = read_states(states_path)
+    _check_same_run(path, states, texts["config.yaml"], texts["run.yaml"])
     return NavigateRun(path, embodiment, texts["config.yaml"], texts["run.yaml"], states, _sha256(states_path))
+
+
+def _check_same_run(path: Path, states: RunStates, settings: dict[str, Any], run: dict[str, Any]) -> None:
+    """Refuse a states.h5 that another run recorded (copied in, or left by an older run): the
+    seed, world, renderer, sensor noise and planners it names must be the directory's."""
+    recorded = {**states.provenance, "planners": states.provenance.get("run", {}).get("planners")}
+    here = {**settings, "planners": run.get("planners")}
+    for key in ("seed", "world", "renderer", "sensor_noise", "planners"):
+        if key in recorded and recorded[key] != here.get(key):
+            raise DepthnavError(f"--from-run {path}: its {STATES_FILE} was recorded by another run ({key} "
+                                f"{recorded[key]!r}, this run's {here.get(key)!r}); rerun the navigate run "
+                                "into this directory, or give the directory that recorded it")
 
 
 def _mapping(path: Path) -> dict[str, Any]:
@@ -120,7 +136,8 @@ def parse_jitter(text: str | None) -> tuple[float, float, float] | None:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != 3 or not all(np.isfinite(v) and v >= 0 for v in values):
+    if len(values) != 3 or not all(np.isfinite(v) and 0 <= v <= top for v, top in zip(values, JITTER_MAX)):
         raise DepthnavError(f"--jitter {text!r} must be three non-negative numbers X,Y,HEADING (the stds of the "
-                            "pose jitter in m, m and rad), e.g. --jitter 0.05,0.05,0.05")
+                            f"pose jitter in m, m and rad, at most {','.join(f'{v:g}' for v in JITTER_MAX)}), "
+                            "e.g. --jitter 0.05,0.05,0.05")
     return values  # type: ignore[return-value]

@@ -27,8 +27,8 @@ from depthnav.paths import require_new_file
 from depthnav.trajectory import departure_angles
 
 TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precision", "top3_precision",
-              "top5_precision", "top7_precision", "top1_any_free", "top3_any_free", "top5_any_free",
-              "top7_any_free", "top1_accuracy", "top5_accuracy", "angle_mae", "mae",
+              "top5_precision", "top7_precision", "top5_of_achievable", "images_with_free", "top1_any_free",
+              "top3_any_free", "top5_any_free", "top7_any_free", "top1_accuracy", "top5_accuracy", "angle_mae", "mae",
               "best_top1_accuracy", "best_top5_accuracy", "best_angle_mae", "latency_ms_batch1")
 
 

@@ -65,12 +65,30 @@ def collision_free_metrics(p_free: np.ndarray, truth: np.ndarray) -> dict[str, A
     }
     rows = np.arange(truth.shape[0])[:, None]
     out["accuracy_ci95"] = image_mean_interval((pred == truth).mean(1))
+    n_free = truth.sum(axis=1)
+    out["images_with_free"] = float((n_free > 0).mean())
     for k in TOP_K:
         chosen = truth[rows, top_k_indices(p_free, k)]
         out[f"top{k}_precision"] = float(chosen.mean())
         out[f"top{k}_any_free"] = float(chosen.any(axis=1).mean())
         out[f"top{k}_precision_ci95"] = image_mean_interval(chosen.mean(1))
+        out[f"top{k}_of_achievable"] = of_achievable(chosen, n_free, k)
     return out
+
+
+def of_achievable(chosen: np.ndarray, n_free: np.ndarray, k: int) -> float:
+    """The top-k hits as a share of the most any ranking could get, min(k, free angles), averaged
+    over the images with at least one free angle (NaN when none has): top-k precision that an
+    image with fewer than k free angles (an on-policy image facing a wall) cannot hold down.
+
+    Args:
+        chosen: (N, k) whether each of the top k angles is free.
+        n_free: (N,) free angles of each image.
+    """
+    some = n_free > 0
+    if not some.any():
+        return float("nan")
+    return float((chosen[some].sum(axis=1) / np.minimum(n_free[some], k)).mean())
 
 
 def image_mean_interval(per_image: np.ndarray) -> list[float]:

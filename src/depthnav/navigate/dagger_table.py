@@ -1,6 +1,6 @@
 """The README's DAgger tables from the files of ``make dagger``: offline, one row per model (model
-0 is the start-pose model) with the on-policy samples it was trained on and its top-5 precision
-and ROC AUC on start-pose and on-policy test images; closed loop, one row per stack and held-out
+0 is the start-pose model) with the on-policy samples it was trained on and its ROC AUC, top-5
+precision and top-5 share of the achievable on start-pose and on-policy test images; closed loop, one row per stack and held-out
 world with the learned to-goal planner's success (95% Wilson interval) and checks per
 replanning for each model, and the best classical planner of ``make stack`` in the same stack and
 world, when its directory is given.
@@ -68,16 +68,22 @@ def _model_name(i: int) -> str:
     return f"DAgger {i}" if i else "start-pose (0)"
 
 
+def offline_cell(metrics: dict[str, Any]) -> str:
+    """``AUC · top-5 precision · top-5 of achievable`` of one model on one test set."""
+    return (f"{metrics['roc_auc']:.3f} · {metrics['top5_precision']:.3f} · "
+            f"{metrics.get('top5_of_achievable', float('nan')):.3f}")
+
+
 def offline_rows(root: Path) -> list[str]:
     """The offline table: one row per model, top-5 precision / ROC AUC on each test set."""
     offline = _offline(root)
-    head = ["model", "on-policy samples"] + [f"top-5 / AUC, {n.replace('_', ' ')}" for n in offline]
+    head = ["model", "on-policy samples"] + [f"{n.replace('_', ' ')}: AUC · top-5 · of achievable" for n in offline]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i in _iterations(root):
         cells = [_model_name(i), str(_onpolicy_samples(root, i))]
         for name in offline:
             m = offline[name][i] if i < len(offline[name]) else None
-            cells.append(f"{m['top5_precision']:.3f} / {m['roc_auc']:.3f}" if m else "")
+            cells.append(offline_cell(m) if m else "")
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
