@@ -4,6 +4,7 @@ what `depthnav navigate` writes) in directories with a run's settings files, at 
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from pathlib import Path
@@ -254,9 +255,9 @@ def test_a_states_file_of_another_run_is_refused(tmp_path):
     shutil.copy(theirs / "states.h5", mine / "states.h5")
     with pytest.raises(DepthnavError, match="recorded by another run \\(seed 4, this run's 0\\)"):
         plan_from_run(mine)
-    (theirs / "run.yaml").write_text(yaml.safe_dump({"planners": ["dwa"]}))
-    (theirs / "config.yaml").write_text(dump_yaml(NavigateConfig(seed=4, renderer="analytic")))
-    with pytest.raises(DepthnavError, match="planners"):
+    with h5py.File(theirs / "states.h5", "r+") as f:  # as navigate records it: run.yaml in the provenance
+        f.attrs["provenance"] = json.dumps({"seed": 4, "world": "forest", "run": {"planners": ["dwa"]}})
+    with pytest.raises(DepthnavError, match="planners \\['dwa'\\], this run's \\['exhaustive'\\]"):
         plan_from_run(theirs)
 
 

@@ -18,8 +18,9 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figure
 app.add_typer(bench_app, name="bench")
 
 DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
-_NUMBER_LIST = re.compile(r"[0-9.eE+-]+(,[0-9.eE+-]+)*")
-"""A comma list of numbers: ``train --weights`` given mixture weights."""
+_MIXTURE = re.compile(r"^[0-9.eE+-]+$|,")
+"""A number or a comma list (no AlexNet weights file is named so): ``train --weights`` given
+mixture weights, checked as ``--data-weights``."""
 DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
 DEFAULT_NAVIGATE_CONFIG = Path("configs/navigate.yaml")
 
@@ -130,7 +131,7 @@ def train(
     from depthnav.errors import DepthnavError
     from depthnav.learn.train import run
 
-    if weights is not None and _NUMBER_LIST.fullmatch(weights) and not Path(weights).exists():
+    if weights is not None and _MIXTURE.search(weights) and not Path(weights).exists():
         if data_weights is not None:
             raise DepthnavError("--weights (as mixture weights) and --data-weights both given; pass one of them")
         weights, data_weights = None, weights  # the issue's `--weights 1,0.5`: mixture weights, not AlexNet's

@@ -96,6 +96,8 @@ def test_merged_stats_equal_the_concatenations(tiny_dataset, second):
     ("0,0", "are all 0"),
     ("1,nan", "--data-weights nan must be a number"),
     ("1,x", "must be comma-separated numbers"),
+    ("", "--data-weights is empty"),  # an unset shell variable: not silently every weight 1
+    (" ", "--data-weights is empty"),
 ])
 def test_bad_weights_are_refused_in_one_line(tmp_path, tiny_dataset, tiny_val, second, weights, pattern):
     out = tmp_path / "run"
@@ -114,6 +116,17 @@ def test_files_that_cannot_be_mixed_are_refused(tmp_path, tiny_dataset, tiny_val
     assert_one_line_error(_train_cli([tiny_dataset, second[0]], [tiny_val, second[0]], tmp_path / "r3"),
                           f"{second[0]} has the same scenes as {second[0]}")
     assert not any((tmp_path / f"r{i}").exists() for i in (1, 2, 3))
+
+
+def test_a_copy_of_a_training_file_is_not_a_second_file(tmp_path, tiny_dataset, tiny_val):
+    """The same scenes under another path (a copy; the same seed and split) are refused as the
+    same path given twice is, before anything is written."""
+    copy = tmp_path / "copy.h5"
+    shutil.copy(tiny_dataset, copy)
+    out = tmp_path / "run"
+    assert_one_line_error(_train_cli([tiny_dataset, copy], [tiny_val], out),
+                          f"--data {copy} has the same scenes as --data {tiny_dataset} (seed 0, split train)")
+    assert not out.exists()
 
 
 def test_every_held_out_file_is_validated_every_epoch(tmp_path, tiny_dataset, tiny_val, second):
@@ -195,6 +208,9 @@ def test_a_weighted_resumed_run_equals_the_uninterrupted_one(tmp_path, tiny_data
     with pytest.raises(DepthnavError, match=rf"weighted --data {second[0]} by 1.5, not 2"):
         train(train_config(arch="compact", epochs=4), data, tiny_val, split, resume=True, progress=False,
               weights=[0.5, 2.0])
+    with pytest.raises(DepthnavError, match="resume with the same --val list"):  # best.pt compares their losses
+        train(train_config(arch="compact", epochs=4), data, second[1], split, resume=True, progress=False,
+              weights=weights)
 
 
 def test_the_few_steps_warning(tmp_path, tiny_dataset, tiny_val):
@@ -229,3 +245,14 @@ def test_schema_versions_one_and_two_train_and_evaluate_together(tmp_path, tiny_
     assert str(v2) in load_checkpoint(out / "best.pt")["metrics"]["val_by_file"]
     evaluated = cli("evaluate", "--checkpoint", str(out / "best.pt"), "--data", str(v2))
     assert evaluated.returncode == 0 and "roc_auc" in evaluated.stdout, evaluated.stderr
+
+
+def test_another_angle_grid_and_a_malformed_weights_list_are_refused(tmp_path, tiny_dataset, tiny_val, second):
+    other = tmp_path / "angles31.h5"
+    generate(tiny_config(samples=12, seed=2, split="test", trajectory__n_angles=31), other, workers=1,
+             progress=False)
+    assert_one_line_error(_train_cli([tiny_dataset], [other], tmp_path / "a"), "use different angle grids")
+    # `--weights` given a list is read as mixture weights, so a malformed one is refused, not ignored
+    assert_one_line_error(_train_cli([tiny_dataset, second[0]], [tiny_val], tmp_path / "b", "--weights", "1,,0.5"),
+                          "comma-separated numbers")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -84,7 +84,9 @@ def read_run(path: Path) -> NavigateRun:
 def _check_same_run(path: Path, states: RunStates, settings: dict[str, Any], run: dict[str, Any]) -> None:
     """Refuse a states.h5 that another run recorded (copied in, or left by an older run): the
     seed, world, renderer, sensor noise and planners it names must be the directory's."""
-    recorded = {**states.provenance, "planners": states.provenance.get("run", {}).get("planners")}
+    recorded = dict(states.provenance)
+    if isinstance(recorded.get("run"), dict) and "planners" in recorded["run"]:
+        recorded["planners"] = recorded["run"]["planners"]
     here = {**settings, "planners": run.get("planners")}
     for key in ("seed", "world", "renderer", "sensor_noise", "planners"):
         if key in recorded and recorded[key] != here.get(key):

@@ -101,7 +101,7 @@ def check_same_grid(a: DatasetMeta, b: DatasetMeta) -> None:
     if a.image_size != b.image_size:
         raise DepthnavError(f"image sizes differ: {a.path} is {a.image_size}, {b.path} is "
                             f"{b.image_size}; generate both with the same camera")
-    if not np.allclose(a.angles, b.angles):
+    if a.angles.shape != b.angles.shape or not np.allclose(a.angles, b.angles):
         raise DepthnavError(f"{a.path} and {b.path} use different angle grids; generate both "
                             "with the same trajectory config")
 

@@ -15,7 +15,7 @@ from depthnav.errors import DepthnavError
 from depthnav.learn.data import DatasetMeta, check_compatible, check_held_out, check_training_files, read_meta
 from depthnav.learn.distributed import Ranks
 from depthnav.learn.mixture import Mixture, check_epoch, check_weights, training_meta
-from depthnav.learn.run_directory import check_resume, check_resume_data, resume_checkpoint
+from depthnav.learn.run_directory import check_resume, check_resume_data, check_resume_val, resume_checkpoint
 
 
 @dataclass
@@ -50,6 +50,17 @@ def as_paths(value: Path | str | Sequence[Path | str], option: str) -> list[Path
     return paths
 
 
+def check_distinct_scenes(metas: list[DatasetMeta]) -> None:
+    """Refuse two --data files of the same scenes (seed and split, the rule that keeps a --val
+    held out): a copy of a file, or a file and its prefix, under another path."""
+    for i, meta in enumerate(metas):
+        for other in metas[:i]:
+            if (meta.seed, meta.split) == (other.seed, other.split):
+                raise DepthnavError(f"--data {meta.path} has the same scenes as --data {other.path} (seed {meta.seed}, "
+                                    f"split {meta.split}); give it once (a --data-weights weight of 2 counts a file "
+                                    "twice) or generate one of them with another --seed")
+
+
 def check_inputs(cfg: TrainConfig, data: list[Path], val: list[Path], out: Path, resume: bool, force: bool,
                  ranks: Ranks, weights: list[float] | None) -> TrainInputs:
     """Read and check every input (warning on rank 0 about mismatches accepted with ``force``),
@@ -61,6 +72,7 @@ def check_inputs(cfg: TrainConfig, data: list[Path], val: list[Path], out: Path,
     checked = check_weights(weights, len(data))
     train_metas = [read_meta(path, cfg.labels) for path in data]
     check_training_files(train_metas)
+    check_distinct_scenes(train_metas)
     val_metas = [read_meta(path, cfg.labels) for path in val]
     forced: list[str] = []
     for meta in val_metas:
@@ -75,6 +87,7 @@ def check_inputs(cfg: TrainConfig, data: list[Path], val: list[Path], out: Path,
     if ckpt is not None:
         cfg = check_resume(cfg, ckpt)
         check_resume_data(ckpt, train_metas, checked)
+        check_resume_val(ckpt, val_metas)
     return TrainInputs(cfg, train_metas, training_meta(train_metas), val_metas, mixture, forced, ckpt)
 
 

@@ -36,9 +36,13 @@ WEIGHT_MAX = 1000.0
 
 
 def parse_weights(text: str | None) -> list[float] | None:
-    """``--data-weights`` ("1,0.5") as floats; None when not given (every weight 1)."""
-    if text is None or not text.strip():
+    """``--data-weights`` ("1,0.5") as floats; None when not given (every weight 1). Given but
+    blank (an unset shell variable, say) is refused, not read as "every weight 1"."""
+    if text is None:
         return None
+    if not text.strip():
+        raise DepthnavError("--data-weights is empty; give one number per --data (e.g. --data-weights 1,0.5), "
+                            "or leave the option out for every weight 1")
     try:
         return [float(part) for part in text.split(",")]
     except ValueError:

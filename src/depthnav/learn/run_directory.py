@@ -94,6 +94,18 @@ def check_resume_data(ckpt: dict[str, Any], metas: list[DatasetMeta], weights: l
                                 "resume with the same --data-weights or start a new --out")
 
 
+def check_resume_val(ckpt: dict[str, Any], metas: list[DatasetMeta]) -> None:
+    """A resumed run must validate on the files it validated on (``best.pt`` compares their
+    losses across epochs); a checkpoint from before several --val files were kept passes."""
+    saved = ckpt.get("val_datasets")
+    if saved is None:
+        return
+    now = [(m.seed, m.split, m.n_samples) for m in metas]
+    if [(s["seed"], s["split"], s["n_samples"]) for s in saved] != now:
+        raise DepthnavError(f"the run validated on {', '.join(s['path'] for s in saved)}; resume with the same "
+                            "--val list (best.pt compares their losses) or start a new --out")
+
+
 def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
     """Write ``last.pt``, then, when this epoch is the best so far, ``best.pt`` as a copy of it.
 
