@@ -1,6 +1,8 @@
 """Bad input to train and evaluate: one line, non-zero exit, no traceback."""
 
+import json
 import shutil
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -8,6 +10,7 @@ import pytest
 
 from conftest import TINY, assert_one_line_error, cli, tiny_config
 from depthnav.generate.stage import generate
+from depthnav.learn.evaluate import column_labels
 
 TRAIN_TINY = TINY.parent / "train_tiny.yaml"
 
@@ -110,3 +113,20 @@ def test_nan_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(tmp_pat
     assert_one_line_error(proc, "the loss became", after_progress=True)
     assert "at epoch 1 step" in proc.stderr and "last good checkpoint" in proc.stderr
     assert (run / "last.pt").read_bytes() == good
+
+
+def test_evaluate_tells_apart_checkpoints_of_the_same_name(tmp_path, compact_runs):
+    """Two runs' run/best.pt (as DAgger's iterations leave them) get a column each, labelled by
+    as much of their paths as tells them apart."""
+    paths = []
+    for name in ("iter1", "iter2"):
+        (tmp_path / name / "run").mkdir(parents=True)
+        paths.append(shutil.copy(compact_runs.checkpoint(), tmp_path / name / "run" / "best.pt"))
+    assert column_labels([Path(p) for p in paths]) == ["iter1/run/best.pt", "iter2/run/best.pt"]
+    out = tmp_path / "eval.json"
+    proc = cli("evaluate", "--checkpoint", paths[0], "--checkpoint", paths[1], "--data", str(compact_runs.val),
+               "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    columns = list(json.loads(out.read_text())["columns"])
+    assert columns == ["baseline (train prior)", "iter1/run/best.pt (compact, collision_free)",
+                       "iter2/run/best.pt (compact, collision_free)"]

@@ -32,6 +32,16 @@ TABLE_ROWS = ("accuracy", "precision", "recall", "f1", "roc_auc", "top1_precisio
               "best_top1_accuracy", "best_top5_accuracy", "best_angle_mae", "latency_ms_batch1")
 
 
+def column_labels(checkpoints: list[Path]) -> list[str]:
+    """Each checkpoint's column label: the last two parts of its path (``run/best.pt``), or as
+    many more as it takes to tell the checkpoints apart (``iter1/run/best.pt``, ``iter2/...``)."""
+    parts = [Path(p).resolve().parts for p in checkpoints]
+    depth = 2
+    while depth < max(len(p) for p in parts) and len({p[-depth:] for p in parts}) < len(parts):
+        depth += 1
+    return ["/".join(p[-depth:]) for p in parts]
+
+
 @dataclass
 class EvalReport:
     data: str
@@ -55,6 +65,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
     the clean scene's."""
     settings = _check_request(checkpoints, noises or ["none"])
     report = EvalReport(str(data))
+    labels = column_labels(checkpoints)
     for i, path in enumerate(checkpoints):
         ckpt = load_checkpoint(path)
         cfg = checkpoint_config(ckpt)
@@ -71,7 +82,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
         for spec, noise in settings.items():
             sensor = SensorNoise(noise, meta.embodiment.camera, "evaluate/noise", noise_seed) if noise.active else None
             metrics = _metrics(model, cfg.head, data, meta, sensor, batch_size, angles, threshold, tie)
-            name = f"{path.parent.name}/{path.name} ({cfg.arch}, {cfg.head})"
+            name = f"{labels[i]} ({cfg.arch}, {cfg.head})"
             if list(settings) != ["none"]:
                 name += f" [{noise_label(spec)}]"
             report.columns[name] = metrics
