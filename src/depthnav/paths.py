@@ -5,6 +5,7 @@ and which kind of saved torch file an input is."""
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import os
 import shutil
 import zipfile
@@ -196,3 +197,12 @@ def replace_directory(work: Path, out: Path) -> None:
         os.replace(out, old)
     os.replace(work, out)
     shutil.rmtree(old, ignore_errors=True)
+
+
+def file_sha256(path: Path) -> str:
+    """The hex SHA-256 of a file's bytes, read 1 MiB at a time (model files, world files, states)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from depthnav.bench_targets import Target, require_count
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
-from depthnav.generate.stage import STAGES, generate, sample_rng
+from depthnav.generate.blocks import STAGES
+from depthnav.generate.stage import generate, sample_rng
 from depthnav.scene import sample_obstacles
 from depthnav.sensor import make_renderer
 

@@ -26,11 +26,11 @@ from depthnav.config.loader import merge_overrides, parse_override
 from depthnav.config.noise import resolve_noise
 from depthnav.dataset import FROM_RUN_VERSION, FromRunFile, config_yaml
 from depthnav.engines import Task, check_worker_count, open_engine
-from depthnav.errors import ConfigError, DepthnavError, interrupt_behind
+from depthnav.errors import ConfigError, DepthnavError
 from depthnav.generate.navigate_run import NavigateRun, parse_jitter, read_run, select_states
 from depthnav.generate.on_policy import FromRunGenerator, RunSamples, from_run_worker
 from depthnav.generate.partial import PartialRun, partial_dir
-from depthnav.generate.stage import BlockWorker, GenerateResult, _fill, _interrupted, _prepare
+from depthnav.generate.stage import BlockWorker, GenerateResult, _fill, _prepare, interruptible
 from depthnav.paths import OutputLock
 from depthnav.sensor import make_renderer
 from depthnav.states import STATES_FILE
@@ -145,15 +145,8 @@ def generate_from_run(run_dir: Path, out: Path, every: int = 1, jitter: str | No
         partial = _prepare(cfg, out, resume, overwrite, plan.manifest)
         payload = (config_yaml(cfg), str(partial.root), plan.samples, plan.mixed_objects)
         task = Task(from_run_worker, payload, local=BlockWorker(local, partial) if local is not None else None)
-        try:
-            return _fill(cfg, out, partial, engine, task, poses, progress, None, plan.schema)
-        except Exception as exc:
-            behind = interrupt_behind(exc)
-            if behind is None:
-                raise
-            _interrupted(cfg, out, partial, engine, behind, None)
-        except KeyboardInterrupt as exc:
-            _interrupted(cfg, out, partial, engine, exc, None)
+        return interruptible(lambda: _fill(cfg, out, partial, engine, task, poses, progress, None, plan.schema),
+                             cfg, out, partial, engine, None)
 
 
 def run(run_dir: Path, overrides: list[str], out: Path, workers: int, resume: bool, overwrite: bool,

@@ -5,7 +5,6 @@ with one-line errors for anything that is not such a directory."""
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ import yaml
 from depthnav.config import GenerateConfig, from_dict
 from depthnav.errors import ConfigError, DepthnavError
 from depthnav.generate.on_policy import RunSamples
+from depthnav.paths import file_sha256
 from depthnav.states import PARTS_DIR, STATES_FILE, RunStates, read_states
 
 RUN_FILES = ("embodiment.yaml", "config.yaml", "run.yaml")
@@ -78,7 +78,7 @@ def read_run(path: Path) -> NavigateRun:
                             f"{STATES_FILE}); finish it with `depthnav navigate --resume` and the same options")
     states = read_states(states_path)
     _check_same_run(path, states, texts["config.yaml"], texts["run.yaml"])
-    return NavigateRun(path, embodiment, texts["config.yaml"], texts["run.yaml"], states, _sha256(states_path))
+    return NavigateRun(path, embodiment, texts["config.yaml"], texts["run.yaml"], states, file_sha256(states_path))
 
 
 def _check_same_run(path: Path, states: RunStates, settings: dict[str, Any], run: dict[str, Any]) -> None:
@@ -104,14 +104,6 @@ def _mapping(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise DepthnavError(f"{path} is not a mapping of settings; rerun the navigate run")
     return data
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def select_states(run: NavigateRun, every: int, jitter: tuple[float, float, float] | None) -> RunSamples:

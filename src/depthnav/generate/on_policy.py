@@ -15,7 +15,6 @@ does not depend on the number of workers.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,11 +25,11 @@ from depthnav import rng as streams
 from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import GenerateConfig, RobotConfig, TrajectoryConfig, from_dict
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import (CHECKERS, FROM_RUN_VERSION, OBJECT_INDEX, SOLIDS, STATE_SOURCE, STATE_VELOCITY,
-                              STATE_WORLD_POSE, deflate_chunk, label_key, pad_solids, per_sample_keys)
+from depthnav.dataset import (FROM_RUN_VERSION, OBJECT_INDEX, SOLIDS, STATE_SOURCE, STATE_VELOCITY, STATE_WORLD_POSE,
+                              pad_solids, per_sample_keys)
 from depthnav.generate.partial import PartialRun
-from depthnav.generate.stage import STAGES, BlockWorker, block_arrays
-from depthnav.labels import label_from_collisions
+from depthnav.generate.blocks import STAGES, make_block
+from depthnav.generate.stage import BlockWorker
 from depthnav.noise import SensorNoise
 from depthnav.objects import BOX, KIND, SOLID_COLUMNS, YAW, SolidChecker, X, Y
 from depthnav.sensor import DepthRenderer, make_renderer
@@ -134,47 +133,25 @@ class FromRunGenerator:
         self.noise = SensorNoise(noise, cfg.camera, "generate/noise", cfg.seed) if noise.active else None
         self.timings = dict.fromkeys(STAGES, 0.0)
 
-    def sample(self, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(world pose (3,), robot-frame solids (m, 8), trajectories (A, P, 3)) of sample ``index``."""
-        cfg = self.cfg
-        pose = start_pose(self.samples, index, cfg.seed, cfg.split, self.start)
-        solids = to_robot_frame(self.samples.world_solids(index), pose)
-        return pose, solids, rollout_poses(cfg.trajectory, cfg.robot, self.samples.velocity[index])
+    def scene(self, index: int) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """(robot-frame solids (m, 8), trajectories (A, P, 3), stored per-sample arrays) of sample
+        ``index``: its (jittered) world pose, its world moved into that frame, the family rolled
+        out from its recorded (v, w)."""
+        cfg, samples = self.cfg, self.samples
+        pose = start_pose(samples, index, cfg.seed, cfg.split, self.start)
+        solids = to_robot_frame(samples.world_solids(index), pose)
+        poses = rollout_poses(cfg.trajectory, cfg.robot, samples.velocity[index])
+        padded, owner = pad_solids(solids, np.arange(len(solids)), self.solid_slots)
+        return solids, poses, {SOLIDS: padded, OBJECT_INDEX: owner, STATE_VELOCITY: samples.velocity[index],
+                               STATE_WORLD_POSE: pose, STATE_SOURCE: samples.source[index]}
+
+    def perception(self, poses: np.ndarray) -> PerceptionChecker:
+        """PiPS of this sample's own trajectories (not precomputed: they differ per sample)."""
+        return PerceptionChecker(poses, self.cfg.robot, self.cfg.camera, self.cfg.labels)
 
     def block(self, block: int) -> dict[str, np.ndarray]:
         """The arrays of one block: encoded depth chunks, per-sample arrays and block stats."""
-        cfg, t, samples = self.cfg, self.timings, self.samples
-        start = block * cfg.block_size
-        images, chunks = [], []
-        columns: dict[str, list[np.ndarray]] = {k: [] for k in per_sample_keys("mixed", FROM_RUN_VERSION)}
-        for index in range(start, min(start + cfg.block_size, cfg.samples)):
-            t0 = time.perf_counter()
-            pose, solids, poses = self.sample(index)
-            t1 = time.perf_counter()
-            depth = self.renderer.render(solids)
-            t2 = time.perf_counter()
-            checker = PerceptionChecker(poses, cfg.robot, cfg.camera, cfg.labels)
-            collides = {"perception": checker.check(depth, first_only=True)}
-            t3 = time.perf_counter()
-            collides["world"] = self.world.check(poses, solids)
-            t4 = time.perf_counter()
-            for name in CHECKERS:
-                for field, value in vars(label_from_collisions(collides[name], poses)).items():
-                    columns[label_key(name, field)].append(value)
-            padded, owner = pad_solids(solids, np.arange(len(solids)), self.solid_slots)
-            for key, value in ((SOLIDS, padded), (OBJECT_INDEX, owner), (STATE_VELOCITY, samples.velocity[index]),
-                               (STATE_WORLD_POSE, pose), (STATE_SOURCE, samples.source[index])):
-                columns[key].append(value)
-            t5 = time.perf_counter()
-            if self.noise is not None:  # stored noisy; the labels above came from the clean image
-                depth = self.noise.image(depth, streams.STREAMS[f"scene/{cfg.split}"].tag, index)
-            t6 = time.perf_counter()
-            chunks.append(deflate_chunk(depth, cfg.compression_level))
-            images.append(depth)
-            t7 = time.perf_counter()
-            for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)):
-                t[stage] += dt
-        return block_arrays(images, chunks, columns, t)
+        return make_block(self, block, per_sample_keys("mixed", FROM_RUN_VERSION), self.scene, self.perception)
 
 
 def from_run_worker(config_yaml: str, root: str, samples: RunSamples, mixed_objects: int) -> BlockWorker:

@@ -13,7 +13,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn, Protocol
+from typing import Callable, NoReturn, Protocol
 
 import numpy as np
 import yaml
@@ -22,11 +22,11 @@ from tqdm import tqdm
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import (CHECKERS, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml,
-                              deflate_chunk, label_key, open_dataset, pad_solids, per_sample_keys)
+from depthnav.dataset import (OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml, open_dataset,
+                              pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
-from depthnav.labels import label_from_collisions
 from depthnav.engines import DaskEngine, Engine, Probe, Task, check_worker_count, config_digest, open_engine
+from depthnav.generate.blocks import STAGES, make_block
 from depthnav.generate.assemble import Assembler, VirtualAssembler, n_blocks, run_provenance, trajectory_family
 from depthnav.generate.partial import MANIFEST, PartialRun, partial_dir
 from depthnav.generate.shards import DASK_SHARD_BLOCKS, ShardLayout, finished_shard, shard_dir, shard_worker
@@ -36,12 +36,8 @@ from depthnav.scene import sample_obstacles, sample_solids
 from depthnav.sensor import scene_renderer
 from depthnav.noise import SensorNoise
 from depthnav import rng as streams
-from depthnav.stats import PixelStats
 from depthnav.trajectory import departure_angles, trajectory_poses
 
-
-
-STAGES = ("scene", "render", "perception_check", "world_check", "labels", "noise", "encode", "stats")
 
 
 def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
@@ -82,53 +78,13 @@ class SampleGenerator:
 
     def block(self, block: int) -> dict[str, np.ndarray]:
         """The arrays of one block: encoded depth chunks, per-sample arrays and block stats."""
-        cfg = self.cfg
-        start = block * cfg.block_size
-        stop = min(start + cfg.block_size, cfg.samples)
-        t = self.timings
-        images, chunks = [], []
-        columns: dict[str, list[np.ndarray]] = {k: [] for k in per_sample_keys(cfg.scene.family)}
-        for index in range(start, stop):
-            t0 = time.perf_counter()
-            obstacles, stored = sample_scene(cfg, index)
-            t1 = time.perf_counter()
-            depth = self.renderer.render(obstacles)
-            t2 = time.perf_counter()
-            collides = {"perception": self.perception.check(depth, first_only=True)}
-            t3 = time.perf_counter()
-            collides["world"] = self.world.check(self.poses, obstacles)
-            t4 = time.perf_counter()
-            for checker in CHECKERS:
-                labels = label_from_collisions(collides[checker], self.poses)
-                for name, value in vars(labels).items():
-                    columns[label_key(checker, name)].append(value)
-            for key, value in stored.items():
-                columns[key].append(value)
-            t5 = time.perf_counter()
-            if self.noise is not None:  # stored noisy; the labels above came from the clean image
-                depth = self.noise.image(depth, streams.STREAMS[f"scene/{cfg.split}"].tag, index)
-            t6 = time.perf_counter()
-            chunks.append(deflate_chunk(depth, cfg.compression_level))
-            images.append(depth)
-            t7 = time.perf_counter()
-            for stage, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)):
-                t[stage] += dt
-        return block_arrays(images, chunks, columns, t)
+        return make_block(self, block, per_sample_keys(self.cfg.scene.family), self.scene, lambda poses: self.perception)
 
-
-def block_arrays(images: list[np.ndarray], chunks: list[bytes], columns: dict[str, list[np.ndarray]],
-                 timings: dict[str, float]) -> dict[str, np.ndarray]:
-    """A block's part arrays: the per-sample ``columns`` stacked, the encoded depth ``chunks``
-    and the statistics of the stored ``images`` (their time added to ``timings['stats']``)."""
-    t0 = time.perf_counter()
-    stats = PixelStats.of(np.stack(images))
-    timings["stats"] += time.perf_counter() - t0
-    out = {k: np.stack(v) for k, v in columns.items()}
-    out["depth_chunks"] = np.frombuffer(b"".join(chunks), dtype=np.uint8)
-    out["depth_offsets"] = np.cumsum([0] + [len(c) for c in chunks]).astype(np.int64)
-    out["stats_count"], out["stats_mean"], out["stats_m2"] = stats.count, stats.mean, stats.m2
-    out["stats_n_images"] = np.array(stats.n_images)
-    return out
+    def scene(self, index: int) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """(what the renderer and world checker take, the trajectories (A, P, 3), the stored
+        scene arrays) of sample ``index``: every sample shares the at-rest family."""
+        obstacles, stored = sample_scene(self.cfg, index)
+        return obstacles, self.poses, stored
 
 
 @dataclass
@@ -275,18 +231,27 @@ def generate(cfg: GenerateConfig, out: Path, workers: int = 1, resume: bool = Fa
         layout = (ShardLayout.of(cfg, out, shard_size or cfg.block_size * DASK_SHARD_BLOCKS, partial.identity)
                   if isinstance(engine, DaskEngine) else
                   ShardLayout.of(cfg, out, shard_size, partial.identity) if shard_size else None)
-        try:
-            if isinstance(engine, DaskEngine):
-                assert layout is not None
-                return _fill_dask(cfg, out, partial, engine, task, poses, progress, layout)
-            return _fill(cfg, out, partial, engine, task, poses, progress, layout)
-        except Exception as exc:
-            behind = interrupt_behind(exc)
-            if behind is None:
-                raise
-            _interrupted(cfg, out, partial, engine, behind, layout)
-        except KeyboardInterrupt as exc:
-            _interrupted(cfg, out, partial, engine, exc, layout)
+        if isinstance(engine, DaskEngine):
+            assert layout is not None
+            return interruptible(lambda: _fill_dask(cfg, out, partial, engine, task, poses, progress, layout),
+                                 cfg, out, partial, engine, layout)
+        return interruptible(lambda: _fill(cfg, out, partial, engine, task, poses, progress, layout),
+                             cfg, out, partial, engine, layout)
+
+
+def interruptible(fill: Callable[[], GenerateResult], cfg: GenerateConfig, out: Path, partial: PartialRun,
+                  engine: Engine, layout: ShardLayout | None) -> GenerateResult:
+    """``fill()``, with an interrupt (Ctrl-C or SIGTERM, raised here or behind a worker's error)
+    turned into the one line of :func:`_interrupted`: what was kept and how to go on."""
+    try:
+        return fill()
+    except Exception as exc:
+        behind = interrupt_behind(exc)
+        if behind is None:
+            raise
+        _interrupted(cfg, out, partial, engine, behind, layout)
+    except KeyboardInterrupt as exc:
+        _interrupted(cfg, out, partial, engine, exc, layout)
 
 
 def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine,

@@ -11,7 +11,6 @@ settings.
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
 from depthnav.config.noise import noise_label
 from depthnav.errors import DepthnavError
 from depthnav.navigate.recovery import RECOVERY_BEHAVIOURS
+from depthnav.paths import file_sha256
 from depthnav.provenance import provenance
 
 TIMING_COLUMNS = {
@@ -67,19 +67,11 @@ def settings(cfg: NavigateConfig, embodiment: GenerateConfig, planners: list[str
              models: dict[str, Path]) -> dict[str, str]:
     """File name -> text of the files that define a run."""
     run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())},
-           "model_sha256": {h: _sha256(p) for h, p in sorted(models.items())}}
+           "model_sha256": {h: file_sha256(p) for h, p in sorted(models.items())}}
     if Path(cfg.world).is_file():  # a world file: its contents define the run too
-        run["world_sha256"] = _sha256(Path(cfg.world))
+        run["world_sha256"] = file_sha256(Path(cfg.world))
     return {"config.yaml": dump_yaml(cfg), "embodiment.yaml": dump_yaml(embodiment),
             "run.yaml": yaml.safe_dump(run, sort_keys=True)}
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def write_settings(work: Path, files: dict[str, str], forced: list[str], seed: int) -> None:
