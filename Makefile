@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check robustness architectures stack models dagger clean
+.PHONY: install system-packages demo test bench bench-check robustness architectures stack models dagger backdrop robot clean
 
 install: system-packages $(VENV)/.installed
 
@@ -256,6 +256,72 @@ dagger-eval: install
 	    $${world#*|} $${stack#*|} --out $$out > /dev/null || exit 1; \
 	done; done; done
 	$(PY) -m depthnav.navigate.dagger_table $(DAGGER) $$(test -d $(STACK_DIR) && echo $(STACK_DIR))
+
+# The README's backdrop table (issue 23): the compact collision-free network trained on cans scenes
+# without and with backdrop walls (the same seeds: the same cans, the walls from their own stream),
+# 4,000 training samples each, validated on 500 held-out samples of seed 1, and both models
+# evaluated on 1,000 held-out cans samples of seed 0 without walls and with them. Finished data
+# files are kept (delete one to make it again); the models are trained again every time. About
+# 20 minutes on 2 cores (19 measured, beside other work).
+BACKDROP_DIR := data/backdrop
+BACKDROP_TRAIN := 4000
+BACKDROP_SETS := "plain|" "walls|--set scene.backdrop=walls"
+BACKDROP_SPLITS := "train|--samples $(BACKDROP_TRAIN) --seed 0" "val|--samples 500 --seed 1 --split test" \
+  "test|--samples 1000 --seed 0 --split test"
+
+backdrop: install
+	mkdir -p $(BACKDROP_DIR)
+	for set in $(BACKDROP_SETS); do name=$${set%%|*}; \
+	  for split in $(BACKDROP_SPLITS); do out=$(BACKDROP_DIR)/$${name}_$${split%%|*}.h5; \
+	    test -f $$out || $(DEPTHNAV) generate --config configs/generate.yaml $${split#*|} $${set#*|} \
+	      --out $$out --workers 2 || exit 1; \
+	  done; \
+	  $(DEPTHNAV) train $(MODEL_TRAIN) --data $(BACKDROP_DIR)/$${name}_train.h5 --val $(BACKDROP_DIR)/$${name}_val.h5 \
+	    --out $(BACKDROP_DIR)/run_$$name || exit 1; \
+	done
+	for set in $(BACKDROP_SETS); do name=$${set%%|*}; \
+	  $(DEPTHNAV) evaluate --checkpoint $(BACKDROP_DIR)/run_plain/best.pt --checkpoint $(BACKDROP_DIR)/run_walls/best.pt \
+	    --data $(BACKDROP_DIR)/$${name}_test.h5 --json $(BACKDROP_DIR)/eval_$$name.json || exit 1; \
+	done
+
+# The README's "Your own robot" figures (issue 23): the compact collision-free network for a
+# D435-class camera (configs/cameras/d435.yaml at 160x120, 0.4 m up, 10 deg down; raycast, which
+# draws tilted cameras) trained exactly as `make models` trains the paper-camera cans model
+# (8,000 samples, 12 epochs, seed 0), both evaluated on 1,000 held-out samples of their own
+# camera; how often the out-of-distribution check fires on held-out images of each model's own
+# camera and of that camera 10 cm higher or tilted 10 deg more; and a simulated 640x480 bag of
+# the D435 run through `predict` with both models. Needs `make models` (the paper-camera model).
+ROBOT_DIR := data/robot
+ROBOT_CAMERA := --camera-info configs/cameras/d435.yaml --set camera.mount_z=0.4 --set camera.pitch=0.1745 \
+  --renderer raycast
+ROBOT_OOD := "cans_high|--set camera.mount_z=0.397" "cans_tilt|--set camera.pitch=0.1745 --renderer raycast" \
+  "d435_high|$(ROBOT_CAMERA) --set camera.mount_z=0.5" "d435_tilt|$(ROBOT_CAMERA) --set camera.pitch=0.349"
+
+robot: install
+	test -f $(MODELS)/run_cans/best.pt || $(MAKE) models
+	mkdir -p $(ROBOT_DIR)
+	test -f $(ROBOT_DIR)/d435_train.h5 || $(DEPTHNAV) generate --config configs/generate.yaml $(ROBOT_CAMERA) \
+	  --samples 8000 --seed 0 --out $(ROBOT_DIR)/d435_train.h5 --workers 2
+	test -f $(ROBOT_DIR)/d435_test.h5 || $(DEPTHNAV) generate --config configs/generate.yaml $(ROBOT_CAMERA) \
+	  --samples 1000 --seed 0 --split test --out $(ROBOT_DIR)/d435_test.h5 --workers 2
+	test -f $(ROBOT_DIR)/run_d435/best.pt || $(DEPTHNAV) train $(MODEL_TRAIN) --augment none \
+	  --data $(ROBOT_DIR)/d435_train.h5 --val $(ROBOT_DIR)/d435_test.h5 --out $(ROBOT_DIR)/run_d435
+	for name in cans d435; do run=$(ROBOT_DIR)/run_d435; test $$name = cans && run=$(MODELS)/run_cans; \
+	  $(DEPTHNAV) export --checkpoint $$run/best.pt --format onnx --out $(ROBOT_DIR)/$$name.onnx --overwrite || exit 1; \
+	done
+	$(DEPTHNAV) evaluate --checkpoint $(MODELS)/run_cans/best.pt --data $(MODELS)/cans_test.h5 --json $(ROBOT_DIR)/eval_cans.json
+	$(DEPTHNAV) evaluate --checkpoint $(ROBOT_DIR)/run_d435/best.pt --data $(ROBOT_DIR)/d435_test.h5 \
+	  --json $(ROBOT_DIR)/eval_d435.json
+	for set in $(ROBOT_OOD); do out=$(ROBOT_DIR)/$${set%%|*}.h5; test -f $$out || $(DEPTHNAV) generate \
+	  --config configs/generate.yaml --samples 1000 --seed 0 --split test $${set#*|} --out $$out --workers 2 || exit 1; done
+	$(PY) -m depthnav.deploy.bench_ood $(ROBOT_DIR)/cans.onnx $(MODELS)/cans_test.h5 $(ROBOT_DIR)/cans_high.h5 \
+	  $(ROBOT_DIR)/cans_tilt.h5 | tee $(ROBOT_DIR)/ood_cans.md
+	$(PY) -m depthnav.deploy.bench_ood $(ROBOT_DIR)/d435.onnx $(ROBOT_DIR)/d435_test.h5 $(ROBOT_DIR)/d435_high.h5 \
+	  $(ROBOT_DIR)/d435_tilt.h5 | tee $(ROBOT_DIR)/ood_d435.md
+	test -d $(ROBOT_DIR)/d435_bag || $(PY) -m depthnav.generate.sim_bag --camera-info configs/cameras/d435.yaml \
+	  --set camera.mount_z=0.4 --set camera.pitch=0.1745 --frames 20 --out $(ROBOT_DIR)/d435_bag
+	for name in d435 cans; do rm -f $(ROBOT_DIR)/bag_$$name.csv; $(DEPTHNAV) predict $(ROBOT_DIR)/d435_bag \
+	  --model $(ROBOT_DIR)/$$name.onnx --csv $(ROBOT_DIR)/bag_$$name.csv || exit 1; done
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

@@ -29,6 +29,9 @@ camera:                 # simulated Kinect, 640x480 cropped to 560x480 and decim
   mount_z: 0.297        # m above the floor
   min_range: 0.4        # m, nearer returns are NaN
   max_range: 5.0        # m, farther returns are NaN
+  # pitch: 0.0          # rad, optical axis tilted down (0.1745 = 10 deg; raycast or gl renderer)
+  # roll: 0.0           # rad, about the optical axis (left side up); level cameras leave both out
+  # Your own camera: `depthnav generate --camera-info CAMERA_INFO.yaml` sets width..cy from it.
 
 scene:                  # three trash cans ahead of the robot
   n_cans: 3
@@ -43,6 +46,14 @@ scene:                  # three trash cans ahead of the robot
   kinds: [can, cylinder, pole, box, table, low]   # mixed only: each object's kind, uniform
   min_objects: 1               # mixed only: objects per scene, uniform in [min, max]
   max_objects: 5
+  backdrop: none               # none (open floor, the paper's) | walls (room walls behind and beside the objects)
+  walls:                       # backdrop: walls only; a wall stands clear of every object and of the robot's
+    back_distance: [2.5, 8.0]  # m, back wall's near face ahead, uniform (the camera sees it nearer than 4.9 m)
+    side_distance: [1.0, 5.0]  # m, each side wall's near face aside (seen nearer than about 2.45 m)
+    back_probability: 0.8      # chance a scene has the back wall
+    side_probability: 0.5      # chance it has each side wall (left and right drawn apart)
+    height: 2.5                # m
+    thickness: 0.1             # m
 
 trajectory:             # near-identity controller on the unicycle (PiPS trajectory family)
   n_angles: 51

@@ -76,10 +76,11 @@ def test_a_goal_is_a_point_not_a_range():
         load_config(NavigateConfig, None, ["forest.goal=[20, 0]"])
 
 
-def test_a_camera_outside_the_checked_height_band_is_one_line(tmp_path):
+def test_a_level_camera_above_the_robot_is_one_line_and_a_tilted_one_is_taken(tmp_path):
     from conftest import assert_one_line_error, cli
 
-    with pytest.raises(ConfigError, match=r"camera\.mount_z \(0\.6\) must lie inside"):
+    with pytest.raises(ConfigError, match=r"camera\.mount_z \(0\.6\) is above robot\.height"):
         load_config(GenerateConfig, None, ["camera.mount_z=0.6"])
     proc = cli("generate", "--samples", "2", "--out", str(tmp_path / "x.h5"), "--set", "camera.mount_z=0.6")
-    assert_one_line_error(proc, "camera.mount_z (0.6) must lie inside the robot's checked height band")
+    assert_one_line_error(proc, "camera.mount_z (0.6) is above robot.height (0.48) with the camera level")
+    assert load_config(GenerateConfig, None, ["camera.mount_z=0.6", "camera.pitch=0.3"]).camera.mount_z == 0.6

@@ -41,6 +41,7 @@ from numba import njit
 
 from depthnav.camera import pixel_rays
 from depthnav.config import CameraConfig, RobotConfig
+from depthnav.errors import DepthnavError
 from depthnav.objects import BOX, CYLINDER, SOLID_COLUMNS
 
 FLOOR_HALF = 50.0
@@ -331,6 +332,10 @@ class AnalyticDepthRenderer:
                 skipped); with neither, it takes (n, 4) cans.
         """
         del robot, n_cans  # the robot's own solid is never seen
+        if not camera.level:
+            raise DepthnavError(f"the analytic renderer draws level cameras only (camera.pitch {camera.pitch:g}, "
+                                f"camera.roll {camera.roll:g} rad); use --renderer raycast (same images, no "
+                                "OpenGL) or gl for a tilted camera")
         self.camera = camera
         self.mode = "world" if solids is not None else "mixed" if mixed_objects is not None else "cans"
         rays = pixel_rays(camera)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -18,9 +17,6 @@ bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figure
 app.add_typer(bench_app, name="bench")
 
 DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
-_MIXTURE = re.compile(r"^[0-9.eE+-]+$|,")
-"""A number or a comma list (no AlexNet weights file is named so): ``train --weights`` given
-mixture weights, checked as ``--data-weights``."""
 DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
 DEFAULT_NAVIGATE_CONFIG = Path("configs/navigate.yaml")
 
@@ -61,9 +57,20 @@ def generate(
     every: Optional[int] = typer.Option(None, help="With --from-run: every N-th recorded state (default 1)."),
     jitter: Optional[str] = typer.Option(None, help="With --from-run: std of a pose jitter X,Y,HEADING "
                                          "(m, m, rad), e.g. 0.05,0.05,0.05 (default none)."),
+    camera_info: Optional[str] = typer.Option(None, help="Your camera: a CameraInfo YAML (camera_calibration's, "
+                                              "or one echoed message) or BAG:TOPIC; sets camera.width/height/"
+                                              "fx/fy/cx/cy (mount and tilt stay --set camera.mount_z/pitch/roll)."),
+    image_size: Optional[str] = typer.Option(None, help="With --camera-info: the size to train at, WxH (default: "
+                                             "divided down to at most 160 wide, 640x480 -> 160x120)."),
 ) -> None:
     """Build scenes, render depth, label the 51 departure angles and write one HDF5 file."""
     overrides = collect_overrides(set_, samples=samples, seed=seed, split=split, renderer=renderer, noise=noise)
+    if camera_info is not None or image_size is not None:
+        from depthnav.camera_info import generate_overrides
+
+        camera, line = generate_overrides(camera_info, image_size, from_run is not None)
+        typer.echo(line, err=True)
+        overrides = camera + overrides  # a --set camera.* given too wins
     if from_run is not None:
         from depthnav.generate.from_run import run as run_from_run
 
@@ -128,13 +135,10 @@ def train(
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set dropout=0.3"),
 ) -> None:
     """Fine-tune a network on one or more datasets, evaluating on each held-out file after every epoch."""
-    from depthnav.errors import DepthnavError
+    from depthnav.learn.mixture import weights_options
     from depthnav.learn.train import run
 
-    if weights is not None and _MIXTURE.search(weights) and not Path(weights).exists():
-        if data_weights is not None:
-            raise DepthnavError("--weights (as mixture weights) and --data-weights both given; pass one of them")
-        weights, data_weights = None, weights  # the issue's `--weights 1,0.5`: mixture weights, not AlexNet's
+    weights, data_weights = weights_options(weights, data_weights)
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
                                   freeze_backbone=freeze_backbone, augment=augment)
@@ -183,8 +187,8 @@ def export(
 @app.command()
 @user_errors
 def predict(
-    input: str = typer.Argument(..., help="A .npy depth image (metres), a 16-bit .png (millimetres), "
-                                "FILE.h5:INDEX, or a recording: a ROS 1 .bag or a ROS 2 bag (.db3, .mcap)."),
+    input: str = typer.Argument(..., help="A depth frame of any size (.npy metres, 16-bit .png millimetres, "
+                                "FILE.h5:INDEX) or a recording: a ROS 1 .bag or a ROS 2 bag (.db3, .mcap)."),
     model: Path = typer.Option(..., help="A model file from `depthnav export`."),
     top_k: int = typer.Option(5, help="How many angles to list."),
     goal: Optional[str] = typer.Option(None, help="Goal X,Y in metres in the robot frame: applies the "
@@ -195,20 +199,21 @@ def predict(
     noise: str = typer.Option("none", help="Add sensor noise to the input first: kinect | kinect_heavy | a noise "
                               "YAML file (--png then shows the clean input beside)."),
     noise_seed: int = typer.Option(0, help="Seed of the noise."),
-    topic: Optional[str] = typer.Option(None, help="A recording's depth image topic, e.g. /camera/depth/image_raw "
-                                        "(default: its only image topic)."),
-    intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the recorded images, pixels (default: the "
-                                             "bag's camera_info)."),
+    topic: Optional[str] = typer.Option(None, help="A recording's depth topic (Image or compressedDepth), e.g. "
+                                        "/camera/depth/image_raw (default: its only depth topic)."),
+    intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the input's camera, pixels (default: the "
+                                             "model's for a frame of its size, a bag's camera_info)."),
+    depth_scale: Optional[str] = typer.Option(None, help="Units per metre of a .png or .npy frame: mm (1000, the "
+                                              "PNG default), tum (5000), m (1) or a number."),
     csv: Optional[Path] = typer.Option(None, help="A recording's per-frame predictions to this CSV."),
     video: Optional[Path] = typer.Option(None, help="A recording's frames with their confidence fans to this "
                                          ".gif (or .mp4 with imageio-ffmpeg)."),
 ) -> None:
     """Rank the departure angles of one depth image (or every frame of a recording) with an exported model."""
-    from depthnav.deploy.predict import run
-    from depthnav.deploy.recording import RecordingOptions
+    from depthnav.deploy.predict import InputOptions, RecordingOptions, run
 
     typer.echo(run(model, input, top_k, goal, sigma, png, threads, noise, noise_seed,
-                   RecordingOptions(topic, intrinsics, csv, video)))
+                   RecordingOptions(topic, csv, video), InputOptions(intrinsics, depth_scale)))
 
 
 @app.command()

@@ -7,7 +7,8 @@
   observed depth inside the projected region is nearer than the far end of that stretch, i.e. the
   robot would reach into the space an observed surface hides (PiPS treats it as occupied). NaN
   pixels (unknown) and the parts of the robot outside the image are free. Poses with
-  x <= min_check_x are not checked (free), as in the paper.
+  x <= min_check_x are not checked (free), as in the paper. A tilted camera (or one outside the
+  solid's height band) is checked pixel by pixel under the same rule by :mod:`depthnav.tilted_pips`.
 
 Poses are (x, y, heading) in the robot's start frame, metres and radians.
 """
@@ -23,6 +24,7 @@ from depthnav.camera import ray_slopes
 from depthnav.config import CameraConfig, LabelConfig, RobotConfig
 from depthnav.labels import first_collision
 from depthnav.objects import SOLID_COLUMNS, SolidChecker, cylinder
+from depthnav.tilted_pips import TiltedPips
 
 
 def checked_radius(robot: RobotConfig) -> float:
@@ -79,6 +81,11 @@ class PerceptionChecker:
         self.shape = poses.shape[:-1]
         self.trajectories = np.ascontiguousarray(poses.reshape(-1, self.shape[-1] if self.shape else 1, 3))
         self.width, self.height = camera.width, camera.height
+        inside = robot.floor_tolerance < camera.mount_z < robot.height
+        self.tilted = None if camera.level and inside else TiltedPips(
+            checked_radius(robot), robot, camera, labels.min_check_x)
+        if self.tilted is not None:
+            return
         self.row_order, sorted_s_max = _rows_by_reach(robot, camera)
         self.sorted_s_max = sorted_s_max.astype(np.float32)[:, None]
         self.reach = self.sorted_s_max[:, 0].astype(np.float64)
@@ -107,6 +114,9 @@ class PerceptionChecker:
         Returns:
             bool array of the poses' shape (e.g. (n_angles, n_poses)).
         """
+        if self.tilted is not None:
+            assert depth.shape == (self.height, self.width), depth.shape
+            return self.tilted.check(self.trajectories, depth, first_only).reshape(self.shape)
         out = np.zeros(self.trajectories.shape[:2], dtype=np.bool_)
         prefix_min = self._prefix_min(depth)
         if self.crossings is None:

@@ -3,7 +3,8 @@
 ``data/README.md`` is the written spec of this schema; keep the two in step and bump
 SCHEMA_VERSION on any change a reader would notice. A mixed-scene file (``scene.family: mixed``)
 stores its scenes as ``scene/solids`` and ``scene/object_index`` instead of ``scene/obstacles``;
-everything else, and every cans file, is as in version 1. A file made from a navigate run's
+a file with backdrop walls (``scene.backdrop: walls``) adds ``scene/backdrop``; everything else,
+and every cans file, is as in version 1. A file made from a navigate run's
 states (``generate --from-run``) is version 2 (:data:`FROM_RUN_VERSION`): a mixed-scene file
 whose trajectories differ per sample, with the ``state/*`` arrays (:data:`STATE_KEYS`) and the
 ``from_run`` root attribute; every other file stays version 1, byte for byte.
@@ -22,7 +23,8 @@ import h5py
 import numpy as np
 import yaml
 
-from depthnav.config import GenerateConfig, SceneConfig, from_dict, to_dict
+from depthnav.config import CameraConfig, GenerateConfig, SceneConfig, from_dict, to_dict
+from depthnav.config.backdrop import BACKDROP_WALLS
 from depthnav.errors import DepthnavError
 from depthnav.objects import SOLID_COLUMNS
 from depthnav.paths import require_input_file
@@ -38,6 +40,7 @@ READABLE_VERSIONS = (SCHEMA_VERSION, FROM_RUN_VERSION)
 DEPTH = "depth"
 OBSTACLES = "scene/obstacles"
 SOLIDS = "scene/solids"
+BACKDROP = "scene/backdrop"
 OBJECT_INDEX = "scene/object_index"
 ANGLES = "trajectories/angles"
 POSES = "trajectories/poses"
@@ -72,16 +75,16 @@ def label_key(checker: str, name: str) -> str:
     return f"{LABELS}/{checker}/{name}"
 
 
-def scene_keys(family: str = "cans") -> list[str]:
-    """Paths of the per-sample scene arrays of a file of scene ``family`` ("cans" or "mixed")."""
-    return [SOLIDS, OBJECT_INDEX] if family == "mixed" else [OBSTACLES]
+def scene_keys(family: str = "cans", backdrop: bool = False) -> list[str]:
+    """Paths of the per-sample scene arrays of a file of scene ``family`` ("cans", "mixed"), ``backdrop`` or not."""
+    return ([SOLIDS, OBJECT_INDEX] if family == "mixed" else [OBSTACLES]) + ([BACKDROP] if backdrop else [])
 
 
-def per_sample_keys(family: str = "cans", version: int = SCHEMA_VERSION) -> list[str]:
+def per_sample_keys(family: str = "cans", version: int = SCHEMA_VERSION, backdrop: bool = False) -> list[str]:
     """Paths of every per-sample array except the depth images (leading dimension: sample), for a
-    file of scene ``family`` and schema ``version``."""
+    file of scene ``family``, schema ``version`` and with ``backdrop`` walls or not."""
     states = list(STATE_KEYS) if version == FROM_RUN_VERSION else []
-    return scene_keys(family) + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS] + states
+    return scene_keys(family, backdrop) + [label_key(c, n) for c in CHECKERS for n in LABEL_FIELDS] + states
 
 
 def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -103,14 +106,18 @@ def pad_solids(solids: np.ndarray, object_index: np.ndarray, slots: int) -> tupl
 
 def config_yaml(cfg: GenerateConfig) -> str:
     """The config as stored in a dataset (and a run's manifest): YAML as ``dump_yaml`` writes it,
-    except that a cans config leaves out SceneConfig.MIXED_KEYS and a clean one the ``noise``
-    key, so such files are exactly what they were before those existed (the keys load back as
+    except that a cans config leaves out SceneConfig.MIXED_KEYS, a level camera
+    CameraConfig.TILT_KEYS and a clean one the ``noise`` key, so such files are exactly what they were before those existed (the keys load back as
     their defaults)."""
     data = to_dict(cfg)
     if cfg.noise == "none":
         del data["noise"]
     if cfg.scene.family == "cans":
         data["scene"] = {k: v for k, v in data["scene"].items() if k not in SceneConfig.MIXED_KEYS}
+    if not cfg.scene.has_backdrop:  # nor does a scene without walls hold SceneConfig.BACKDROP_KEYS
+        data["scene"] = {k: v for k, v in data["scene"].items() if k not in SceneConfig.BACKDROP_KEYS}
+    if cfg.camera.level:
+        data["camera"] = {k: v for k, v in data["camera"].items() if k not in CameraConfig.TILT_KEYS}
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
@@ -154,14 +161,8 @@ class DatasetWriter:
         depth.attrs["kind"] = "z-depth; NaN where the sensor returns nothing"
         rows = min(cfg.block_size, n)  # per-sample arrays: one chunk per written block, gzip
         packed = {"compression": "gzip", "compression_opts": cfg.compression_level}
-        self.keys = per_sample_keys(cfg.scene.family, version)
-        if cfg.scene.family == "mixed":
-            _create_solids(f, n, cfg.scene.solid_slots if from_run is None else from_run.solid_slots, rows, packed)
-        else:
-            obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
-                                         **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
-            obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
-            obstacles.attrs["units"] = "m"
+        self.keys = per_sample_keys(cfg.scene.family, version, cfg.scene.has_backdrop)
+        _create_scene(f, cfg, n_cans, cfg.scene.solid_slots if from_run is None else from_run.solid_slots, rows, packed)
         n_angles = len(angles)
         labels = f.create_group(LABELS)
         labels.attrs["collision_free_threshold"] = cfg.labels.collision_free_threshold
@@ -183,7 +184,8 @@ class DatasetWriter:
             f[POSES].attrs[key] = value
         camera = f.create_group(CAMERA)
         for key, value in vars(cfg.camera).items():
-            camera.attrs[key] = value
+            if not (cfg.camera.level and key in CameraConfig.TILT_KEYS):  # level files as they always were
+                camera.attrs[key] = value
         robot = f.create_group(ROBOT)
         for key, value in vars(cfg.robot).items():
             robot.attrs[key] = value
@@ -240,7 +242,7 @@ def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: Pi
         top.attrs["config"] = config_yaml(cfg)
         top.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
         top.attrs["shards"] = json.dumps([str(s) for s in shards])
-        sample_keys = [DEPTH, *per_sample_keys(cfg.scene.family)]
+        sample_keys = [DEPTH, *per_sample_keys(cfg.scene.family, backdrop=cfg.scene.has_backdrop)]
         if counts is None:
             counts = []
             for shard in shards:
@@ -267,6 +269,24 @@ def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: Pi
             first.copy(first[name], top, name)
         _write_stats(top, stats)
         top.attrs["complete"] = True
+
+
+def _create_scene(f: h5py.File, cfg: GenerateConfig, n_cans: int, slots: int, rows: int,
+                  packed: dict[str, Any]) -> None:
+    """The per-sample scene datasets of ``cfg``'s scene: (n, n_cans, 4) cans or a mixed scene's
+    ``slots`` solid rows, and with backdrop walls their (n, 3, 8) solids, NaN rows where absent."""
+    n = cfg.samples
+    if cfg.scene.family == "mixed":
+        _create_solids(f, n, slots, rows, packed)
+    else:
+        obstacles = f.create_dataset(OBSTACLES, shape=(n, n_cans, 4), dtype="<f8",
+                                     **({"chunks": (rows, n_cans, 4), **packed} if n_cans else {}))
+        obstacles.attrs["columns"] = ["x", "y", "radius", "height"]
+        obstacles.attrs["units"] = "m"
+    if cfg.scene.has_backdrop:
+        walls = f.create_dataset(BACKDROP, shape=(n, len(BACKDROP_WALLS), len(SOLID_COLUMNS)), dtype="<f8",
+                                 chunks=(rows, len(BACKDROP_WALLS), len(SOLID_COLUMNS)), fillvalue=np.nan, **packed)
+        walls.attrs["columns"], walls.attrs["walls"] = list(SOLID_COLUMNS), list(BACKDROP_WALLS)
 
 
 def _create_solids(f: h5py.File, n: int, slots: int, rows: int, packed: dict[str, Any]) -> None:
@@ -308,7 +328,8 @@ def open_dataset(path: Path) -> h5py.File:
         cfg: GenerateConfig | None = stored_config(f)
     except (DepthnavError, yaml.YAMLError, KeyError, TypeError, AttributeError):
         cfg = None  # the consistency check below says so, once the arrays are known to be there
-    required = (DEPTH, ANGLES, POSES, STATS, *scene_keys(cfg.scene.family if cfg else "cans"),  # labels: per use
+    required = (DEPTH, ANGLES, POSES, STATS,  # labels: per use
+                *scene_keys(cfg.scene.family if cfg else "cans", cfg is not None and cfg.scene.has_backdrop),
                 *(STATE_KEYS if version == FROM_RUN_VERSION else ()))
     missing = [k for k in required if k not in f]
     if missing or not f.attrs.get("complete", False):
@@ -354,6 +375,8 @@ def _inconsistency(f: h5py.File, cfg: GenerateConfig | None, version: int) -> st
         expected[OBJECT_INDEX] = (n, slots)
     else:
         expected[OBSTACLES] = (n, cfg.scene.n_cans, 4)
+    if cfg.scene.has_backdrop:
+        expected[BACKDROP] = (n, len(BACKDROP_WALLS), len(SOLID_COLUMNS))
     for checker in CHECKERS:
         expected[label_key(checker, "last_free_index")] = (n, a)
         expected[label_key(checker, "last_free_pose")] = (n, a, 3)

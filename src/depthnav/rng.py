@@ -57,6 +57,8 @@ STREAMS: dict[str, Stream] = {
     "inspect/noise": Stream(14, 1, "sample"),
     "predict/noise": Stream(15, 1, "frame"),
     "generate/jitter": Stream(16, 2, "split tag, sample"),
+    "generate/backdrop": Stream(17, 2, "split tag, sample"),
+    "export/ood": Stream(18, 1, "sample"),
 }
 """Every stream: name -> (tag, arity). Entropy is the run's seed (``sector/layout/*``: the
 layout's ``sector.world_seed``; ``evaluate/noise`` and ``predict/noise``: ``--noise-seed``)."""

@@ -23,6 +23,7 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 
+from depthnav.camera import camera_rotation
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
 from depthnav.errors import DepthnavError
 from depthnav.objects import (BOX, CYLINDER, KIND, SOLID_COLUMNS, bounding_circle, box, circles_within, cylinder,
@@ -161,6 +162,16 @@ def check_gl_intrinsics(camera: CameraConfig) -> None:
                             "centre ((width-1)/2, (height-1)/2); fix camera.* or use --renderer analytic (or raycast)")
 
 
+def camera_axes(camera: CameraConfig) -> str:
+    """MJCF ``xyaxes`` of the depth camera: its image's right and up directions in the robot
+    frame, (0, -1, 0) and (0, 0, 1) turned by the camera's tilt (:func:`camera_rotation`)."""
+    if camera.level:
+        return "0 -1 0 0 0 1"
+    rot = camera_rotation(camera)
+    right, up = rot @ np.array([0.0, -1.0, 0.0]), rot @ np.array([0.0, 0.0, 1.0])
+    return " ".join(repr(float(v)) for v in (*right, *up))
+
+
 def build_mjcf(obstacles: np.ndarray, robot: RobotConfig, camera: CameraConfig) -> str:
     """The MJCF of one scene: floor, cans, and the robot with its depth camera at the origin.
 
@@ -196,7 +207,7 @@ def world_mjcf(geoms: str, robot: RobotConfig, camera: CameraConfig, name: str =
     <body name="robot" mocap="true">
       <geom name="robot" type="cylinder" size="{robot.radius!r} {robot.height / 2!r}"
             pos="0 0 {robot.height / 2!r}" group="{ROBOT_GROUP}" contype="0" conaffinity="0"/>
-      <camera name="depth" pos="{camera.mount_x!r} 0 {camera.mount_z!r}" xyaxes="0 -1 0 0 0 1"
+      <camera name="depth" pos="{camera.mount_x!r} 0 {camera.mount_z!r}" xyaxes="{camera_axes(camera)}"
               fovy="{fovy_degrees(camera)!r}"/>
     </body>
   </worldbody>
@@ -225,21 +236,31 @@ def place_obstacles(model: mujoco.MjModel, obstacles: np.ndarray) -> None:
 
 
 def build_mixed_mjcf(robot: RobotConfig, camera: CameraConfig, max_objects: int) -> str:
-    """The MJCF of the mixed-scene model: floor, robot and camera as in :func:`world_mjcf`, and
-    slots for ``max_objects`` objects, all parked at x = PARK_X: max_objects * SOLIDS_PER_OBJECT
-    box geoms (BOX_SLOT_PREFIX{i}) and max_objects cylinder geoms (CYLINDER_SLOT_PREFIX{i}).
-    :func:`place_solids` moves and resizes them per sample."""
+    """The MJCF of the mixed-scene model: :func:`build_slot_mjcf` with slots for ``max_objects``
+    objects, max_objects * SOLIDS_PER_OBJECT boxes and max_objects cylinders."""
+    return build_slot_mjcf(robot, camera, SceneConfig.SOLIDS_PER_OBJECT * max_objects, max_objects)
+
+
+def build_slot_mjcf(robot: RobotConfig, camera: CameraConfig, boxes: int, cylinders: int) -> str:
+    """The MJCF of a slot model: floor, robot and camera as in :func:`world_mjcf`, and ``boxes``
+    box geoms (BOX_SLOT_PREFIX{i}) and ``cylinders`` cylinder geoms (CYLINDER_SLOT_PREFIX{i}), all
+    parked at x = PARK_X. :func:`place_solids` moves and resizes them per sample."""
     side = 2 * PARK_HALF
-    boxes = np.tile(box(PARK_X, 0.0, side, side, side), (SceneConfig.SOLIDS_PER_OBJECT * max_objects, 1))
-    cylinders = np.tile(cylinder(PARK_X, 0.0, PARK_HALF, side), (max_objects, 1))
-    geoms = "\n".join(filter(None, (mjcf_geoms(boxes, BOX_SLOT_PREFIX),
-                                      mjcf_geoms(cylinders, CYLINDER_SLOT_PREFIX))))
+    parked_boxes = np.tile(box(PARK_X, 0.0, side, side, side), (boxes, 1))
+    parked_cylinders = np.tile(cylinder(PARK_X, 0.0, PARK_HALF, side), (cylinders, 1))
+    geoms = "\n".join(filter(None, (mjcf_geoms(parked_boxes, BOX_SLOT_PREFIX),
+                                      mjcf_geoms(parked_cylinders, CYLINDER_SLOT_PREFIX))))
     return world_mjcf(geoms, robot, camera, name="depthnav_mixed_scene")
 
 
 def build_mixed_model(robot: RobotConfig, camera: CameraConfig, max_objects: int) -> mujoco.MjModel:
     """Compile :func:`build_mixed_mjcf` into a model."""
     return mujoco.MjModel.from_xml_string(build_mixed_mjcf(robot, camera, max_objects))
+
+
+def build_slot_model(robot: RobotConfig, camera: CameraConfig, boxes: int, cylinders: int) -> mujoco.MjModel:
+    """Compile :func:`build_slot_mjcf` into a model."""
+    return mujoco.MjModel.from_xml_string(build_slot_mjcf(robot, camera, boxes, cylinders))
 
 
 def _slot_ids(model: mujoco.MjModel, prefix: str) -> list[int]:

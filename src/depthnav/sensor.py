@@ -19,8 +19,9 @@ import numpy as np
 from depthnav.analytic_renderer import AnalyticDepthRenderer
 from depthnav.camera import pixel_rays
 from depthnav.config import CameraConfig, RobotConfig, SceneConfig
+from depthnav.config.backdrop import BACKDROP_WALLS
 from depthnav.errors import DepthnavError
-from depthnav.scene import (ROBOT_GROUP, build_mixed_model, build_model, check_gl_intrinsics,
+from depthnav.scene import (ROBOT_GROUP, build_mixed_model, build_model, build_slot_model, check_gl_intrinsics,
                             place_obstacles, place_solids)
 
 RENDERERS = ("gl", "raycast", "analytic")
@@ -129,7 +130,7 @@ class RaycastDepthRenderer:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_multiRay(self.model, self.data, origin, vec, self.groups, 1, self.robot_body,
                            self.geomid, self.dist, None, self.rays.shape[0], mujoco.mjMAXVAL)
-        # The rays have unit forward component, so the distance along them is the z-depth.
+        # The rays have unit component along the optical axis, so the distance along them is the z-depth.
         depth = np.where(self.geomid >= 0, self.dist, np.nan)
         return apply_range(depth.reshape(self.camera.height, self.camera.width), self.camera)
 
@@ -179,7 +180,26 @@ def make_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, n_cans: i
 def scene_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, scene: SceneConfig) -> DepthRenderer:
     """The renderer ``kind`` of a generation config's scene family: ``scene.n_cans`` cans (render
     takes (n, 4) obstacles) or, for ``mixed``, slots for ``scene.max_objects`` objects (render
-    takes (m, 8) solids)."""
+    takes (m, 8) solids); with a backdrop, :func:`backdrop_renderer`."""
+    if scene.has_backdrop:
+        return backdrop_renderer(kind, robot, camera, scene)
     if scene.family == "mixed":
         return make_renderer(kind, robot, camera, 0, mixed_objects=scene.max_objects)
     return make_renderer(kind, robot, camera, scene.n_cans)
+
+
+def backdrop_renderer(kind: str, robot: RobotConfig, camera: CameraConfig, scene: SceneConfig) -> DepthRenderer:
+    """The renderer ``kind`` of scenes with backdrop walls: render takes (m, 8) solids, the
+    objects' (a cans scene's cans as cylinders) then the standing walls. gl and raycast move the
+    slots of a model with the family's slots (``scene.n_cans`` cylinders, or a mixed model's)
+    and one more box per wall of BACKDROP_WALLS."""
+    mixed = scene.family == "mixed"
+    cylinders = scene.max_objects if mixed else scene.n_cans
+    boxes = (scene.solid_slots if mixed else 0) + len(BACKDROP_WALLS)
+    if kind == "analytic":  # any mixed_objects: render takes solids, any number
+        return AnalyticDepthRenderer(robot, camera, 0, mixed_objects=cylinders)
+    if kind == "gl":
+        return GLDepthRenderer(robot, camera, 0, build_slot_model(robot, camera, boxes, cylinders), cylinders)
+    if kind == "raycast":
+        return RaycastDepthRenderer(robot, camera, 0, build_slot_model(robot, camera, boxes, cylinders), cylinders)
+    raise DepthnavError(f"unknown renderer {kind!r}; use one of {', '.join(RENDERERS)}")

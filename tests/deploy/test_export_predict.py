@@ -100,7 +100,7 @@ def test_predict_reads_every_input_type(tmp_path, runs, tiny_val, compact_runs):
     c = predict(model, str(png))[0]
     assert np.array_equal(a.confidence, b.confidence)
     assert np.allclose(a.confidence, c.confidence, atol=1e-3)  # millimetre rounding
-    assert np.array_equal(read_depth(str(png), (120, 140))[np.isnan(depth)], np.full(np.isnan(depth).sum(), np.nan),
+    assert np.array_equal(read_depth(str(png))[np.isnan(depth)], np.full(np.isnan(depth).sum(), np.nan),
                           equal_nan=True)
     out = tmp_path / "rays.png"
     proc = cli("predict", f"{tiny_val}:4", "--model", str(model), "--goal", "6,-1", "--top-k", "3",

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+from depthnav.config.backdrop import WallsConfig, check_backdrop
 from depthnav.config.loader import Range, check_range, non_negative, positive, to_dict
 from depthnav.errors import ConfigError
 
@@ -96,8 +97,32 @@ class CameraConfig:
     """Nearer returns are NaN, metres."""
     max_range: float = 5.0
     """Farther returns (and no return) are NaN, metres."""
+    pitch: float = 0.0
+    """Tilt of the optical axis about the robot's y axis, radians, positive down (ROS's sense:
+    0.1745 looks 10 degrees below the horizon)."""
+    roll: float = 0.0
+    """Rotation about the optical axis, radians, positive when the image's left side rises
+    (a right-hand turn about the forward axis)."""
+
+    TILT_KEYS: ClassVar[tuple[str, ...]] = ("pitch", "roll")
+    """The keys added with tilted mounts; a level camera's stored config leaves them out, so the
+    files of level cameras stay exactly as they were (the keys load back as 0)."""
+    MAX_PITCH: ClassVar[float] = 1.0
+    """Largest |pitch|, radians (57 degrees): beyond it the camera sees the floor or the sky only."""
+    MAX_ROLL: ClassVar[float] = 0.8
+    """Largest |roll|, radians (46 degrees)."""
+
+    @property
+    def level(self) -> bool:
+        """Whether the optical axis is horizontal and the image upright (pitch = roll = 0)."""
+        return self.pitch == 0.0 and self.roll == 0.0
 
     def validate(self, prefix: str) -> None:
+        for name, most in (("pitch", self.MAX_PITCH), ("roll", self.MAX_ROLL)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and abs(value) <= most):
+                raise ConfigError(f"{prefix}{name} ({value}) must be radians within +-{most} "
+                                  f"({math.degrees(most):.0f} deg); 10 deg down is pitch: 0.1745")
         for name in ("width", "height", "fx", "fy", "mount_z", "min_range"):
             positive(self, name, prefix)
         if self.max_range > MAX_RANGE:
@@ -155,14 +180,28 @@ class SceneConfig:
     """Fewest objects in a mixed scene (the count is uniform in [min_objects, max_objects])."""
     max_objects: int = 5
     """Most objects in a mixed scene."""
+    backdrop: Literal["none", "walls"] = "none"
+    """What stands behind and beside the objects: ``none`` (open floor, the paper's) or ``walls``
+    (room walls placed as ``walls`` says, from a random stream of their own: the objects are the
+    same as without them)."""
+    walls: WallsConfig = field(default_factory=WallsConfig)
+    """Where the backdrop walls may stand (``backdrop: walls`` only)."""
 
     MIXED_KEYS: ClassVar[tuple[str, ...]] = ("family", "kinds", "min_objects", "max_objects")
     """The keys added with the mixed family; a cans dataset's stored config leaves them out, so
     cans files stay exactly as they were (the keys load back as their defaults)."""
+    BACKDROP_KEYS: ClassVar[tuple[str, ...]] = ("backdrop", "walls")
+    """The keys added with the backdrop; a dataset without walls leaves them out of its stored
+    config, so its file is exactly what it was before they existed."""
     MAX_OBJECTS: ClassVar[int] = 50
     """Largest max_objects: the rendered model holds SOLIDS_PER_OBJECT slots per object."""
     SOLIDS_PER_OBJECT: ClassVar[int] = 5
     """Most solids one object of the library has (a table: four legs and its top)."""
+
+    @property
+    def has_backdrop(self) -> bool:
+        """Whether the scenes stand among backdrop walls (``backdrop`` is not ``none``)."""
+        return self.backdrop != "none"
 
     @property
     def solid_slots(self) -> int:
@@ -192,6 +231,7 @@ class SceneConfig:
                               f"({self.max_objects}); lower min_objects or raise max_objects")
         if self.max_objects > self.MAX_OBJECTS:
             raise ConfigError(f"{prefix}max_objects ({self.max_objects}) must be at most {self.MAX_OBJECTS}")
+        self.walls.validate(f"{prefix}walls.")
 
 
 @dataclass
@@ -307,16 +347,17 @@ class GenerateConfig:
         self.trajectory.validate("trajectory.")
         self.labels.validate("labels.")
         validate_embodiment(self)
+        check_backdrop(self)
 
 
 def validate_embodiment(cfg: Any) -> None:
-    """Checks across the embodiment sections of ``cfg`` (a GenerateConfig): the PiPS check needs the
-    camera inside the checked solid's height band."""
+    """Checks across the embodiment sections of ``cfg`` (a GenerateConfig): a camera above the
+    robot's top must look down enough to see the floor ahead (a mast camera looking level over the
+    robot's own body would see nothing the PiPS check could use)."""
     robot, camera = cfg.robot, cfg.camera
-    if not robot.floor_tolerance < camera.mount_z < robot.height:
-        raise ConfigError(f"camera.mount_z ({camera.mount_z}) must lie inside the robot's checked height "
-                          f"band (robot.floor_tolerance {robot.floor_tolerance} to robot.height "
-                          f"{robot.height}); lower the camera or raise robot.height")
+    if camera.mount_z >= robot.height and camera.pitch <= 0.0:
+        raise ConfigError(f"camera.mount_z ({camera.mount_z}) is above robot.height ({robot.height}) with the camera "
+                          "level or looking up; tilt it down (camera.pitch > 0) or lower it")
 
 
 def embodiment_of(cfg: GenerateConfig) -> dict[str, Any]:

@@ -1,5 +1,11 @@
 """The prediction picture: the depth image with rays fanned out from the robot along each
-departure angle, coloured by confidence, raw beside goal-biased (the paper's figure)."""
+departure angle, coloured by confidence, raw beside goal-biased (the paper's figure).
+
+Every fan uses one absolute colour scale, 0 (red) to 1 (green), the colour bar's: the raw
+confidences and the goal-biased values (confidence x a Gaussian of the goal direction, itself in
+[0, 1]) are drawn as they are, never rescaled to their own maximum (:func:`fan_panels`). The rays
+are the floor points along each angle projected by the model's own camera and mount
+(:func:`depthnav.camera.project_floor_points`), so they follow whatever mount the model has."""
 
 from __future__ import annotations
 
@@ -16,6 +22,28 @@ from depthnav.figures import pyplot, save_figure
 
 RAY_LENGTHS = np.linspace(0.5, 5.0, 40)
 """Floor points along each ray, metres from the robot."""
+CMAP = "RdYlGn"
+"""The fans' colour map, over the absolute range 0-1."""
+
+
+def fan_panels(p: Prediction) -> list[tuple[str, np.ndarray, list[int]]]:
+    """(title, (A,) values on the absolute 0-1 colour scale, the numbered ranks) of each fan of
+    ``p``: the raw confidences, and with a goal the goal-biased values as they are (not rescaled);
+    a regression head's one ray."""
+    if p.confidence is None:
+        return [("regressed angle", _fan_values(p), p.top)]
+    panels = [("raw confidence", p.confidence, p.top)]
+    if p.biased is not None:
+        panels.append((f"Gaussian goal bias (sigma {p.sigma:g} rad): confidence x Gaussian, unscaled", p.biased,
+                       p.biased_top or p.top))
+    return panels
+
+
+def fan_colours(values: np.ndarray) -> np.ndarray:
+    """(A, 4) RGBA of each ray: ``values`` on the absolute 0-1 scale (clipped there)."""
+    import matplotlib
+
+    return matplotlib.colormaps[CMAP](np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0))
 
 
 def draw_prediction(p: Prediction, depth: np.ndarray, cam: CameraConfig, out: Path,
@@ -26,46 +54,46 @@ def draw_prediction(p: Prediction, depth: np.ndarray, cam: CameraConfig, out: Pa
 
     plt = pyplot()
 
-    panels = [("raw confidence", _fan_values(p))]
-    if p.biased is not None:
-        panels.append((f"Gaussian goal bias (sigma {p.sigma:g} rad)", p.biased / max(p.biased.max(), 1e-12)))
-    if p.confidence is None:
-        panels = [("regressed angle", _fan_values(p))]
+    panels = fan_panels(p)
     extra = clean is not None
     fig, axes = plt.subplots(1, len(panels) + extra, figsize=(6 * (len(panels) + extra), 4.6), squeeze=False)
-    cmap = matplotlib.colormaps["RdYlGn"]
     if clean is not None:
         axes[0][0].imshow(np.ma.masked_invalid(clean), cmap=_grey(), vmin=cam.min_range, vmax=cam.max_range)
         axes[0][0].set_title(f"clean input (the prediction saw it with {noise} noise)", fontsize=9)
-    for ax, (title, values) in zip(axes[0][extra:], panels):
-        ranks = p.biased_top if "bias" in title and p.biased_top else p.top
+    for ax, (title, values, ranks) in zip(axes[0][extra:], panels):
         draw_fan(ax, p, depth, cam, values, ranks)
         ax.set_title(f"{title}\n(green = confident, numbers = ranks, cyan = goal)", fontsize=9)
-    fig.colorbar(matplotlib.cm.ScalarMappable(cmap=cmap), ax=axes[0][extra:].tolist(), fraction=0.03,
-                 label="confidence")
-    save_figure(fig, out, dpi=120)
+    scale = matplotlib.cm.ScalarMappable(norm=matplotlib.colors.Normalize(0.0, 1.0), cmap=CMAP)
+    fig.colorbar(scale, ax=axes[0][extra:].tolist(), fraction=0.03, label="confidence (absolute, 0-1)")
+    save_whole(fig, out, dpi=120)
+
+
+def save_whole(fig: Any, out: Path, dpi: int) -> None:
+    """Save ``fig`` as the PNG ``out``: written whole beside it, then renamed into place."""
+    tmp = out.with_name(out.name + ".partial" + out.suffix)
+    try:
+        save_figure(fig, tmp, dpi=dpi)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _grey() -> Any:
     import matplotlib
 
-    grey = matplotlib.colormaps["gray_r"].copy()
-    grey.set_bad("#1f3050")  # no return: dark blue
-    return grey
+    return matplotlib.colormaps["gray_r"].with_extremes(bad="#1f3050")  # no return: dark blue
 
 
 def draw_fan(ax: Any, p: Prediction, depth: np.ndarray, cam: CameraConfig, values: np.ndarray,
              ranks: list[int]) -> None:
-    """The depth image with a floor ray per departure angle coloured by ``values`` (A,) in [0, 1],
-    the ``ranks`` numbered and the goal's direction dashed."""
-    import matplotlib
-
-    cmap = matplotlib.colormaps["RdYlGn"]
+    """The depth image with a floor ray per departure angle coloured by ``values`` (A,) on the
+    absolute 0-1 scale, the ``ranks`` numbered and the goal's direction dashed."""
     ax.imshow(np.ma.masked_invalid(depth), cmap=_grey(), vmin=cam.min_range, vmax=cam.max_range)
+    colours = fan_colours(values)
     for j, a in enumerate(p.angles):
         pts = np.stack([RAY_LENGTHS * np.cos(a), RAY_LENGTHS * np.sin(a)], axis=1)
         uv = project_floor_points(pts, cam)
-        ax.plot(uv[:, 0], uv[:, 1], color=cmap(float(values[j])), linewidth=1.4)
+        ax.plot(uv[:, 0], uv[:, 1], color=colours[j], linewidth=1.4)
     for rank, j in enumerate(ranks):
         pts = np.array([[5.0 * np.cos(p.angles[j]), 5.0 * np.sin(p.angles[j])]])
         u, v = project_floor_points(pts, cam)[0]
@@ -100,7 +128,7 @@ def contact_sheet(predictions: list[Prediction], images: list[np.ndarray], stamp
         ax.set_title(f"frame {i}, t = {stamps[i]:.2f} s", fontsize=8)
     fig.suptitle("recorded frames: green = confident, numbers = ranks", fontsize=10)
     fig.tight_layout()
-    save_figure(fig, out, dpi=100)
+    save_whole(fig, out, dpi=100)
 
 
 def write_video(predictions: list[Prediction], images: list[np.ndarray], stamps: list[float], cam: CameraConfig,

@@ -38,6 +38,7 @@ from depthnav.config import embodiment_differences
 from depthnav.dataset import DEPTH, stored_config
 from depthnav.deploy.fused import FusedNet, fusable
 from depthnav.deploy.wrapper import DeployedModel
+from depthnav.deploy.ood_reference import training_reference
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.deploy.modelfile import META_FILE, LoadedModel, embodiment_metadata, load_model
@@ -74,6 +75,8 @@ class ExportResult:
     max_diff_reloaded: float
     source: str
     """Where the verification images came from."""
+    ood: str = ""
+    """What the out-of-distribution reference was calibrated on (or why there is none)."""
 
 
 def metadata(ckpt: dict[str, Any], fmt: str) -> dict[str, Any]:
@@ -150,7 +153,11 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
     ckpt = load_checkpoint(checkpoint)
     wrapper = DeployedModel(model_from_checkpoint(ckpt)).eval()
     images, source = verification_images(ckpt, data, force=force)
-    meta = json.dumps(metadata(ckpt, fmt), default=float)
+    meta_dict = metadata(ckpt, fmt)
+    ood, ood_line = training_reference(ckpt)
+    if ood is not None:
+        meta_dict["ood"] = ood
+    meta = json.dumps(meta_dict, default=float)
     _require_space(wrapper, out)
     tmp = out.with_name(out.stem + ".partial" + out.suffix)  # runtimes check the suffix
     existed, written = out.exists(), False
@@ -177,7 +184,7 @@ def export(checkpoint: Path, out: Path, fmt: str = "torchscript", data: Path | N
         finally:
             tmp.unlink(missing_ok=True)  # a half-written or rejected file never stays
             _external_data(tmp).unlink(missing_ok=True)
-    return ExportResult(out, fmt, len(images), diff_c, diff_r, source)
+    return ExportResult(out, fmt, len(images), diff_c, diff_r, source, ood_line)
 
 
 def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: bool, force: bool = False) -> str:
@@ -186,7 +193,7 @@ def run(checkpoint: Path, out: Path, fmt: str, data: Path | None, overwrite: boo
     lines = [f"wrote {r.out} ({r.format})",
              f"verified on {r.samples} held-out images from {r.source}: eager vs converted max |diff| "
              f"{r.max_diff_scripted:.1e}, eager vs reloaded in a fresh process {r.max_diff_reloaded:.1e} "
-             f"(tolerance {TOLERANCE:g})"]
+             f"(tolerance {TOLERANCE:g})", r.ood]
     if r.format == "torchscript":
         lines.append(DEPRECATION_NOTE)
     return "\n".join(lines)

@@ -142,13 +142,14 @@ def _load_torch(path: Path, not_ours: DepthnavError) -> tuple[Any, str]:
 def _load_onnx(path: Path, not_ours: DepthnavError,
                threads: int | None = None) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
     try:
-        import onnx
         import onnxruntime as ort
     except ImportError:
-        raise DepthnavError("ONNX models need onnx and onnxruntime; pip install 'depthnav[onnx]'") from None
+        raise DepthnavError("ONNX models need onnxruntime; pip install 'depthnav[onnx]'") from None
     try:
-        props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
         session = ort.InferenceSession(str(path), onnx_session_options(threads), providers=["CPUExecutionProvider"])
+        # The file's metadata_props, as ONNX Runtime reads them: the onnx package (about 1 s of
+        # CPU to import, most of it ml_dtypes) is not needed to run a model.
+        props = dict(session.get_modelmeta().custom_metadata_map)
     except Exception:
         raise not_ours from None
     name, outputs = session.get_inputs()[0].name, [session.get_outputs()[0].name]

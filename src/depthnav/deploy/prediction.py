@@ -8,6 +8,7 @@ a recording (:mod:`depthnav.deploy.recording`), and drawn by :mod:`depthnav.depl
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +17,11 @@ import numpy as np
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, to_goal_angles
+
+FREE_PROBABILITY = 0.5
+"""A collision_free head's angle is predicted free when its confidence is at least this: the
+decision the training metrics score (:mod:`depthnav.learn.metrics`). Not ``meta["threshold"]``,
+which is the distance (metres) the labels call free."""
 
 
 @dataclass
@@ -35,6 +41,15 @@ class Prediction:
     biased: np.ndarray | None = None
     biased_top: list[int] | None = None
     sigma: float = 0.0
+    model_seconds: float = 0.0
+    """Wall-clock seconds of the model call alone (numpy in, numpy out)."""
+
+    def n_free(self) -> int | None:
+        """How many angles a collision_free head predicts free (confidence >= FREE_PROBABILITY);
+        None for the other heads, whose outputs are not free probabilities."""
+        if self.head != "collision_free" or self.confidence is None:
+            return None
+        return int(np.sum(self.confidence >= FREE_PROBABILITY))
 
 
 def prediction_model(model_path: Path, top_k: int, goal: tuple[float, float] | None, sigma: float,
@@ -66,15 +81,18 @@ def predict_depth(model: LoadedModel, depth: np.ndarray, spec: str, top_k: int =
         print(f"warning: {spec} has {100 * valid:.1f}% of its pixels in the sensor's range ({camera.min_range}-"
               f"{camera.max_range} m): the model sees an almost empty image; check the units (metres) and the input",
               file=sys.stderr)
+    start = time.perf_counter()
     out = model.run(depth[None])[0]
+    seconds = time.perf_counter() - start
     head, angles = model.meta["head"], model.angles
     if head == "regression":
         angle = float(out)
         nearest = int(np.argmin(np.abs(angles - angle)))
-        return Prediction(str(model.path), spec, head, angles, None, angle, [nearest], goal)
+        return Prediction(str(model.path), spec, head, angles, None, angle, [nearest], goal, model_seconds=seconds)
     conf = np.asarray(out, dtype=np.float64)
     k = min(top_k, len(angles))
-    pred = Prediction(str(model.path), spec, head, angles, conf, None, most_confident(conf, k), goal, sigma=sigma)
+    pred = Prediction(str(model.path), spec, head, angles, conf, None, most_confident(conf, k), goal, sigma=sigma,
+                      model_seconds=seconds)
     if goal is not None:
         g = goal_direction(goal)
         if np.all(np.abs(angles - g) > 3 * sigma) and warn:

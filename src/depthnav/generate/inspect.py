@@ -12,8 +12,8 @@ import numpy as np
 from depthnav.camera import project_floor_points
 from depthnav.config import GenerateConfig
 from depthnav.config.noise import noise_label, resolve_noise
-from depthnav.dataset import (ANGLES, CHECKERS, DEPTH, FROM_RUN, OBSTACLES, POSES, SOLIDS, STATE_VELOCITY, STATS,
-                              label_key, open_dataset, stored_config)
+from depthnav.dataset import (ANGLES, BACKDROP, CHECKERS, DEPTH, FROM_RUN, OBSTACLES, POSES, SOLIDS, STATE_VELOCITY,
+                              STATS, label_key, open_dataset, stored_config)
 from depthnav.errors import DepthnavError
 from depthnav.figures import pyplot, save_figure
 from depthnav.generate.on_policy import rollout_poses
@@ -139,6 +139,8 @@ class _Sample:
     """Per checker, (A,) distance to each trajectory's last free pose, metres."""
     threshold: float
     """The collision-free threshold, metres."""
+    walls: np.ndarray
+    """The standing backdrop walls (k, 8) solids, none when the file has no backdrop."""
 
     @property
     def mixed(self) -> bool:
@@ -185,7 +187,8 @@ def _read_sample(path: Path, index: int) -> _Sample:
         return _Sample(cfg, f[DEPTH][index], scene, poses,
                        {c: f[label_key(c, "last_free_index")][index] for c in CHECKERS},
                        {c: f[label_key(c, "distance")][index] for c in CHECKERS},
-                       float(f["labels"].attrs["collision_free_threshold"]))
+                       float(f["labels"].attrs["collision_free_threshold"]),
+                       unpad_solids(f[BACKDROP][index]) if BACKDROP in f else np.zeros((0, 8)))
 
 
 def _draw_depth(fig: Any, ax: Any, sample: _Sample, index: int, cmap: Any) -> None:
@@ -215,6 +218,8 @@ def _draw_top_down(ax: Any, sample: _Sample) -> None:
     else:
         for x, y, r, _ in sample.scene:
             ax.add_patch(Circle((y, x), r, color="tab:brown", alpha=0.8))
+    for patch in solid_patches(sample.walls, color="tab:gray"):
+        ax.add_patch(patch)
     ax.add_patch(Circle((0, 0), sample.cfg.robot.radius, fill=False, color="black"))
     half_fov = np.arctan(cam.width / 2 / cam.fx)
     for side in (-1, 1):
@@ -237,18 +242,17 @@ def _draw_top_down(ax: Any, sample: _Sample) -> None:
                  fontsize=9)
 
 
-def solid_patches(solids: np.ndarray) -> list[Any]:
+def solid_patches(solids: np.ndarray, color: str = "tab:brown") -> list[Any]:
     """Matplotlib patches of solids (m, 8) seen from above, in the top-down axes' (y, x) order:
-    circles for cylinders, turned rectangles for boxes."""
+    circles for cylinders, turned rectangles for boxes (backdrop walls: pass another color)."""
     from matplotlib.patches import Circle, Polygon
 
     patches = []
     for solid in solids:
         if solid[KIND] == CYLINDER:
-            patches.append(Circle((solid[Y], solid[X]), solid[HALF_A], color="tab:brown", alpha=SOLID_ALPHA))
+            patches.append(Circle((solid[Y], solid[X]), solid[HALF_A], color=color, alpha=SOLID_ALPHA))
         else:
-            patches.append(Polygon(box_corners(solid)[:, ::-1], closed=True, color="tab:brown",
-                                   alpha=SOLID_ALPHA))
+            patches.append(Polygon(box_corners(solid)[:, ::-1], closed=True, color=color, alpha=SOLID_ALPHA))
     return patches
 
 

@@ -19,11 +19,12 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from depthnav.backdrop import cans_as_solids, sample_walls, with_backdrop
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
 from depthnav.config.noise import resolve_noise
-from depthnav.dataset import (OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml, open_dataset,
-                              pad_solids, per_sample_keys)
+from depthnav.dataset import (BACKDROP, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml,
+                              open_dataset, pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.engines import DaskEngine, Engine, Probe, Task, check_worker_count, config_digest, open_engine
 from depthnav.generate.blocks import STAGES, make_block
@@ -47,14 +48,23 @@ def sample_rng(cfg: GenerateConfig, index: int) -> np.random.Generator:
 
 def sample_scene(cfg: GenerateConfig, index: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Sample ``index``'s scene: what the renderer and the world checker take ((n, 4) cans, or
-    (m, 8) solids for a mixed scene), and its per-sample scene arrays as stored."""
+    (m, 8) solids for a mixed scene or one with backdrop walls: the objects', then the walls'),
+    and its per-sample scene arrays as stored. The walls come from their own stream
+    (``generate/backdrop``), so the objects are the same with them and without."""
     rng = sample_rng(cfg, index)
     if cfg.scene.family == "mixed":
-        solids, owner = sample_solids(cfg.scene, cfg.robot, rng)
-        padded, padded_owner = pad_solids(solids, owner, cfg.scene.solid_slots)
-        return solids, {SOLIDS: padded, OBJECT_INDEX: padded_owner}
-    obstacles = sample_obstacles(cfg.scene, cfg.robot, rng)
-    return obstacles, {OBSTACLES: obstacles}
+        scene, owner = sample_solids(cfg.scene, cfg.robot, rng)
+        padded, padded_owner = pad_solids(scene, owner, cfg.scene.solid_slots)
+        stored = {SOLIDS: padded, OBJECT_INDEX: padded_owner}
+    else:
+        scene = sample_obstacles(cfg.scene, cfg.robot, rng)
+        stored = {OBSTACLES: scene}
+    if not cfg.scene.has_backdrop:
+        return scene, stored
+    objects = scene if cfg.scene.family == "mixed" else cans_as_solids(scene)
+    walls_rng = streams.generator("generate/backdrop", cfg.seed, streams.STREAMS[f"scene/{cfg.split}"].tag, index)
+    stored[BACKDROP] = sample_walls(cfg.scene, cfg.robot, objects, walls_rng)
+    return with_backdrop(objects, stored[BACKDROP]), stored
 
 
 class SampleGenerator:
@@ -71,14 +81,15 @@ class SampleGenerator:
         self.perception = PerceptionChecker(self.poses, cfg.robot, cfg.camera, cfg.labels, precompute=True)
         self.world: WorldChecker | SolidChecker = (
             SolidChecker(checked_radius(cfg.robot), cfg.robot.floor_tolerance, cfg.robot.height)
-            if cfg.scene.family == "mixed" else WorldChecker(cfg.robot))
+            if cfg.scene.family == "mixed" or cfg.scene.has_backdrop else WorldChecker(cfg.robot))
         noise = resolve_noise(cfg.noise, "noise")
         self.noise = SensorNoise(noise, cfg.camera, "generate/noise", cfg.seed) if noise.active else None
         self.timings = dict.fromkeys(STAGES, 0.0)
 
     def block(self, block: int) -> dict[str, np.ndarray]:
         """The arrays of one block: encoded depth chunks, per-sample arrays and block stats."""
-        return make_block(self, block, per_sample_keys(self.cfg.scene.family), self.scene, lambda poses: self.perception)
+        keys = per_sample_keys(self.cfg.scene.family, backdrop=self.cfg.scene.has_backdrop)
+        return make_block(self, block, keys, self.scene, lambda poses: self.perception)
 
     def scene(self, index: int) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """(what the renderer and world checker take, the trajectories (A, P, 3), the stored

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
@@ -206,3 +208,18 @@ def file_records(metas: list[DatasetMeta], weights: list[float]) -> list[dict[st
     samples and weight, in --data order."""
     return [{"path": str(m.path), "schema_version": m.schema_version, "seed": m.seed, "split": m.split,
              "n_samples": m.n_samples, "weight": float(w)} for m, w in zip(metas, weights)]
+
+
+MIXTURE_TEXT = re.compile(r"^[0-9.eE+-]+$|,")
+"""A number or a comma list (no AlexNet weights file is named so): ``train --weights`` given
+mixture weights, checked as ``--data-weights``."""
+
+
+def weights_options(weights: str | None, data_weights: str | None) -> tuple[str | None, str | None]:
+    """(AlexNet weights, mixture weights) of train's ``--weights`` and ``--data-weights``: a
+    ``--weights 1,0.5`` that names no file means mixture weights, as issue 22 wrote it."""
+    if weights is not None and MIXTURE_TEXT.search(weights) and not Path(weights).exists():
+        if data_weights is not None:
+            raise DepthnavError("--weights (as mixture weights) and --data-weights both given; pass one of them")
+        return None, weights
+    return weights, data_weights

@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from depthnav.config import PreprocessConfig
+from depthnav.ood import effective_stats
 
 
 class Preprocess(nn.Module):
@@ -27,9 +28,7 @@ class Preprocess(nn.Module):
             mean, std, valid_fraction: (H, W) the training file's per-pixel stats (metres).
         """
         super().__init__()
-        valid = np.asarray(valid_fraction) > 0
-        mean_eff = np.where(valid, mean, cfg.fill).astype(np.float32)
-        std_eff = np.maximum(np.where(valid, std, 1.0), cfg.min_std).astype(np.float32)
+        mean_eff, std_eff = effective_stats(mean, std, valid_fraction, cfg.fill, cfg.min_std)
         self.register_buffer("mean", torch.from_numpy(mean_eff)[None, None])
         self.register_buffer("std", torch.from_numpy(std_eff)[None, None])
         self.fill = float(cfg.fill)

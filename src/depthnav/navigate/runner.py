@@ -178,6 +178,11 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         raise DepthnavError(f"--workers {workers} x --threads {cfg.threads} oversubscribes this machine's {cores} "
                             f"cores; lower one of them (e.g. --threads {max(cores // workers, 1)})")
     embodiment = setup.embodiment
+    cam, robot = embodiment.camera, embodiment.robot
+    if not (cam.level and robot.floor_tolerance < cam.mount_z < robot.height):
+        raise DepthnavError(f"navigate simulates level cameras inside the robot's height band only; the model's "
+                            f"camera is at {cam.mount_z:g} m, pitch {cam.pitch:g}, roll {cam.roll:g} rad: use a "
+                            "model trained for such a camera, or run `depthnav predict` on this one's images")
     check_planner_steps(cfg, embodiment)
     specs = episode_specs(cfg, planners, ks, n_world_episodes(cfg, embodiment))
     check_scenes(cfg, embodiment, specs)

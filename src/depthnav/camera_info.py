@@ -1,0 +1,187 @@
+"""A real camera's calibration as depthnav camera settings: `depthnav generate --camera-info`.
+
+Reads a sensor_msgs/CameraInfo in any of the forms a robot's user has it:
+
+- the YAML that ROS's ``camera_calibration`` writes (``image_width``, ``image_height``,
+  ``camera_matrix: {data: [...]}``, ``distortion_model``, ``distortion_coefficients``);
+- the YAML of one message (``ros2 topic echo --once .../camera_info``: ``width``, ``height``,
+  ``k``, ``d``; ROS 1's ``K``, ``D`` too);
+- ``BAG:TOPIC``, the first message on a CameraInfo topic of a ROS 1 or ROS 2 bag (needs
+  ``rosbags``: ``pip install 'depthnav[ros]'``).
+
+and scales it to the image size the model is trained at. Pixel centres are 0-indexed, so a
+pixel's edges are at u +- 0.5 and scaling by s = W' / W maps u to (u + 0.5) s - 0.5: fx' = s fx,
+cx' = (cx + 0.5) s - 0.5 (the same with the rows). The simulated camera is the ideal pinhole; a
+recording's distortion is undone when `predict` resamples it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from depthnav.errors import DepthnavError
+
+INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+DEFAULT_WIDTH = 160
+"""Without --image-size, the calibration is divided by the smallest whole factor that brings its
+width to at most this many pixels (640x480 -> 160x120, a Kinect's 4x decimation)."""
+
+
+@dataclass
+class CameraInfo:
+    """A pinhole calibration: image size and intrinsics in pixels, and the lens distortion."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion_model: str = ""
+    distortion: tuple[float, ...] = ()
+
+    @property
+    def distorted(self) -> bool:
+        return any(abs(c) > 0 for c in self.distortion)
+
+
+def read_camera_info(spec: str) -> CameraInfo:
+    """The calibration named by ``spec``: a YAML file or ``BAG:TOPIC``; a one-line error otherwise."""
+    path = Path(spec)
+    if not path.is_file() and ":" in spec:
+        bag, _, topic = spec.rpartition(":")
+        if Path(bag).exists():
+            return _from_bag(bag, topic)
+    if not path.is_file():
+        raise DepthnavError(f"--camera-info {spec} is neither a file nor BAG:TOPIC of an existing bag; give the "
+                            "YAML camera_calibration wrote (e.g. ~/.ros/camera_info/depth.yaml) or BAG:/camera/depth/camera_info")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError, OSError):
+        raise DepthnavError(f"--camera-info {spec} is not readable YAML; give a CameraInfo YAML file") from None
+    if not isinstance(data, dict):
+        raise DepthnavError(f"--camera-info {spec} holds no CameraInfo mapping; give a CameraInfo YAML file")
+    return _from_mapping(data, spec)
+
+
+def _matrix(value: Any) -> list[float]:
+    """The numbers of a matrix written as ``{rows, cols, data}`` or a plain list."""
+    if isinstance(value, dict):
+        value = value.get("data")
+    return [float(v) for v in value] if isinstance(value, (list, tuple)) else []
+
+
+def _from_mapping(data: dict[str, Any], spec: str) -> CameraInfo:
+    """A CameraInfo from the mapping of either YAML form."""
+    try:
+        width = int(data.get("image_width", data.get("width", 0)))
+        height = int(data.get("image_height", data.get("height", 0)))
+        k = _matrix(data.get("camera_matrix", data.get("k", data.get("K"))))
+        d = _matrix(data.get("distortion_coefficients", data.get("d", data.get("D", []))))
+    except (TypeError, ValueError):
+        raise DepthnavError(f"--camera-info {spec}: its sizes or matrices are not numbers; give a CameraInfo YAML "
+                            "file as camera_calibration writes it") from None
+    model = str(data.get("distortion_model", "") or "")
+    return checked_info(CameraInfo(width, height, *(k[i] if len(k) == 9 else 0.0 for i in (0, 4, 2, 5)),
+                                   model, tuple(d)), spec)
+
+
+def checked_info(info: CameraInfo, spec: str) -> CameraInfo:
+    """``info`` when it describes a usable pinhole camera; a one-line error naming what is wrong."""
+    if info.width <= 0 or info.height <= 0:
+        raise DepthnavError(f"--camera-info {spec} gives no image size (image_width/image_height or width/height)")
+    values = (info.fx, info.fy, info.cx, info.cy)
+    if not (all(math.isfinite(v) for v in values) and info.fx > 0 and info.fy > 0):
+        raise DepthnavError(f"--camera-info {spec} has no usable camera matrix (K = [fx 0 cx; 0 fy cy; 0 0 1] "
+                            "with fx, fy > 0); calibrate the camera or give another file")
+    if not (0 <= info.cx <= info.width - 1 and 0 <= info.cy <= info.height - 1):
+        raise DepthnavError(f"--camera-info {spec}: the principal point ({info.cx:g}, {info.cy:g}) lies outside "
+                            f"its {info.width}x{info.height} image; check the file")
+    if not all(math.isfinite(c) for c in info.distortion):
+        raise DepthnavError(f"--camera-info {spec}: its distortion coefficients are not finite numbers")
+    return info
+
+
+def _from_bag(bag: str, topic: str) -> CameraInfo:
+    """The first CameraInfo message on ``topic`` of the bag ``bag``."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise DepthnavError("reading a camera_info from a bag needs rosbags: pip install 'depthnav[ros]'") from None
+    path = Path(bag)
+    path = path.parent if path.is_file() and path.suffix in (".db3", ".mcap") else path
+    spec = f"{bag}:{topic}"
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            infos = sorted({c.topic for c in reader.connections if c.msgtype == INFO_TYPE})
+            if topic not in infos:
+                raise DepthnavError(f"--camera-info {spec}: the bag has no CameraInfo topic {topic}; its CameraInfo "
+                                    f"topics: {', '.join(infos) or 'none'}")
+            for conn, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic == topic]):
+                msg = reader.deserialize(raw, conn.msgtype)
+                k = np.asarray(getattr(msg, "k", getattr(msg, "K", [])), dtype=np.float64).ravel()
+                d = tuple(float(v) for v in np.asarray(getattr(msg, "d", getattr(msg, "D", [])), np.float64).ravel())
+                info = CameraInfo(int(msg.width), int(msg.height), *(float(k[i]) if k.size == 9 else 0.0
+                                                                      for i in (0, 4, 2, 5)),
+                                  str(msg.distortion_model), d)
+                return checked_info(info, spec)
+    except DepthnavError:
+        raise
+    except Exception as exc:  # rosbags' own errors and those of a damaged file
+        why = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
+        raise DepthnavError(f"--camera-info {spec}: {bag} is not a readable ROS bag ({why})") from None
+    raise DepthnavError(f"--camera-info {spec}: the topic holds no messages")
+
+
+def parse_size(text: str | None, info: CameraInfo) -> tuple[int, int]:
+    """(width, height) of ``--image-size WxH``, or the default of :data:`DEFAULT_WIDTH`."""
+    if text is None:
+        factor = max(1, math.ceil(info.width / DEFAULT_WIDTH))
+        return round(info.width / factor), round(info.height / factor)
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise DepthnavError(f"--image-size {text!r} must be WIDTHxHEIGHT in pixels, e.g. 160x120") from None
+    if not (0 < width <= info.width and 0 < height <= info.height):
+        raise DepthnavError(f"--image-size {text} must be positive and at most the calibration's "
+                            f"{info.width}x{info.height} (depthnav downsamples a camera, never invents pixels)")
+    return width, height
+
+
+def camera_settings(info: CameraInfo, size: tuple[int, int]) -> dict[str, float | int]:
+    """The ``camera.*`` values of ``info`` scaled to ``size`` (width, height)."""
+    width, height = size
+    sx, sy = width / info.width, height / info.height
+    return {"width": width, "height": height, "fx": info.fx * sx, "fy": info.fy * sy,
+            "cx": (info.cx + 0.5) * sx - 0.5, "cy": (info.cy + 0.5) * sy - 0.5}
+
+
+def camera_overrides(spec: str, size_text: str | None) -> tuple[list[str], str]:
+    """(``--set`` overrides of the camera section, a line saying what they came from) for
+    `depthnav generate --camera-info SPEC [--image-size WxH]`."""
+    info = read_camera_info(spec)
+    settings = camera_settings(info, parse_size(size_text, info))
+    overrides = [f"camera.{k}={v!r}" for k, v in settings.items()]
+    line = (f"camera from {spec}: {info.width}x{info.height} fx {info.fx:g} fy {info.fy:g} cx {info.cx:g} "
+            f"cy {info.cy:g} -> {settings['width']}x{settings['height']} fx {settings['fx']:.4f} fy "
+            f"{settings['fy']:.4f} cx {settings['cx']:.4f} cy {settings['cy']:.4f}")
+    if info.distorted:
+        line += (f"; its {info.distortion_model or 'lens'} distortion is not simulated (the model's camera is the "
+                 "ideal pinhole), `depthnav predict` undoes it on recordings")
+    return overrides, line
+
+
+def generate_overrides(spec: str | None, size_text: str | None, from_run: bool) -> tuple[list[str], str]:
+    """:func:`camera_overrides` for `depthnav generate`, after checking the options go together."""
+    if spec is None:
+        raise DepthnavError("--image-size goes with --camera-info (the calibration it scales)")
+    if from_run:
+        raise DepthnavError("--camera-info sets the camera of new scenes; --from-run takes its run's camera")
+    return camera_overrides(spec, size_text)
