@@ -56,6 +56,7 @@ bench: install
 	$(DEPTHNAV) bench export --arch alexnet
 	$(DEPTHNAV) bench export --arch compact
 	$(DEPTHNAV) bench inference
+	$(PY) -m depthnav.deploy.bench_predict
 	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench world
@@ -294,7 +295,7 @@ backdrop: install
 ROBOT_DIR := data/robot
 ROBOT_CAMERA := --camera-info configs/cameras/d435.yaml --set camera.mount_z=0.4 --set camera.pitch=0.1745 \
   --renderer raycast
-ROBOT_OOD := "cans_high|--set camera.mount_z=0.397" "cans_tilt|--set camera.pitch=0.1745 --renderer raycast" \
+ROBOT_OOD := "cans_high|--set camera.mount_z=0.397" "cans_high5|--set camera.mount_z=0.347" "cans_tilt|--set camera.pitch=0.1745 --renderer raycast" \
   "d435_high|$(ROBOT_CAMERA) --set camera.mount_z=0.5" "d435_tilt|$(ROBOT_CAMERA) --set camera.pitch=0.349"
 
 robot: install
@@ -315,7 +316,7 @@ robot: install
 	for set in $(ROBOT_OOD); do out=$(ROBOT_DIR)/$${set%%|*}.h5; test -f $$out || $(DEPTHNAV) generate \
 	  --config configs/generate.yaml --samples 1000 --seed 0 --split test $${set#*|} --out $$out --workers 2 || exit 1; done
 	$(PY) -m depthnav.deploy.bench_ood $(ROBOT_DIR)/cans.onnx $(MODELS)/cans_test.h5 $(ROBOT_DIR)/cans_high.h5 \
-	  $(ROBOT_DIR)/cans_tilt.h5 | tee $(ROBOT_DIR)/ood_cans.md
+	  $(ROBOT_DIR)/cans_high5.h5 $(ROBOT_DIR)/cans_tilt.h5 | tee $(ROBOT_DIR)/ood_cans.md
 	$(PY) -m depthnav.deploy.bench_ood $(ROBOT_DIR)/d435.onnx $(ROBOT_DIR)/d435_test.h5 $(ROBOT_DIR)/d435_high.h5 \
 	  $(ROBOT_DIR)/d435_tilt.h5 | tee $(ROBOT_DIR)/ood_d435.md
 	test -d $(ROBOT_DIR)/d435_bag || $(PY) -m depthnav.generate.sim_bag --camera-info configs/cameras/d435.yaml \
