@@ -9,23 +9,12 @@ import typer
 
 from depthnav.bench_targets import check as check_targets
 from depthnav.cli_errors import run_app, user_errors
-from depthnav.config.loader import collect_overrides
+from depthnav.config.loader import collect_overrides, config_path
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulated depth images and departure-angle labels for learned local planning.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that print figures beside their baseline.")
 app.add_typer(bench_app, name="bench")
-
-DEFAULT_GENERATE_CONFIG = Path("configs/generate.yaml")
-DEFAULT_TRAIN_CONFIG = Path("configs/train.yaml")
-DEFAULT_NAVIGATE_CONFIG = Path("configs/navigate.yaml")
-
-
-def _config_path(given: Optional[Path], default: Path) -> Optional[Path]:
-    """The --config given, else the default file when it is present, else built-in defaults."""
-    if given is not None:
-        return given
-    return default if default.is_file() else None
 
 
 @app.command()
@@ -80,7 +69,7 @@ def generate(
         return
     from depthnav.generate.stage import run
 
-    typer.echo(run(_config_path(config, DEFAULT_GENERATE_CONFIG), overrides, out, workers, resume, overwrite,
+    typer.echo(run(config_path(config, "generate"), overrides, out, workers, resume, overwrite,
                    shard_size, dask, every=every, jitter=jitter))
 
 
@@ -142,7 +131,7 @@ def train(
     overrides = collect_overrides(set_, head=head, arch=arch, labels=labels, weights=weights, epochs=epochs,
                                   batch_size=batch_size, lr=lr, seed=seed, device=device,
                                   freeze_backbone=freeze_backbone, augment=augment)
-    text = run(_config_path(config, DEFAULT_TRAIN_CONFIG), overrides, data, val, out, resume, overwrite, force,
+    text = run(config_path(config, "train"), overrides, data, val, out, resume, overwrite, force,
                data_weights)
     if text:  # under torchrun only rank 0 has anything to say
         typer.echo(text)
@@ -257,7 +246,7 @@ def navigate(
 
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
                                   knowledge=knowledge, threads=threads, sensor_noise=sensor_noise)
-    typer.echo(run(_config_path(config, DEFAULT_NAVIGATE_CONFIG), overrides, model, planners, out, workers,
+    typer.echo(run(config_path(config, "navigate"), overrides, model, planners, out, workers,
                    k, episode, force, overwrite, resume, save_mjcf, dask))
 
 

@@ -263,3 +263,12 @@ def check_range(cfg: Any, name: str, prefix: str, positive: bool) -> None:
         raise ConfigError(f"{prefix}{name} [{low}, {high}] is empty; give [low, high] with low <= high")
     if positive and low <= 0:
         raise ConfigError(f"{prefix}{name} [{low}, {high}] must be positive")
+
+
+def config_path(given: Path | None, stage: str) -> Path | None:
+    """The ``--config`` given, else the stage's default ``configs/STAGE.yaml`` when it is present
+    (relative to the working directory), else None: the built-in defaults."""
+    if given is not None:
+        return given
+    default = Path("configs") / f"{stage}.yaml"
+    return default if default.is_file() else None
