@@ -85,6 +85,15 @@ def test_generate_takes_the_camera_from_the_calibration(tmp_path):
     (D435, ["--image-size", "1280x960"], "at most the calibration's 640x480"),
     (D435, ["--image-size", "big"], "must be WIDTHxHEIGHT"),
     (None, ["--image-size", "160x120"], "--image-size goes with --camera-info"),
+    ("image_width: 640.5\nimage_height: 480\ncamera_matrix: {data: [600, 0, 320, 0, 600, 240, 0, 0, 1]}\n", [],
+     "its sizes are not whole numbers"),
+    # Refusals that follow from the scaled camera or the other settings come before the camera
+    # line, so they are the only line.
+    (D435, ["--image-size", "8x6"], "--image-size 8x6 must be at least 16x16"),
+    (D435, ["--set", "camera.pitch=0.2"], "the analytic renderer draws level cameras only"),
+    (D435, ["--set", "camera.pitch=abc", "--renderer", "raycast"], "camera.pitch must be a number"),
+    ("image_width: 100000\nimage_height: 100000\ncamera_matrix: {data: [615, 0, 50000, 0, 615, 50000, 0, 0, 1]}\n",
+     [], "give a field of view of horizontal 178.6 and vertical 178.6 deg, wider than the 170 deg"),
 ])
 def test_bad_calibrations_are_one_line_errors(tmp_path, content, args, pattern):
     path = tmp_path / "camera.yaml"
@@ -96,3 +105,22 @@ def test_bad_calibrations_are_one_line_errors(tmp_path, content, args, pattern):
     proc = cli("generate", "--config", str(TINY), "--samples", "2", "--out", str(tmp_path / "x.h5"), *extra, *args)
     assert_one_line_error(proc, pattern)
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_a_bag_named_without_its_topic_is_told_how_to_name_it(tmp_path):
+    bag = tmp_path / "rec"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    proc = cli("generate", "--config", str(TINY), "--samples", "2", "--out", str(tmp_path / "x.h5"),
+               "--camera-info", str(bag))
+    assert_one_line_error(proc, f"is a bag: name its CameraInfo topic after a colon, e.g. {bag}:/camera/depth/camera_info")
+
+
+def test_a_pinhole_camera_wider_than_170_degrees_is_refused():
+    from depthnav.config import CameraConfig
+    from depthnav.errors import ConfigError
+
+    CameraConfig(fx=12.3, fy=12.3).validate("camera.")  # 160 x 157 deg: wide, still a pinhole camera
+    with pytest.raises(ConfigError, match=r"camera.fx, fy \(0.01, 138.565\) give a field of view of horizontal 180.0 "
+                                          r"deg, wider than the 170 deg"):
+        CameraConfig(fx=0.01).validate("camera.")

@@ -202,6 +202,14 @@ def test_out_of_range_tilts_are_config_errors(key, value):
         tiny_config(**{f"camera__{key}": value})
 
 
+@pytest.mark.parametrize("key, example", [("pitch", "10 deg down is pitch: 0.1745"),
+                                          ("roll", "5 deg with the image's left side up is roll: 0.0873")])
+def test_an_out_of_range_tilt_is_shown_an_example_of_its_own_key(key, example):
+    with pytest.raises(ConfigError) as caught:
+        tiny_config(**{f"camera__{key}": 1.5})
+    assert str(caught.value).endswith(example)
+
+
 def test_the_analytic_renderer_refuses_a_tilted_camera_and_names_the_others():
     with pytest.raises(DepthnavError, match="--renderer raycast"):
         make_renderer("analytic", ROBOT, tilted(pitch=0.1), 3)

@@ -25,9 +25,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from depthnav.analytic_renderer import AnalyticDepthRenderer
+from depthnav.config import GenerateConfig, load_config
+from depthnav.config.generate import MIN_IMAGE_SIDE
 from depthnav.errors import DepthnavError
 
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+BAG_SUFFIXES = (".bag", ".db3", ".mcap")
 DEFAULT_WIDTH = 160
 """Without --image-size, the calibration is divided by the smallest whole factor that brings its
 width to at most this many pixels (640x480 -> 160x120, a Kinect's 4x decimation)."""
@@ -58,6 +62,9 @@ def read_camera_info(spec: str) -> CameraInfo:
         bag, _, topic = spec.rpartition(":")
         if Path(bag).exists():
             return _from_bag(bag, topic)
+    if (path.is_dir() and (path / "metadata.yaml").is_file()) or (path.is_file() and path.suffix in BAG_SUFFIXES):
+        raise DepthnavError(f"--camera-info {spec} is a bag: name its CameraInfo topic after a colon, e.g. "
+                            f"{spec}:/camera/depth/camera_info")
     if not path.is_file():
         raise DepthnavError(f"--camera-info {spec} is neither a file nor BAG:TOPIC of an existing bag; give the "
                             "YAML camera_calibration wrote (e.g. ~/.ros/camera_info/depth.yaml) or BAG:/camera/depth/camera_info")
@@ -77,16 +84,23 @@ def _matrix(value: Any) -> list[float]:
     return [float(v) for v in value] if isinstance(value, (list, tuple)) else []
 
 
+def _pixels(value: Any) -> int:
+    """A whole number of pixels (a ValueError for 640.5 or text, rather than cutting it down)."""
+    if isinstance(value, bool) or float(value) != int(float(value)):
+        raise ValueError(f"{value!r} is not a whole number of pixels")
+    return int(float(value))
+
+
 def _from_mapping(data: dict[str, Any], spec: str) -> CameraInfo:
     """A CameraInfo from the mapping of either YAML form."""
     try:
-        width = int(data.get("image_width", data.get("width", 0)))
-        height = int(data.get("image_height", data.get("height", 0)))
+        width = _pixels(data.get("image_width", data.get("width", 0)))
+        height = _pixels(data.get("image_height", data.get("height", 0)))
         k = _matrix(data.get("camera_matrix", data.get("k", data.get("K"))))
         d = _matrix(data.get("distortion_coefficients", data.get("d", data.get("D", []))))
     except (TypeError, ValueError):
-        raise DepthnavError(f"--camera-info {spec}: its sizes or matrices are not numbers; give a CameraInfo YAML "
-                            "file as camera_calibration writes it") from None
+        raise DepthnavError(f"--camera-info {spec}: its sizes are not whole numbers or its matrices not numbers; "
+                            "give a CameraInfo YAML file as camera_calibration writes it") from None
     model = str(data.get("distortion_model", "") or "")
     return checked_info(CameraInfo(width, height, *(k[i] if len(k) == 9 else 0.0 for i in (0, 4, 2, 5)),
                                    model, tuple(d)), spec)
@@ -144,7 +158,11 @@ def parse_size(text: str | None, info: CameraInfo) -> tuple[int, int]:
     """(width, height) of ``--image-size WxH``, or the default of :data:`DEFAULT_WIDTH`."""
     if text is None:
         factor = max(1, math.ceil(info.width / DEFAULT_WIDTH))
-        return round(info.width / factor), round(info.height / factor)
+        size = round(info.width / factor), round(info.height / factor)
+        if min(size) < MIN_IMAGE_SIDE:
+            raise DepthnavError(f"--camera-info {info.width}x{info.height} divided down to at most {DEFAULT_WIDTH} wide "
+                                f"is {size[0]}x{size[1]}, under {MIN_IMAGE_SIDE} px a side; give --image-size WxH")
+        return size
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -152,6 +170,9 @@ def parse_size(text: str | None, info: CameraInfo) -> tuple[int, int]:
     if not (0 < width <= info.width and 0 < height <= info.height):
         raise DepthnavError(f"--image-size {text} must be positive and at most the calibration's "
                             f"{info.width}x{info.height} (depthnav downsamples a camera, never invents pixels)")
+    if min(width, height) < MIN_IMAGE_SIDE:
+        raise DepthnavError(f"--image-size {text} must be at least {MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE}: smaller images hold "
+                            "too little to learn from")
     return width, height
 
 
@@ -178,10 +199,17 @@ def camera_overrides(spec: str, size_text: str | None) -> tuple[list[str], str]:
     return overrides, line
 
 
-def generate_overrides(spec: str | None, size_text: str | None, from_run: bool) -> tuple[list[str], str]:
-    """:func:`camera_overrides` for `depthnav generate`, after checking the options go together."""
+def generate_overrides(spec: str | None, size_text: str | None, from_run: Path | None, config: Path | None = None,
+                       overrides: list[str] | None = None) -> tuple[list[str], str]:
+    """:func:`camera_overrides` for `depthnav generate`, after checking the options go together
+    and that the config they make with ``config`` and the ``overrides`` (the other --set values,
+    which win) is one the renderer takes: its error, not the camera line, is then all there is."""
     if spec is None:
         raise DepthnavError("--image-size goes with --camera-info (the calibration it scales)")
-    if from_run:
+    if from_run is not None:
         raise DepthnavError("--camera-info sets the camera of new scenes; --from-run takes its run's camera")
-    return camera_overrides(spec, size_text)
+    camera, line = camera_overrides(spec, size_text)
+    cfg = load_config(GenerateConfig, config, camera + list(overrides or []))
+    if cfg.renderer == "analytic" and not cfg.camera.level:
+        AnalyticDepthRenderer(cfg.robot, cfg.camera, 0)  # its one-line refusal of a tilted camera
+    return camera, line

@@ -57,7 +57,7 @@ def generate(
     if camera_info is not None or image_size is not None:
         from depthnav.camera_info import generate_overrides
 
-        camera, line = generate_overrides(camera_info, image_size, from_run is not None)
+        camera, line = generate_overrides(camera_info, image_size, from_run, config_path(config, "generate"), overrides)
         typer.echo(line, err=True)
         overrides = camera + overrides  # a --set camera.* given too wins
     if from_run is not None:

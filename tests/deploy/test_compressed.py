@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import struct
 from pathlib import Path
 from types import SimpleNamespace
@@ -107,6 +108,17 @@ def test_formats_other_than_compressed_depth_png_are_refused(images):
     no_header = np.frombuffer(encode(images[0], "32FC1", header=False), np.uint8)
     with pytest.raises(DepthnavError, match="has no header"):
         decode_compressed(SimpleNamespace(format="32FC1; compressedDepth png", data=no_header), "r.bag")
+
+
+@pytest.mark.parametrize("a, b", [(0.0, 0.0), (math.nan, math.nan), (-10100.0, 1011.0), (math.inf, 0.0)])
+def test_a_32fc1_header_without_a_usable_quantisation_is_refused(images, a, b):
+    # Read as it is, depthQuantA 0 makes every frame no return; a NaN makes it NaN: empty frames, silently.
+    png = encode(images[0], "32FC1")[12:]
+    msg = SimpleNamespace(format="32FC1; compressedDepth png", data=np.frombuffer(struct.pack("<iff", 0, a, b) + png,
+                                                                                 np.uint8))
+    with pytest.raises(DepthnavError, match=r"header gives no usable depth quantisation \(depthQuantA .*; the "
+                                            r"transport writes A > 0\)"):
+        decode_compressed(msg, "r.bag")
 
 
 def test_the_camera_info_beside_a_transport_topic():

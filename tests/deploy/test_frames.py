@@ -120,7 +120,7 @@ def test_depth_scales(text, scale):
     assert parse_depth_scale(text, 1000.0) == scale
 
 
-@pytest.mark.parametrize("text", ["0", "-3", "inches", "nan", "inf"])
+@pytest.mark.parametrize("text", ["0", "-3", "inches", "nan", "inf", "1e-320", "1e-46", "1e9"])
 def test_bad_depth_scales_are_refused(text):
     with pytest.raises(DepthnavError, match="--depth-scale .* must be units per metre"):
         parse_depth_scale(text, 1000.0)
@@ -185,3 +185,47 @@ def test_an_all_zero_distortion_is_a_pinhole_and_an_unknown_model_is_warned_abou
     odd = Intrinsics(615.0, 615.0, 319.5, 239.5, 640, 480, "kannala_brandt_9", (0.1, 0.0))
     warnings = frame_map(odd, MODEL, "x").warnings
     assert len(warnings) == 2 and "'kannala_brandt_9' is not one depthnav undoes" in warnings[1]
+
+
+@pytest.mark.parametrize(("source", "pattern"), [
+    (Intrinsics(615.0, 615.0, 1e9, 239.5, 640, 480), r"principal point \(1e\+09, 239.5\) lies outside its 640x480"),
+    (Intrinsics(615.0, 615.0, 319.5, -3000.0, 640, 480), "principal point"),
+    (Intrinsics(1e-6, 1e-6, 319.5, 239.5, 640, 480), r"fx 1e-06, fy 1e-06 give its 640x480 frames a field of view of "
+                                                     r"180.0 x 180.0 deg, wider than the 170 deg"),
+])
+def test_a_source_camera_that_is_no_pinhole_camera_is_refused(source, pattern):
+    # Not a field of view short by 214% of the model's, nor all of the model's rays on one pixel.
+    with pytest.raises(DepthnavError, match=pattern):
+        frame_map(source, MODEL, "x")
+
+
+@pytest.mark.parametrize(("model", "d", "pattern"), [
+    ("plumb_bob", (math.nan, 0.0, 0.0, 0.0, 0.0), r"D \(nan, 0.0, 0.0, 0.0, 0.0\) are not all finite numbers"),
+    ("plumb_bob", (1e6, 0.0, 0.0, 0.0, 0.0), "sends 100% of the model's rays outside its frames"),
+    ("plumb_bob", (1e308, 1e308, 0.0, 0.0, 1e308), "sends 100% of the model's rays outside its frames"),
+    ("equidistant", (-5.0, 0.0, 0.0, 0.0), "folds the model's view over on itself"),
+    ("rational_polynomial", (0.1, 0, 0, 0, 0, -1e6, 0, 0), "folds the model's view over on itself"),
+])
+def test_a_lens_distortion_that_is_no_lens_is_refused(model, d, pattern):
+    import warnings
+
+    lens = Intrinsics(615.0, 615.0, 319.5, 239.5, 640, 480, model, d)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy overflow warning on the way
+        with pytest.raises(DepthnavError, match=pattern) as err:
+            frame_map(lens, MODEL, "lens.bag")
+    assert "--intrinsics fx,fy,cx,cy to read the frames as a pinhole camera's" in str(err.value)
+
+
+def test_pixels_a_lens_pushes_out_of_the_frame_are_padded_with_a_warning():
+    d = (0.3, 0.0, 0.0, 0.0, 0.0)  # pincushion: the model's corners land beyond a frame just as wide
+    source = Intrinsics(2 * 138.565, 2 * 138.565, 139.5, 119.5, 280, 240, "plumb_bob", d)
+    mapping = frame_map(source, MODEL, "lens.bag")
+    mv, mu = np.mgrid[0:MODEL.height, 0:MODEL.width].astype(np.float64)
+    xd, yd = _lens((mu - MODEL.cx) / MODEL.fx, (mv - MODEL.cy) / MODEL.fy, d)
+    col, row = np.floor(source.cx + source.fx * xd + 0.5), np.floor(source.cy + source.fy * yd + 0.5)
+    outside = int(((col < 0) | (col >= 280) | (row < 0) | (row >= 240)).sum())
+    assert 0 < outside and int((~mapping.covered).sum()) == outside
+    assert mapping.warnings == [f"lens.bag: its lens distortion leaves {outside} model pixels "
+                                f"({100 * outside / MODEL.width / MODEL.height:.1f}%) outside its frames; they are "
+                                "padded with no return"]

@@ -131,6 +131,38 @@ def test_a_tum_png_reads_5000_units_a_metre(tmp_path, model, images):
                                                                             "--depth-scale")
 
 
+def test_frames_too_large_to_be_a_depth_cameras_are_refused_from_their_header(tmp_path, model, monkeypatch):
+    from depthnav.deploy import predict as predict_module
+
+    png, npy = tmp_path / "big.png", tmp_path / "big.npy"
+    Image.fromarray(np.full((480, 640), 2000, np.uint16)).save(png)
+    np.save(npy, np.full((480, 640), 2.0, np.float32))
+    monkeypatch.setattr(predict_module, "MAX_FRAME_PIXELS", 100_000)
+    args = ("--model", str(model), "--intrinsics", "615,615,319.5,239.5")
+    assert_one_line_error(cli("predict", str(png), *args), "big.png is 640x480 pixels, more than the 100,000 a depth "
+                                                          "frame may have; downsample it first")
+    assert_one_line_error(cli("predict", str(npy), *args), "big.npy holds an array of shape (480, 640), more than")
+    # PIL refuses a still larger image as it opens it, and warns (on stderr) about a smaller one.
+    monkeypatch.setattr(predict_module, "MAX_FRAME_PIXELS", 10_000_000)
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 100_000)
+    assert_one_line_error(cli("predict", str(png), *args), "big.png is over 200,000 pixels, more than the 10,000,000")
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 200_000)
+    proc = cli("predict", str(png), *args)
+    assert proc.returncode == 0 and "DecompressionBomb" not in proc.stderr, proc.stderr
+
+
+def test_empty_and_forged_arrays_are_one_line_errors(tmp_path, model):
+    from numpy.lib import format as npy_format
+
+    empty, forged = tmp_path / "empty.npy", tmp_path / "forged.npy"
+    np.save(empty, np.zeros((0, 0), np.float32))
+    with open(forged, "wb") as fh:  # a header that claims 40 GB, and 1 kB of data
+        npy_format.write_array_header_1_0(fh, {"descr": "<f4", "fortran_order": False, "shape": (100000, 100000)})
+        fh.write(bytes(1000))
+    assert_one_line_error(cli("predict", str(empty), "--model", str(model)), "is an empty array of shape (0, 0)")
+    assert_one_line_error(cli("predict", str(forged), "--model", str(model)), "forged.npy is not a readable .npy array")
+
+
 def test_returns_beyond_the_range_are_cut_on_a_single_frame(tmp_path, model, images):
     depth = images[3].copy()
     rng = np.random.default_rng(0)

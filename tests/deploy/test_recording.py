@@ -172,6 +172,55 @@ def test_bad_recordings_are_one_line_errors(tmp_path, model, images):
         run_predict(model, str(tmp_path / "one.npy"), 5, None, 0.3, None, recording=RecordingOptions(topic=TOPIC))
 
 
+def test_a_recording_of_almost_empty_frames_is_warned_about(tmp_path, model, images):
+    frames = images[:3].copy()
+    frames[1:] = np.nan  # two frames with no return at all (a wrong topic, or units)
+    bag = write_bag(tmp_path / "empty.bag", frames, encoding="16UC1")
+    proc = cli("predict", str(bag), "--model", str(model), "--csv", str(tmp_path / "e.csv"))
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if "almost empty" in line]
+    assert lines == [f"warning: 2 of 3 frames have under 1% of their pixels in the sensor's range (0.4-5.0 m; first: "
+                     f"frame 1): the model sees almost empty images there; check {TOPIC}'s encoding and units"]
+
+
+def test_an_interrupted_recording_leaves_no_partial_output(tmp_path, model, images, monkeypatch):
+    from depthnav.deploy import recording
+
+    bag = write_bag(tmp_path / "r.bag", images[:3])
+    out = tmp_path / "f.csv"
+    real, rows = recording._row, []
+
+    def row(*args):
+        rows.append(1)
+        if len(rows) == 2:
+            raise KeyboardInterrupt
+        return real(*args)
+    monkeypatch.setattr(recording, "_row", row)
+    with pytest.raises(KeyboardInterrupt):
+        run_predict(model, str(bag), 5, None, 0.3, None, recording=RecordingOptions(csv=out))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.bag"]
+    monkeypatch.setattr(recording, "_row", real)
+    import imageio.v2 as imageio
+
+    def mimsave(path, *args, **kwargs):
+        Path(path).write_bytes(b"GIF89a")  # a first part of the file, then Ctrl-C
+        raise KeyboardInterrupt
+    monkeypatch.setattr(imageio, "mimsave", mimsave)
+    with pytest.raises(KeyboardInterrupt):
+        run_predict(model, str(bag), 5, None, 0.3, None, recording=RecordingOptions(video=tmp_path / "v.gif"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.bag"]
+
+
+def test_a_video_that_cannot_be_written_is_one_line(tmp_path, model, images):
+    bag = write_bag(tmp_path / "r.bag", images[:2])
+    (tmp_path / "v.gif.partial.gif").mkdir()  # where the video is made: not a file that can be opened
+    proc = cli("predict", str(bag), "--model", str(model), "--video", str(tmp_path / "v.gif"))
+    assert proc.returncode == 2 and "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr
+    assert [line for line in proc.stderr.splitlines() if line.startswith("error: ")] == [
+        f"error: cannot write {tmp_path / 'v.gif'} (Is a directory); choose a writable --video path"]
+    assert not (tmp_path / "v.gif").exists()
+
+
 def test_a_missing_rosbags_names_the_extra(tmp_path, model, images, monkeypatch):
     bag = write_bag(tmp_path / "r.bag", images[:1])
     for name in ("rosbags", "rosbags.highlevel"):  # as if it were not installed

@@ -111,6 +111,9 @@ class CameraConfig:
     """Largest |pitch|, radians (57 degrees): beyond it the camera sees the floor or the sky only."""
     MAX_ROLL: ClassVar[float] = 0.8
     """Largest |roll|, radians (46 degrees)."""
+    MAX_FOV: ClassVar[float] = 170.0
+    """Widest field of view on either axis, degrees: a pinhole camera nearer 180 maps the whole
+    view into a few pixels at its centre (a fisheye lens is calibrated as equidistant instead)."""
 
     @property
     def level(self) -> bool:
@@ -118,11 +121,12 @@ class CameraConfig:
         return self.pitch == 0.0 and self.roll == 0.0
 
     def validate(self, prefix: str) -> None:
-        for name, most in (("pitch", self.MAX_PITCH), ("roll", self.MAX_ROLL)):
+        for name, most, example in (("pitch", self.MAX_PITCH, "10 deg down is pitch: 0.1745"),
+                                    ("roll", self.MAX_ROLL, "5 deg with the image's left side up is roll: 0.0873")):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and abs(value) <= most):
                 raise ConfigError(f"{prefix}{name} ({value}) must be radians within +-{most} "
-                                  f"({math.degrees(most):.0f} deg); 10 deg down is pitch: 0.1745")
+                                  f"({math.degrees(most):.0f} deg); {example}")
         for name in ("width", "height", "fx", "fy", "mount_z", "min_range"):
             positive(self, name, prefix)
         if self.max_range > MAX_RANGE:
@@ -142,6 +146,14 @@ class CameraConfig:
         if self.fx > 100 * self.width or self.fy > 100 * self.height:
             raise ConfigError(f"{prefix}fx, fy ({self.fx}, {self.fy}) are over 100 times the image size: a field "
                               "of view under 0.6 degrees sees nothing to plan with")
+        fovs = {axis: math.degrees(math.atan((c + 0.5) / f) + math.atan((n - 0.5 - c) / f))
+                for axis, c, f, n in (("horizontal", self.cx, self.fx, self.width),
+                                      ("vertical", self.cy, self.fy, self.height))}
+        wide = [f"{axis} {fov:.1f}" for axis, fov in fovs.items() if fov > self.MAX_FOV]
+        if wide:
+            raise ConfigError(f"{prefix}fx, fy ({self.fx:g}, {self.fy:g}) give a field of view of {' and '.join(wide)} "
+                              f"deg, wider than the {self.MAX_FOV:g} deg depthnav takes for a pinhole camera; check "
+                              "the calibration (a fisheye lens is calibrated as equidistant and rectified first)")
 
 
 @dataclass

@@ -19,7 +19,7 @@ import numpy as np
 from depthnav.dataset import DEPTH, open_dataset, stored_config
 from depthnav.deploy.modelfile import load_model
 from depthnav.errors import DepthnavError
-from depthnav.ood import check_frame, reference_from_meta
+from depthnav.ood import OodReference, check_frame, reference_from_meta
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -32,12 +32,16 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def file_row(ref: object, path: Path) -> str:
+def file_row(ref: OodReference, path: Path) -> str:
     """One table row: the file's camera and how often its images were flagged."""
     with open_dataset(path) as f:
         cam = stored_config(f).camera
+        if tuple(f[DEPTH].shape[1:]) != ref.mean.shape:
+            h, w = ref.mean.shape
+            raise DepthnavError(f"{path} holds {cam.width}x{cam.height} images but the model takes {w}x{h}; give "
+                                "test files generated at the model's image size")
         images = f[DEPTH][:]
-    checks = [check_frame(ref, image) for image in images]  # type: ignore[arg-type]
+    checks = [check_frame(ref, image) for image in images]
     k, n = sum(c.flagged for c in checks), len(checks)
     lo, hi = wilson(k, n)
     excess = np.array([c.excess for c in checks])
@@ -46,14 +50,22 @@ def file_row(ref: object, path: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
+    if argv[:1] in (["-h"], ["--help"]):
+        print(__doc__)
+        return 0
     if len(argv) < 2:
-        print(__doc__, file=sys.stderr)
+        print("error: give a model and at least one test file: python -m depthnav.deploy.bench_ood MODEL.onnx "
+              "OWN_TEST.h5 [OTHER_CAMERA_TEST.h5 ...] (see --help)", file=sys.stderr)
         return 2
     try:
         model = load_model(Path(argv[0]), threads=1)
         if "ood" not in model.meta:
             raise DepthnavError(f"{argv[0]} carries no ood reference; export it again with this depthnav")
-        ref = reference_from_meta(model.meta["ood"])
+        try:
+            ref = reference_from_meta(model.meta["ood"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise DepthnavError(f"{argv[0]}'s ood reference is unreadable ({str(exc)[:80]}); export it again with "
+                                "this depthnav") from None
         print(f"{argv[0]}: reference of {ref.calibration['images']} {ref.calibration.get('role', '')} images")
         print("| test file | mount z (m) | pitch (deg) | roll (deg) | images | flagged % [95% CI] | median excess | "
               "max excess |\n|---|---|---|---|---|---|---|---|")

@@ -87,6 +87,10 @@ def decode_compressed(msg: Any, spec: str) -> np.ndarray:
         raise DepthnavError(f"{spec}: a 32FC1 compressedDepth message has no header, so no depth quantisation to "
                             "undo; " + REPUBLISH)
     a, b = quant
+    if not (np.isfinite(a) and np.isfinite(b) and a > 0):
+        raise DepthnavError(f"{spec}: a 32FC1 compressedDepth message's header gives no usable depth quantisation "
+                            f"(depthQuantA {a:g}, depthQuantB {b:g}; the transport writes A > 0); check the recording, or "
+                            "record the raw depth topic")
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = (np.float64(a) / (values.astype(np.float64) - np.float64(b))).astype(np.float32)
         depth[(values == 0) | ~np.isfinite(depth) | (depth <= 0)] = np.nan

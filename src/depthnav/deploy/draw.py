@@ -156,11 +156,14 @@ def write_video(predictions: list[Prediction], images: list[np.ndarray], stamps:
         plt.close(fig)
     tmp = out.with_name(out.name + ".partial" + out.suffix)
     try:
+        tmp.open("wb").close()  # fails here, not inside imageio (whose writer retries the file as it is freed)
         if out.suffix == ".gif":
             imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
         else:
             imageio.mimsave(tmp, frames, fps=fps)
         tmp.replace(out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DepthnavError(f"cannot write {out} ({exc.strerror}); choose a writable --video path") from None
+    finally:
+        if tmp.is_file():  # after an error or Ctrl-C (renamed away when complete)
+            tmp.unlink()

@@ -34,6 +34,8 @@ the model's field of view on that axis, that is padded with no return; beyond it
 DEPTH_SCALES = {"mm": 1000.0, "tum": 5000.0, "m": 1.0}
 """``--depth-scale`` names -> stored units per metre: millimetres (16-bit PNG default), the TUM
 RGB-D benchmark's fifths of a millimetre, metres (float .npy default)."""
+DEPTH_SCALE_RANGE = (1e-3, 1e6)
+"""Numbers ``--depth-scale`` takes, units per metre: kilometres to micrometres."""
 AXES = (("horizontal", "left", "right"), ("vertical", "top", "bottom"))
 
 
@@ -89,9 +91,10 @@ def parse_depth_scale(text: str | None, default: float) -> float:
         scale = float(text)
     except ValueError:
         scale = math.nan
-    if not (math.isfinite(scale) and scale > 0):
+    low, high = DEPTH_SCALE_RANGE
+    if not (math.isfinite(scale) and low <= scale <= high):
         raise DepthnavError(f"--depth-scale {text!r} must be units per metre: mm (1000), tum (5000), m (1) "
-                            "or a positive number")
+                            f"or a number from {low:g} to {high:g}")
     return scale
 
 
@@ -171,24 +174,30 @@ def frame_map(source: Intrinsics, camera: CameraConfig, spec: str) -> FrameMap:
     """The resampling of frames of ``source`` (whose width and height must be set) to ``camera``;
     a one-line error when the source's field of view falls short by more than the margin."""
     model = camera_intrinsics(camera)
+    _check_source(source, spec)
     short = shortfalls(source, model, spec)
     v, u = np.meshgrid(np.arange(camera.height, dtype=np.float64), np.arange(camera.width, dtype=np.float64),
                        indexing="ij")
     x, y = (u - model.cx) / model.fx, (v - model.cy) / model.fy
     distorted = is_distorted(source.distortion)
     undistort = distorted and source.distortion_model in MODELS
-    xd, yd = distort(x, y, source.distortion_model, source.distortion) if undistort else (x, y)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(all="ignore"):  # a wild D overflows: _check_lens refuses what it gives
+        xd, yd = distort(x, y, source.distortion_model, source.distortion) if undistort else (x, y)
         us, vs = source.cx + source.fx * xd, source.cy + source.fy * yd
         cols, rows = np.floor(us + 0.5), np.floor(vs + 0.5)
         covered = (cols >= 0) & (cols < source.width) & (rows >= 0) & (rows < source.height)
     fmap = FrameMap(source, camera, np.clip(np.nan_to_num(rows), 0, source.height - 1).astype(np.int64),
                     np.clip(np.nan_to_num(cols), 0, source.width - 1).astype(np.int64), covered)
     padded = int((~covered).sum())
+    if undistort:
+        _check_lens(source, xd, yd, covered, spec)
     if padded and any(s > 0 for s in short.values()):
         fmap.warnings.append(_padding_warning(spec, short, model, padded))
+    elif padded and undistort:
+        fmap.warnings.append(f"{spec}: its lens distortion leaves {padded} model pixels "
+                             f"({100 * padded / covered.size:.1f}%) outside its frames; they are padded with no return")
     if undistort:
-        moved = np.hypot(us - (source.cx + source.fx * x), vs - (source.cy + source.fy * y))[covered]
+        moved = np.hypot((us - (source.cx + source.fx * x))[covered], (vs - (source.cy + source.fy * y))[covered])
         fmap.notes.append(f"undistorted the frames' {source.distortion_model} lens distortion (D "
                           f"{', '.join(f'{c:g}' for c in source.distortion)}): it moves a ray by up to "
                           f"{float(moved.max(initial=0.0)):.1f} px within the model's view")
@@ -196,6 +205,46 @@ def frame_map(source: Intrinsics, camera: CameraConfig, spec: str) -> FrameMap:
         fmap.warnings.append(f"{spec}: the camera_info's distortion model {source.distortion_model!r} is not one "
                              f"depthnav undoes ({', '.join(MODELS)}); its frames are read as a pinhole camera's")
     return fmap
+
+
+def _check_source(source: Intrinsics, spec: str) -> None:
+    """A one-line error unless ``source`` is a pinhole camera with its principal point inside its
+    image and a field of view under :attr:`CameraConfig.MAX_FOV` on each axis."""
+    remedy = "check --intrinsics fx,fy,cx,cy (pixels) or the camera_info"
+    if not (-0.5 <= source.cx <= source.width - 0.5 and -0.5 <= source.cy <= source.height - 0.5):
+        raise DepthnavError(f"{spec}: its camera's principal point ({source.cx:g}, {source.cy:g}) lies outside its "
+                            f"{source.width}x{source.height} frames; {remedy}")
+    e = edge_angles(source)
+    if max(e["left"] + e["right"], e["top"] + e["bottom"]) > CameraConfig.MAX_FOV:
+        raise DepthnavError(f"{spec}: fx {source.fx:g}, fy {source.fy:g} give its {source.width}x{source.height} frames "
+                            f"a field of view of {fov_text(source)}, wider than the {CameraConfig.MAX_FOV:g} deg "
+                            f"depthnav takes for a pinhole camera; {remedy}")
+    if not all(math.isfinite(c) for c in source.distortion):
+        raise DepthnavError(f"{spec}: the camera_info's distortion coefficients D ({', '.join(map(str, source.distortion))}) "
+                            "are not all finite numbers; calibrate the camera again, or give --intrinsics fx,fy,cx,cy "
+                            "to read the frames as a pinhole camera's")
+
+
+def _check_lens(source: Intrinsics, xd: np.ndarray, yd: np.ndarray, covered: np.ndarray, spec: str) -> None:
+    """A one-line error unless the lens distortion's image (xd, yd) of the model's (H, W) pixel grid
+    is a lens's: landing inside the frames for all but what the :data:`FOV_MARGIN` padding allows,
+    and finite and never folded over (the image of each model pixel's neighbourhood keeps its
+    orientation: the Jacobian's determinant stays positive)."""
+    what = (f"{spec}: the camera_info's {source.distortion_model} distortion (D "
+            f"{', '.join(f'{c:g}' for c in source.distortion)})")
+    remedy = ("check its D (calibrate the camera again), or give --intrinsics fx,fy,cx,cy to read the frames as a "
+              "pinhole camera's")
+    lost = float((~covered).mean())
+    if lost > 1 - (1 - FOV_MARGIN) ** 2:
+        raise DepthnavError(f"{what} sends {100 * lost:.0f}% of the model's rays outside its frames, more than the "
+                            f"{100 * FOV_MARGIN:.0f}% margin on each axis pads with no return; {remedy}")
+    with np.errstate(all="ignore"):
+        dxd_dv, dxd_du = np.gradient(xd)
+        dyd_dv, dyd_du = np.gradient(yd)
+        folded = ~(dxd_du * dyd_dv - dxd_dv * dyd_du > 0)  # NaN and inf included
+    if folded.any():
+        raise DepthnavError(f"{what} folds the model's view over on itself ({int(folded.sum())} of its pixels), which "
+                            f"no lens does; {remedy}")
 
 
 def _padding_warning(spec: str, short: dict[str, float], model: Intrinsics, padded: int) -> str:

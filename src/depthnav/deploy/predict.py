@@ -14,6 +14,7 @@ itself is :mod:`depthnav.deploy.prediction`.
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,9 @@ from depthnav.paths import require_input_file, require_new_file
 
 INPUTS = "give a .npy (metres), a 16-bit .png (millimetres) or FILE.h5:INDEX"
 """The remedy of a one-image input that cannot be read."""
+MAX_FRAME_PIXELS = 8192 * 8192
+"""Largest .npy or PNG frame read, pixels (a depth camera gives about 1 million): one that claims
+more is refused from its header, before it is read."""
 
 
 def read_depth(spec: str, image_size: tuple[int, int] | None = None, embodiment: GenerateConfig | None = None,
@@ -57,6 +61,8 @@ def read_depth(spec: str, image_size: tuple[int, int] | None = None, embodiment:
     if depth.ndim != 2:
         raise DepthnavError(f"input {spec} is a {depth.ndim}-d array of shape {depth.shape}; a depth image is 2-d "
                             "(height, width)")
+    if depth.size == 0:
+        raise DepthnavError(f"input {spec} is an empty array of shape {depth.shape}; give a depth image")
     with np.errstate(invalid="ignore"):
         bad = np.isinf(depth) | (depth < 0)
     if bad.any():
@@ -92,9 +98,13 @@ def _read_image_file(spec: str, depth_scale: str | None) -> np.ndarray:
     path = require_input_file(Path(spec), "input", INPUTS)
     if path.suffix == ".npy":
         try:
-            values = np.load(path, allow_pickle=False)
+            values = np.load(path, mmap_mode="r", allow_pickle=False)  # its header first: the size is checked
         except (ValueError, OSError, EOFError):
             raise DepthnavError(f"{path} is not a readable .npy array") from None
+        if values.size > MAX_FRAME_PIXELS:
+            raise DepthnavError(f"{path} holds an array of shape {values.shape}, more than the {MAX_FRAME_PIXELS:,} "
+                                "pixels a depth frame may have; give one frame (height, width)")
+        values = np.array(values)
         if np.issubdtype(values.dtype, np.floating):
             return values.astype(np.float32) / np.float32(parse_depth_scale(depth_scale, DEPTH_SCALES["m"]))
         if not np.issubdtype(values.dtype, np.integer) or depth_scale is None:
@@ -107,8 +117,10 @@ def _read_image_file(spec: str, depth_scale: str | None) -> np.ndarray:
 
 
 def _integer_depth(values: np.ndarray, scale: float) -> np.ndarray:
-    """Integer depth of ``scale`` units per metre as float32 metres, 0 -> NaN (no return)."""
-    depth = (values.astype(np.float64) / scale).astype(np.float32)
+    """Integer depth of ``scale`` units per metre as float32 metres, 0 -> NaN (no return); divided
+    in float64 a buffer at a time, so a large frame never has a whole float64 copy."""
+    depth = np.empty(values.shape, np.float32)
+    np.divide(values, np.float64(scale), out=depth, casting="unsafe")
     depth[values == 0] = np.nan
     return depth
 
@@ -117,12 +129,21 @@ def _read_png16(path: Path) -> np.ndarray:
     """The pixels of a 16-bit greyscale PNG."""
     from PIL import Image, UnidentifiedImageError
 
+    size: tuple[int, int] | None = None
     try:
-        with Image.open(path) as img:
-            mode = img.mode
-            pixels = np.asarray(img)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # the size is checked here
+            with Image.open(path) as img:
+                mode, size = img.mode, img.size
+                pixels = np.asarray(img) if size[0] * size[1] <= MAX_FRAME_PIXELS else None
+    except Image.DecompressionBombError:  # PIL refuses a still larger one as it opens it
+        pixels = None
     except (UnidentifiedImageError, OSError):
         raise DepthnavError(f"{path} is not a readable PNG image") from None
+    if pixels is None:
+        what = f"{size[0]}x{size[1]} pixels" if size else f"over {2 * Image.MAX_IMAGE_PIXELS:,} pixels"
+        raise DepthnavError(f"{path} is {what}, more than the {MAX_FRAME_PIXELS:,} a depth frame may have; "
+                            "downsample it first (a depth camera gives about 1 million)")
     if pixels.dtype != np.uint16 and mode not in ("I;16", "I;16B", "I"):
         raise DepthnavError(f"{path} is an {mode} PNG, not 16-bit; depth PNGs hold millimetres "
                             "(or --depth-scale units) in 16-bit greyscale")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from depthnav.config import CameraConfig
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import gaussian_goal_bias, goal_direction, most_confident, to_goal_angles
@@ -22,6 +23,8 @@ FREE_PROBABILITY = 0.5
 """A collision_free head's angle is predicted free when its confidence is at least this: the
 decision the training metrics score (:mod:`depthnav.learn.metrics`). Not ``meta["threshold"]``,
 which is the distance (metres) the labels call free."""
+ALMOST_EMPTY = 0.01
+"""An image with a smaller share of its pixels in the sensor's range is warned about as almost empty."""
 
 
 @dataclass
@@ -69,15 +72,20 @@ def prediction_model(model_path: Path, top_k: int, goal: tuple[float, float] | N
     return model
 
 
+def in_range_share(depth: np.ndarray, camera: CameraConfig) -> float:
+    """The share of the (H, W) image ``depth`` (metres) inside the sensor's [min_range, max_range]."""
+    with np.errstate(invalid="ignore"):
+        return float(np.mean((depth >= camera.min_range) & (depth <= camera.max_range)))
+
+
 def predict_depth(model: LoadedModel, depth: np.ndarray, spec: str, top_k: int = 5,
                   goal: tuple[float, float] | None = None, sigma: float = 0.3, warn: bool = True) -> Prediction:
     """Rank the angles of the (H, W) depth image ``depth`` (metres, NaN = no return, the model's
     size) named ``spec`` in messages; ``warn``: say so on stderr when the image is almost empty
     or the goal lies far outside the model's angles."""
     camera = model.embodiment.camera
-    with np.errstate(invalid="ignore"):
-        valid = float(np.mean((depth >= camera.min_range) & (depth <= camera.max_range)))
-    if valid < 0.01 and warn:
+    valid = in_range_share(depth, camera)
+    if valid < ALMOST_EMPTY and warn:
         print(f"warning: {spec} has {100 * valid:.1f}% of its pixels in the sensor's range ({camera.min_range}-"
               f"{camera.max_range} m): the model sees an almost empty image; check the units (metres) and the input",
               file=sys.stderr)

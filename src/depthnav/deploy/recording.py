@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from depthnav.config import CameraConfig
 from depthnav.deploy.bag import Recording, read_recording
 from depthnav.deploy.draw import contact_sheet, write_video
 from depthnav.deploy.frames import InputOptions, parse_intrinsics
 from depthnav.deploy.ood_check import FrameChecker
-from depthnav.deploy.prediction import Prediction, predict_depth, prediction_model
+from depthnav.deploy.prediction import ALMOST_EMPTY, Prediction, in_range_share, predict_depth, prediction_model
 from depthnav.errors import DepthnavError
 from depthnav.goal import parse_goal
 from depthnav.ood import OodCheck
@@ -81,7 +82,8 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
                    for f in frames]
     checks = [checker.check(f.depth) for f in frames]
     elapsed = time.perf_counter() - start
-    for line in recording.mapping.warnings + [checker.missing or checker.recording_warning(checks) or ""]:
+    for line in recording.mapping.warnings + [checker.missing or checker.recording_warning(checks) or "",
+                                              _empty_warning(recording, camera)]:
         if line:
             print(f"warning: {line}", file=sys.stderr)
     stamps = [(f.stamp_ns - frames[0].stamp_ns) / 1e9 for f in frames]
@@ -99,6 +101,16 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
         write_video(predictions, images, stamps, camera, opts.video)
         lines.append(f"video written to {opts.video}")
     return "\n".join(line for line in lines if line)
+
+
+def _empty_warning(recording: Recording, camera: CameraConfig) -> str:
+    """The line for frames the model sees almost nothing of (a wrong encoding or units), or ""."""
+    empty = [i for i, f in enumerate(recording.frames) if in_range_share(f.depth, camera) < ALMOST_EMPTY]
+    if not empty:
+        return ""
+    return (f"{len(empty)} of {len(recording.frames)} frames have under {100 * ALMOST_EMPTY:.0f}% of their pixels in "
+            f"the sensor's range ({camera.min_range}-{camera.max_range} m; first: frame {empty[0]}): the model sees "
+            f"almost empty images there; check {recording.topic}'s encoding and units")
 
 
 def _timing(n: int, seconds: float, predictions: list[Prediction]) -> str:
@@ -156,5 +168,7 @@ def write_frames_csv(path: Path, recording: Recording, stamps: list[float], pred
                 writer.writerow(_row(i, frame.stamp_ns, t, p, check))
         tmp.replace(path)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DepthnavError(f"cannot write {path} ({exc.strerror}); choose a writable --csv path") from None
+    finally:
+        if tmp.is_file():  # after an error or Ctrl-C (renamed away when complete)
+            tmp.unlink()
