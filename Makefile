@@ -9,7 +9,7 @@ DEMO_DIR := data/demo
 # The training benchmark's paper-config file (10,000 samples, about 16 s to make, kept for reruns).
 BENCH_TRAIN_DATA := data/bench/train10k.h5
 
-.PHONY: install system-packages demo test bench bench-check robustness architectures stack models dagger backdrop robot clean
+.PHONY: install system-packages demo test bench bench-check robustness architectures stack models dagger backdrop robot gym clean
 
 install: system-packages $(VENV)/.installed
 
@@ -23,7 +23,7 @@ system-packages:
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,ros,cluster,test]'
+	$(PY) -m pip install -q --disable-pip-version-check -e '.[learn,onnx,ros,cluster,test,gym]'
 	touch $@
 
 demo: install
@@ -57,6 +57,7 @@ bench: install
 	$(DEPTHNAV) bench export --arch compact
 	$(DEPTHNAV) bench inference
 	$(PY) -m depthnav.deploy.bench_predict
+	$(PY) -m depthnav.navigate.bench_record
 	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench world
@@ -323,6 +324,27 @@ robot: install
 	  --set camera.mount_z=0.4 --set camera.pitch=0.1745 --frames 20 --out $(ROBOT_DIR)/d435_bag
 	for name in d435 cans; do rm -f $(ROBOT_DIR)/bag_$$name.csv; $(DEPTHNAV) predict $(ROBOT_DIR)/d435_bag \
 	  --model $(ROBOT_DIR)/$$name.onnx --csv $(ROBOT_DIR)/bag_$$name.csv || exit 1; done
+
+# The README's PPO comparison (issue 24): a Stable-Baselines3 PPO agent trained GYM_STEPS steps on
+# depthnav/Forest-v0 (7, 10 and 13 barrels, the cans model's robot and camera, seed 0), then it and
+# the learned to-goal planner (the cans model, PiPS) on the same 20 held-out forest scenes (run seed
+# 1) at 10 and at 13 barrels. A trained agent is kept (delete data/gym/ppo to train again). About
+# 15 minutes on 2 cores.
+GYM := data/gym
+GYM_MODEL := $(MODELS)/cans.onnx
+GYM_STEPS := 200000
+GYM_EVAL := --model $(GYM_MODEL) --episodes 20 --seed 1
+
+gym: install
+	test -f $(GYM_MODEL) || $(MAKE) models
+	mkdir -p $(GYM)
+	test -f $(GYM)/ppo/ppo.zip || $(PY) examples/ppo_forest.py --steps $(GYM_STEPS) --barrels 7,10,13 \
+	  --model $(GYM_MODEL) --out $(GYM)/ppo
+	for b in 10 13; do \
+	  $(PY) -m depthnav.envs.evaluate --ppo $(GYM)/ppo/ppo.zip $(GYM_EVAL) --barrels $$b --json $(GYM)/ppo_$$b.json && \
+	  $(PY) -m depthnav.envs.evaluate --planner learned_to_goal $(GYM_EVAL) --barrels $$b \
+	    --json $(GYM)/learned_to_goal_$$b.json || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

@@ -10,9 +10,10 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-STAGE_ORDER = ("navigate", "deploy", "learn", "generate")
-"""The stages, each allowed to import only those after it: navigation loads exported model files
-(deploy), export reads checkpoints (learn), the training benchmarks make data (generate)."""
+STAGE_ORDER = ("envs", "navigate", "deploy", "learn", "generate")
+"""The stages, each allowed to import only those after it: the Gymnasium environments run
+navigate's episodes, navigation loads exported model files (deploy), export reads checkpoints
+(learn), the training benchmarks make data (generate)."""
 CLI = ("depthnav.cli", "depthnav.cli_errors")
 BOTTOM = ("depthnav", "depthnav.config", "depthnav.errors")
 """config and the error classes it raises: imported by everything, importing nothing above."""
@@ -144,7 +145,7 @@ def test_the_check_fails_on_an_upward_or_hidden_import(tmp_path):
 
 
 def test_the_layers_are_ordered():
-    chain = ("depthnav.cli", "depthnav.navigate.stage", "depthnav.deploy.export", "depthnav.learn.train",
+    chain = ("depthnav.cli", "depthnav.envs.env", "depthnav.navigate.stage", "depthnav.deploy.export", "depthnav.learn.train",
              "depthnav.generate.stage", "depthnav.engines", "depthnav.rng", "depthnav.config")
     assert all(m in modules(SRC) for m in chain)
     assert [layer(m) for m in chain] == sorted((layer(m) for m in chain), reverse=True)

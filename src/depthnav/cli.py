@@ -238,6 +238,8 @@ def navigate(
                                              "as MJCF, for MuJoCo's viewer."),
     dask: Optional[str] = typer.Option(None, help="Run the episodes on dask.distributed: local, local:N or "
                                        "tcp://HOST:PORT (model files on storage every worker sees)."),
+    record: Optional[Path] = typer.Option(None, help="Also write every episode (with --episode N: that one) as a "
+                                          "ROS 2 bag DIR/episode_N/ (MCAP), for Foxglove and ros2 bag play."),
     set_: list[str] = typer.Option([], "--set", help="Override any config key: --set planner.learned.sigma=0.2"),
 ) -> None:
     """Closed-loop navigation benchmark (barrel forest, Sector Worlds, world files): learned
@@ -247,7 +249,7 @@ def navigate(
     overrides = collect_overrides(set_, barrels=barrels, scenes=scenes, seed=seed, renderer=renderer, world=world,
                                   knowledge=knowledge, threads=threads, sensor_noise=sensor_noise)
     typer.echo(run(config_path(config, "navigate"), overrides, model, planners, out, workers,
-                   k, episode, force, overwrite, resume, save_mjcf, dask))
+                   k, episode, force, overwrite, resume, save_mjcf, dask, record))
 
 
 CHECK_HELP = "Exit 1, naming them on stderr, when a printed target is missed (make bench-check)."

@@ -59,9 +59,12 @@ STREAMS: dict[str, Stream] = {
     "generate/jitter": Stream(16, 2, "split tag, sample"),
     "generate/backdrop": Stream(17, 2, "split tag, sample"),
     "export/ood": Stream(18, 1, "sample"),
+    "envs/episode": Stream(19, 1, "reset seed"),
 }
 """Every stream: name -> (tag, arity). Entropy is the run's seed (``sector/layout/*``: the
-layout's ``sector.world_seed``; ``evaluate/noise`` and ``predict/noise``: ``--noise-seed``)."""
+layout's ``sector.world_seed``; ``evaluate/noise`` and ``predict/noise``: ``--noise-seed``).
+``envs/episode`` draws which world episode a Gymnasium environment's ``reset(seed=S)`` and the
+resets after it drive (:mod:`depthnav.envs.episodes`), keyed by S."""
 
 
 def check_table(table: dict[str, Stream]) -> None:

@@ -90,9 +90,11 @@ class _Drive:
     the clocks of its replannings."""
 
     def __init__(self, cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planner, renderer: Any,
-                 scene: World, route: Route, record: bool) -> None:
+                 scene: World, route: Route, record: bool, recorder: Any = None) -> None:
         self.cfg, self.planner, self.renderer, self.scene, self.route, self.record = (
             cfg, planner, renderer, scene, route, record)
+        self.recorder = recorder
+        """Gets every look, pose and replanning (:class:`depthnav.navigate.record.EpisodeRecorder`), or None."""
         self.robot, self.camera, self.dt = embodiment.robot, embodiment.camera, embodiment.trajectory.pose_dt
         self.bumper = SolidChecker(embodiment.robot.radius, 0.0, embodiment.robot.height)
         self.pose = np.array(scene.start, dtype=float)
@@ -108,6 +110,8 @@ class _Drive:
         self.recoveries = Recoveries(recovery, cfg.planner) if recovery != "none" else None
         self.stuck = StuckDetector(cfg.stuck_time, cfg.stuck_distance)
         self.stuck.add(0.0, self.pose)
+        if recorder is not None:
+            recorder.moved(0.0, self.pose, 0.0, 0.0)
 
     def look(self) -> np.ndarray:
         """Render the depth image at the robot's pose and hand it to the planner's knowledge and
@@ -120,6 +124,8 @@ class _Drive:
         self.clocks["render"] += t1 - t0
         self.clocks["mapping"] += time.perf_counter() - t1
         self.depth = depth
+        if self.recorder is not None:
+            self.recorder.looked(self.t, self.pose, self.v, self.w, depth)
         return depth
 
     def turn(self, angle: float, look_every: float = 0.0) -> None:
@@ -129,6 +135,8 @@ class _Drive:
         for _ in range(steps):
             self.pose[2] += angle / steps
             self.t += abs(angle / steps) / self.robot.max_turn_rate
+            if self.recorder is not None:
+                self.recorder.moved(self.t, self.pose, 0.0, math.copysign(self.robot.max_turn_rate, angle))
             if look_every > 0:
                 self.look()
         self.v = self.w = 0.0
@@ -155,6 +163,8 @@ class _Drive:
             self.result.path_length += step
             self.t += self.dt
             self.path.append(self.pose.copy())
+            if self.recorder is not None:
+                self.recorder.moved(self.t, self.pose, -speed, 0.0)
             if self.bumper.check(self.pose[None], self.scene.solids)[0]:
                 return "COLLISION"
         self.v = self.w = 0.0
@@ -195,6 +205,8 @@ class _Drive:
         if self.plan is not None and self.record:
             result.candidates.append(self.plan.candidates)
         self.index, self.since_plan, self.since_check = 0, 0.0, 0.0
+        if self.recorder is not None:
+            self.recorder.replanned(self)
 
     def without_plan(self) -> str | None:
         """No safe candidate: plan the global path again at once on the seen map, else recover
@@ -283,7 +295,7 @@ class _Drive:
 
 
 def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planner, renderer: Any,
-                scene: World, route: Route, record: bool = False) -> EpisodeResult:
+                scene: World, route: Route, record: bool = False, recorder: Any = None) -> EpisodeResult:
     """Drive from the scene's start towards its goal until an outcome.
 
     Args:
@@ -291,11 +303,12 @@ def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planne
         renderer: renders the scene's own model (``render(None, pose)``).
         scene: the episode's world (solids, start, goal).
         route: what the planner aims at along the way.
+        recorder: gets every look, pose and replanning, for a ROS 2 recording (None: none).
     """
     goal = np.asarray(scene.goal, dtype=float)
     planner.stop_at_target = route.routed
     planner.goal_tolerance = cfg.goal_tolerance if cfg.planner.goal_approach else 0.0
-    drive = _Drive(cfg, embodiment, planner, renderer, scene, route, record)
+    drive = _Drive(cfg, embodiment, planner, renderer, scene, route, record, recorder)
     drive.replan()
     while drive.t < cfg.timeout:
         if drive.plan is None or drive.index >= len(drive.plan.poses) - 1:
@@ -309,6 +322,8 @@ def run_episode(cfg: NavigateConfig, embodiment: GenerateConfig, planner: Planne
         t0 = time.perf_counter()
         outcome = drive.advance(goal)
         drive.clocks["simulation"] += time.perf_counter() - t0
+        if recorder is not None:  # outside the simulation's clock
+            recorder.moved(drive.t, drive.pose, drive.v, drive.w)
         if outcome is not None:
             return drive.finish(outcome)
         drive.maybe_replan()

@@ -34,6 +34,7 @@ from depthnav.navigate.geometry import World
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
 from depthnav.navigate.models import ModelSetup, check_planner_steps
+from depthnav.navigate.record import EpisodeRecorder, RecordTarget, bag_metadata
 from depthnav.navigate.routing.route import Route, shortest_length
 from depthnav.navigate.routing.seen import SeenMap
 from depthnav.navigate.worlds.world_file import episodes_yaml
@@ -59,14 +60,18 @@ def scene_mjcf(scene: World, embodiment: GenerateConfig) -> str:
 class EpisodeRunner:
     """Per-process state: the loaded model files and the renderer of the last world."""
 
-    def __init__(self, cfg: NavigateConfig, embodiment: GenerateConfig, models: dict[str, Path]) -> None:
-        self.cfg, self.embodiment = cfg, embodiment
+    def __init__(self, cfg: NavigateConfig, embodiment: GenerateConfig, models: dict[str, Path],
+                 recording: RecordTarget | None = None) -> None:
+        self.cfg, self.embodiment, self.recording = cfg, embodiment, recording
+        """``recording``: the episodes to write as ROS 2 bags, and where."""
         t0 = time.perf_counter()
         self.models = {head: load_model(path, cfg.threads) for head, path in models.items()}
         for model in self.models.values():
             model.warm_up()
         self._model_warmup = time.perf_counter() - t0
         """Seconds spent loading and warming the models, reported with the first warm-up."""
+        self.last_recorder: EpisodeRecorder | None = None
+        """The recorder of the last recorded episode (its clocks, for the benchmark)."""
         self._warm: set[tuple[str, str]] = set()
         """(planner, knowledge) pairs this process has warmed up."""
         self._mjcf: str | None = None
@@ -101,14 +106,21 @@ class EpisodeRunner:
             warmup = time.perf_counter() - t0 + self._model_warmup
             self._warm.add((spec.planner, spec.knowledge))
             self._model_warmup = 0.0
-        result = self._drive(spec, scene, cfg, record)
+        recorder = None
+        if self.recording is not None and self.recording.wants(spec.episode):
+            recorder = self.last_recorder = EpisodeRecorder(embodiment, scene, cfg.goal_tolerance)
+        result = self._drive(spec, scene, cfg, record, recorder)
         result.warmup_seconds = warmup
         result.threads = _inference_threads(list(self.models.values()))
         result.shortest = shortest_length(scene, embodiment.robot, cfg.planner.route.resolution)
         result.solids, result.goal = scene.solids, np.asarray(scene.goal, float)
+        if recorder is not None and self.recording is not None:
+            model = self.models.get(NEEDS_HEAD.get(spec.planner, ""))
+            recorder.write(self.recording.bag(spec.episode), bag_metadata(cfg, spec, result, model))
         return spec, result
 
-    def _drive(self, spec: EpisodeSpec, scene: World, cfg: NavigateConfig, record: bool) -> EpisodeResult:
+    def _drive(self, spec: EpisodeSpec, scene: World, cfg: NavigateConfig, record: bool,
+               recorder: EpisodeRecorder | None = None) -> EpisodeResult:
         """One drive of ``spec`` through ``scene`` under ``cfg``, with a fresh planner, knowledge
         and route (the route's first global plan is timed as global planning)."""
         embodiment = self.embodiment
@@ -127,7 +139,7 @@ class EpisodeRunner:
         renderer = self.renderer(scene)
         if self.noise is not None:  # the same scene gives every planner the same noise stream
             renderer = NoisyRenderer(renderer, self.noise, *key)
-        result = run_episode(cfg, embodiment, planner, renderer, scene, route, record)
+        result = run_episode(cfg, embodiment, planner, renderer, scene, route, record, recorder)
         result.timings["global"] += routing
         return result
 
@@ -155,21 +167,23 @@ def driven_worlds(cfg: NavigateConfig, embodiment: GenerateConfig, specs: list[E
     return episodes_yaml(list(worlds), list(keys), f"{results.world_label(cfg)} (seed {cfg.seed})")
 
 
-def episode_runner(config_yaml: str, embodiment_yaml: str, models: dict[str, str]) -> EpisodeRunner:
+def episode_runner(config_yaml: str, embodiment_yaml: str, models: dict[str, str],
+                   recording: RecordTarget | None = None) -> EpisodeRunner:
     """The task factory every engine's worker calls once."""
     warnings.simplefilter("ignore", FutureWarning)  # TorchScript's deprecation notes, once per worker
     return EpisodeRunner(from_dict(NavigateConfig, yaml.safe_load(config_yaml)),
                          from_dict(GenerateConfig, yaml.safe_load(embodiment_yaml)),
-                         {h: Path(p) for h, p in models.items()})
+                         {h: Path(p) for h, p in models.items()}, recording)
 
 
 def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], out: Path,
                    workers: int = 1, ks: list[int] | None = None, overwrite: bool = False,
-                   progress: bool = True, resume: bool = False,
-                   dask: str | None = None) -> tuple[list[dict[str, Any]], Path]:
+                   progress: bool = True, resume: bool = False, dask: str | None = None,
+                   recording: RecordTarget | None = None) -> tuple[list[dict[str, Any]], Path]:
     """Run every episode not yet done into a run directory; returns the rows and that directory
     (``out``, or ``OUT.new`` when overwriting: the caller moves it over ``out`` once complete).
-    With ``dask`` (local, local:N or tcp://HOST:PORT) the episodes are tasks on that cluster."""
+    With ``dask`` (local, local:N or tcp://HOST:PORT) the episodes are tasks on that cluster;
+    with ``recording`` the episodes it wants are written as ROS 2 bags where it says."""
     cfg.validate()
     if workers < 1:
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
@@ -190,13 +204,14 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         make_renderer(cfg.renderer, embodiment.robot, embodiment.camera, 0).close()  # a missing OpenGL fails here, once
     with open_engine(workers, dask) as engine:  # reached and checked before anything is written
         models = tuple(Path(p).resolve() for p in setup.models.values())
-        engine.check(Probe(config_digest, (NavigateConfig, dump_yaml(cfg)), reads=models))
-        return _run_all(cfg, setup, planners, ks, specs, out, overwrite, progress, resume, engine)
+        writes = recording.directory if recording is not None else None
+        engine.check(Probe(config_digest, (NavigateConfig, dump_yaml(cfg)), writes=writes, reads=models))
+        return _run_all(cfg, setup, planners, ks, specs, out, overwrite, progress, resume, engine, recording)
 
 
 def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: list[int] | None,
              specs: list[EpisodeSpec], out: Path, overwrite: bool, progress: bool, resume: bool,
-             engine: Engine) -> tuple[list[dict[str, Any]], Path]:
+             engine: Engine, recording: RecordTarget | None = None) -> tuple[list[dict[str, Any]], Path]:
     files = results.settings(cfg, setup.embodiment, planners, ks, setup.models)
     if specs:
         files[results.EPISODES] = driven_worlds(cfg, setup.embodiment, specs)
@@ -206,9 +221,11 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
         work, rows = prepare_output(out, overwrite=overwrite, directory=True, resumable=True,
                                     inputs=tuple(setup.models.values())), []
         results.write_settings(work, files, setup.forced, cfg.seed)
+    if recording is not None:
+        recording.require_bags(range(len(rows)))
     pending = specs[len(rows):]
     task = Task(episode_runner, (dump_yaml(cfg), dump_yaml(setup.embodiment),
-                                 {h: str(Path(p).resolve()) for h, p in setup.models.items()}))
+                                 {h: str(Path(p).resolve()) for h, p in setup.models.items()}, recording))
     bar = tqdm(total=len(specs), initial=len(rows), unit="episode", desc="navigate", disable=not progress)
     # Rows are appended as episodes finish (in episode order) to a .partial file, renamed when
     # the run is complete: a killed run keeps what it finished and leaves nothing that looks done.

@@ -4,17 +4,20 @@ summary table, PNGs and ``episodes.yaml`` (the worlds it drove, replayable with 
 
 from __future__ import annotations
 
+import shutil
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 from depthnav.config import NavigateConfig, load_config
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.navigate import plots, report, results
 from depthnav.navigate.models import ModelSetup, resolve_models, resolve_planners, split_overrides
+from depthnav.navigate.record import RecordTarget
 from depthnav.navigate.runner import EpisodeRunner, run_navigation, scene_mjcf
 from depthnav.navigate.specs import EpisodeSpec, episode_specs, n_world_episodes, spec_world
 from depthnav.navigate.worlds import check_world_name
-from depthnav.paths import OutputLock, aside, replace_directory, require_new_file
+from depthnav.paths import OutputLock, aside, replace_directory, require_new_file, require_writable
 
 
 def _candidate_counts(ks: str | None, default: int, n_angles: int) -> list[int] | None:
@@ -52,12 +55,46 @@ def _extras(cfg: NavigateConfig, setup: ModelSetup, specs: list[EpisodeSpec], wo
     return text
 
 
+def _check_record(record: Path, out: Path, overwrite: bool, resume: bool) -> None:
+    """Refuse a ``--record DIR`` inside ``--out`` (or holding it), a file, one in a missing
+    directory, or one that holds files without ``--overwrite`` or ``--resume``; one line each."""
+    inner, outer = record.resolve(), out.resolve()
+    if inner == outer or inner.is_relative_to(outer) or outer.is_relative_to(inner):
+        raise DepthnavError(f"--record {record} must lie outside --out {out} (and not hold it): --overwrite "
+                            "replaces the run directory whole; choose another directory")
+    if record.exists() and not record.is_dir():
+        raise DepthnavError(f"--record {record} is a file; give a directory for the episodes' bags")
+    if not record.exists():
+        require_writable(record, "--record")
+    held = record.is_dir() and any(record.iterdir())
+    if held and not (overwrite or resume):
+        raise DepthnavError(f"--record {record} already holds files; pass --overwrite to replace them (or --resume "
+                            "to finish that run), or choose another directory")
+
+
+def _record_target(record: Path, episode: int | None, overwrite: bool) -> RecordTarget:
+    """Where ``--record DIR``'s bags are written: DIR itself when new, empty or resumed; with
+    ``overwrite``, ``DIR.new`` beside a DIR that holds files, moved over it once the run is
+    complete (as ``--out``)."""
+    held = record.is_dir() and any(record.iterdir())
+    work = aside(record) if held and overwrite else record
+    if work != record:
+        shutil.rmtree(work, ignore_errors=True)  # an earlier overwrite that never finished
+    try:
+        work.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise DepthnavError(f"cannot create --record {work} ({exc.strerror}); choose another directory") from None
+    return RecordTarget(work.resolve(), episode)  # absolute: the workers may start elsewhere
+
+
 def run(config: Path | None, overrides: list[str], model_paths: list[Path], planners: str, out: Path,
         workers: int, ks: str | None, episode: int | None, force: bool, overwrite: bool,
-        resume: bool = False, save_mjcf: Path | None = None, dask: str | None = None) -> str:
+        resume: bool = False, save_mjcf: Path | None = None, dask: str | None = None,
+        record: Path | None = None) -> str:
     """`depthnav navigate`: resolve the models and their embodiment, run every episode (or, with
     ``resume``, those an interrupted run left), write the report; returns the text to print
-    (notes and warnings go to stderr)."""
+    (notes and warnings go to stderr). With ``record``, every episode (with ``episode``, that
+    one) is also written as a ROS 2 bag ``RECORD/episode_N/`` (:mod:`depthnav.navigate.record`)."""
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     nav_overrides, embodiment_overrides = split_overrides(overrides)
@@ -77,10 +114,14 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
                       "must first turn round, which the paper's forest never asks of them")
     for line in warned + notes:
         print(line, file=sys.stderr)
-    with OutputLock(out):
+    if record is not None:
+        _check_record(record, out, overwrite, resume)
+    with OutputLock(out), OutputLock(record) if record is not None else nullcontext():
         replacing = overwrite and out.exists()
+        recording = None if record is None else _record_target(record, episode, overwrite)
         try:
-            rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume, dask=dask)
+            rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume, dask=dask,
+                                        recording=recording)
             text = report.write_report(rows, work) + _extras(cfg, setup, specs, work, out, episode, save_mjcf)
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
@@ -91,4 +132,7 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
                 raise Interrupted(f"finished episodes are kept in {where / results.PARTIAL}{old}; {how}",
                                   signal_name(exc)) from None
         replace_directory(work, out)
+        if record is not None and recording is not None:
+            replace_directory(recording.directory, record)
+            text += f"\n{len(rows) if episode is None else 1} episode(s) recorded as ROS 2 bags in {record}"
     return text.replace(str(work), str(out))

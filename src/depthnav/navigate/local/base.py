@@ -26,6 +26,21 @@ class Plan:
     """How many trajectories were collision-checked."""
 
 
+@dataclass
+class Checked:
+    """One stage of candidates as a :meth:`Planner.plan` call checked them (read by recordings)."""
+
+    poses: np.ndarray
+    """(C, P, 3) world poses of every candidate of the stage."""
+    first: np.ndarray
+    """(C,) index of each one's first colliding pose (P when free; one past the reaching pose
+    for one that reaches the goal first)."""
+    reached: np.ndarray
+    """(C,) bool: it reaches the goal tolerance before its first collision."""
+    chosen: int = -1
+    """The candidate the plan follows, -1 for none of these."""
+
+
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:
     """Angles wrapped to [-pi, pi), radians."""
     return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
@@ -103,6 +118,10 @@ class Planner(Protocol):
     last_timings: dict[str, float]
     """Seconds of the last :meth:`plan` call by part: inference, generation, checking, and the
     share of generation and checking spent in fallback stages (``fallback``)."""
+    last_checks: list[Checked]
+    """The candidate stages the last :meth:`plan` call checked, in order."""
+    last_confidence: np.ndarray | None
+    """(n_angles,) the model's output on the last call's image (learned planners), else None."""
 
     def set_target(self, target: np.ndarray, path_origin: np.ndarray, path_direction: np.ndarray) -> None: ...
 
@@ -123,6 +142,8 @@ class TargetFollower:
         self.knowledge = knowledge
         self.last_checked = 0
         self.last_timings: dict[str, float] = {}
+        self.last_checks: list[Checked] = []
+        self.last_confidence: np.ndarray | None = None
         goal_xy = np.asarray(goal, dtype=float)
         self.final_goal = goal_xy
         """(2,) the episode's goal, metres (the target may be a carrot short of it)."""
@@ -140,5 +161,7 @@ class TargetFollower:
         return self.target.point
 
     def _reset_timings(self) -> dict[str, float]:
+        """Start a plan call's records: its clocks (returned), its checks and the model's output."""
+        self.last_checks, self.last_confidence = [], None
         self.last_timings = {"inference": 0.0, "generation": 0.0, "checking": 0.0, "fallback": 0.0}
         return self.last_timings

@@ -43,6 +43,7 @@ class LearnedPlanner(SamplingPlanner):
         t0 = time.perf_counter()
         out = np.asarray(self.model.run(depth[None])[0])
         timings["inference"] += time.perf_counter() - t0
+        self.last_confidence = out
         angles = self.model.angles
         gx, gy = self.goal[0] - pose[0], self.goal[1] - pose[1]
         local_goal = (math.cos(pose[2]) * gx + math.sin(pose[2]) * gy, -math.sin(pose[2]) * gx + math.cos(pose[2]) * gy)

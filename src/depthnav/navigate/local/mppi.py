@@ -18,7 +18,7 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, RobotConfig
 from depthnav.config.planner import PlannerConfig
-from depthnav.navigate.local.base import Plan, TargetFollower, free_length, reach_goal
+from depthnav.navigate.local.base import Checked, Plan, TargetFollower, free_length, reach_goal
 from depthnav.navigate.local.critics import CriticSet, Scored
 
 COLLISION_COST = 1000.0
@@ -159,14 +159,17 @@ class MPPIPlanner(TargetFollower):
                                               self.final_goal, self.goal_tolerance)
         timings["checking"] += time.perf_counter() - t0
 
+        self.last_checks.append(Checked(poses, first, reached))
         if mean_reached[0] or self._survives(mean_poses, mean_first)[0]:
             chosen, chosen_poses, keep = mean[0], mean_poses[0], int(mean_first[0])
+            self.last_checks.append(Checked(mean_poses, mean_first, mean_reached, 0))
         else:
             alive = self._survives(poses, first) | reached
             if not alive.any():
                 self.solution = self.solution_poses = None
                 return None
             best = int(np.argmin(np.where(alive, cost, np.inf)))
+            self.last_checks[-1].chosen = best
             chosen, chosen_poses, keep = controls[best], poses[best], int(first[best])
         self.solution, self.solution_poses = chosen, chosen_poses
         velocities = np.concatenate([[[float(v), float(w)]], chosen])  # (v, w) on arrival at each pose

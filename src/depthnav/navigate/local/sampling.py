@@ -16,7 +16,7 @@ import numpy as np
 from depthnav.config import GenerateConfig
 from depthnav.config.planner import PlannerConfig
 from depthnav.navigate.geometry import to_world
-from depthnav.navigate.local.base import Plan, TargetFollower, arc_lengths, free_along, reach_goal
+from depthnav.navigate.local.base import Checked, Plan, TargetFollower, arc_lengths, free_along, reach_goal
 from depthnav.navigate.local.critics import CriticSet, Scored
 from depthnav.trajectory import initial_state, integrate
 
@@ -119,6 +119,7 @@ class SamplingPlanner(TargetFollower):
         else:
             first, checked = np.full(n, p), 0
         first, reached = reach_goal(poses, first, self.final_goal, self.goal_tolerance)
+        self.last_checks.append(Checked(poses, first, reached))
         run = arc_lengths(poses)
         last = np.maximum(first - 1, 0)
         free = free_along(run, first)
@@ -134,6 +135,7 @@ class SamplingPlanner(TargetFollower):
         cost = self.critics.total(Scored(poses[np.arange(n), closest][:, None], blocked, self.target))
         cost[~alive] = np.inf
         best = int(np.argmin(cost))
+        self.last_checks[-1].chosen = best
         end = int(last[best])
         if self.stop_at_target and not reached[best]:  # follow the carrot: stop nearest it, plan again
             least = int(np.searchsorted(run[best], self.cfg.score.min_free_distance))
