@@ -58,6 +58,7 @@ bench: install
 	$(DEPTHNAV) bench inference
 	$(PY) -m depthnav.deploy.bench_predict
 	$(PY) -m depthnav.navigate.bench_record
+	$(PY) -m depthnav.envs.bench
 	$(DEPTHNAV) bench dask --samples 4000
 	$(DEPTHNAV) bench ddp --arch compact
 	$(DEPTHNAV) bench world
@@ -329,10 +330,10 @@ robot: install
 # depthnav/Forest-v0 (7, 10 and 13 barrels, the cans model's robot and camera, seed 0), then it and
 # the learned to-goal planner (the cans model, PiPS) on the same 20 held-out forest scenes (run seed
 # 1) at 10 and at 13 barrels. A trained agent is kept (delete data/gym/ppo to train again). About
-# 15 minutes on 2 cores.
+# 15 minutes on 2 cores (50,000 steps at about 80 a second, then 80 evaluation episodes).
 GYM := data/gym
 GYM_MODEL := $(MODELS)/cans.onnx
-GYM_STEPS := 200000
+GYM_STEPS := 50000
 GYM_EVAL := --model $(GYM_MODEL) --episodes 20 --seed 1
 
 gym: install

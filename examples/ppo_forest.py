@@ -20,16 +20,20 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium
-import stable_baselines3
-import torch
-from stable_baselines3 import PPO
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+try:
+    import gymnasium
+    import stable_baselines3
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+except ImportError as exc:
+    sys.exit(f"error: this example needs {exc.name}: pip install 'depthnav[gym,learn]'")
 
 import depthnav
 import depthnav.envs  # registers the environments
 from depthnav.envs import FiniteDepth
+from depthnav.errors import DepthnavError
 
 
 def make_env(model: str | None, barrels: list[int], pool: int) -> gymnasium.Env:
@@ -51,10 +55,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool", type=int, default=4, help="Min-pool the depth image by this factor.")
     parser.add_argument("--seed", type=int, default=0, help="Seed of the agent and of the episodes' resets.")
     args = parser.parse_args(argv)
-    if args.steps < 1 or args.envs < 1:
-        print("error: --steps and --envs must be at least 1", file=sys.stderr)
+    try:
+        barrels = [int(b) for b in args.barrels.split(",")]
+    except ValueError:
+        barrels = []
+    if args.steps < 1 or args.envs < 1 or args.pool < 1 or not barrels or min(barrels) < 0:
+        print("error: --steps, --envs and --pool must be at least 1 and --barrels a list of counts, e.g. 5,7 "
+              f"(got --steps {args.steps} --envs {args.envs} --pool {args.pool} --barrels {args.barrels!r})",
+              file=sys.stderr)
         return 2
-    barrels = [int(b) for b in args.barrels.split(",")]
+    try:
+        make_env(args.model, barrels, args.pool).close()  # a bad model file or setting fails here, in one line
+    except DepthnavError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     torch.set_num_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     vec_cls = SubprocVecEnv if args.envs > 1 else DummyVecEnv
