@@ -11,6 +11,7 @@ Also the argument checks the benchmarks share. This module imports neither torch
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Iterable, Literal, Sequence
 
@@ -78,3 +79,14 @@ def require_arch(arch: str) -> None:
     """Raise a one-line :class:`DepthnavError` unless ``arch`` is one the benchmarks build."""
     if arch not in ARCHS:
         raise DepthnavError(f"--arch must be {', '.join(ARCHS[:-1])} or {ARCHS[-1]}; got {arch!r}")
+
+
+def report_and_check(bench: str, report: str, targets: Sequence[Target], checking: bool) -> int:
+    """A module benchmark's ending (``python -m ...bench_*``): print ``report``; with ``checking``
+    (``--check``), name the missed ``targets`` on stderr and return 1; else 0."""
+    print(report)
+    problem = check(bench, targets) if checking else None
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 1
+    return 0

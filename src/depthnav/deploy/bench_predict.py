@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from depthnav.bench_targets import Target, check, require_count
+from depthnav.bench_targets import Target, report_and_check, require_count
 from depthnav.config import GenerateConfig
 from depthnav.deploy.export import importable, write_model_file
 from depthnav.deploy.modelfile import embodiment_metadata
@@ -125,12 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="Exit 1 when a printed target is missed.")
     args = parser.parse_args(argv)
     result = run_benchmark(args.repeats)
-    print(format_report(result))
-    problem = check("predict", result.targets()) if args.check else None
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 1
-    return 0
+    return report_and_check("predict", format_report(result), result.targets(), args.check)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ import gymnasium
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
 
-from depthnav.bench_targets import Target, check, require_count
+from depthnav.bench_targets import Target, report_and_check, require_count
 from depthnav.deploy.bench_export import RUNTIME_OPTIONS, runtime_model
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.envs.env import DepthnavEnv
@@ -191,12 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     except DepthnavError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(format_report(result))
-    problem = check("envs", result.targets()) if args.check else None
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 1
-    return 0
+    return report_and_check("envs", format_report(result), result.targets(), args.check)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from depthnav.bench_targets import Target, check, require_count
+from depthnav.bench_targets import Target, report_and_check, require_count
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.deploy.export import write_model_file
 from depthnav.deploy.modelfile import embodiment_metadata
@@ -187,12 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     except DepthnavError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(format_report(result))
-    problem = check("record", result.targets()) if args.check else None
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 1
-    return 0
+    return report_and_check("record", format_report(result), result.targets(), args.check)
 
 
 if __name__ == "__main__":
