@@ -147,7 +147,8 @@ def evaluate(
                                "trajectory or labels than the model's (warns, recorded in the JSON)."),
     noise: str = typer.Option("none", help="Sensor noise on the test images: none | kinect | kinect_heavy | a "
                               "noise YAML file; several, comma-separated, give one column each."),
-    noise_seed: int = typer.Option(0, help="Seed of the noisy copies (image i keyed by it and i)."),
+    noise_seed: Optional[int] = typer.Option(None, help="Seed of the noisy copies (image i keyed by it and i; "
+                                             "default 0)."),
 ) -> None:
     """Metrics of checkpoints on a dataset beside the training set's per-angle prior."""
     from depthnav.learn.evaluate import run
@@ -187,7 +188,7 @@ def predict(
     threads: int = typer.Option(1, help="Intra-op threads of the inference (1: best for one image)."),
     noise: str = typer.Option("none", help="Add sensor noise to the input first: kinect | kinect_heavy | a noise "
                               "YAML file (--png then shows the clean input beside)."),
-    noise_seed: int = typer.Option(0, help="Seed of the noise."),
+    noise_seed: Optional[int] = typer.Option(None, help="Seed of the noise (default 0)."),
     topic: Optional[str] = typer.Option(None, help="A recording's depth topic (Image or compressedDepth), e.g. "
                                         "/camera/depth/image_raw (default: its only depth topic)."),
     intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the input's camera, pixels (default: the "

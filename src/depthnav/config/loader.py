@@ -37,10 +37,15 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a key given twice in one mapping (it keeps the last)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        keys = [self.construct_object(k, deep=deep) for k, _ in node.value]
-        for key in keys:
-            if keys.count(key) > 1:
-                raise ConfigError(f"config key '{key}' is given twice (line {node.start_mark.line + 1}); keep one")
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if isinstance(key, (list, dict)):  # unhashable: PyYAML's own error names it
+                break
+            if key in seen:  # the line of the second one, where the mistake is
+                raise ConfigError(f"key '{key}' is given twice (the second at line {key_node.start_mark.line + 1}); "
+                                  "keep one")
+            seen.add(key)
         return super().construct_mapping(node, deep=deep)
 
 
@@ -124,26 +129,37 @@ def collect_overrides(sets: list[str], **named: Any) -> list[str]:
     return out
 
 
-def read_yaml(path: Path) -> dict[str, Any]:
-    """The mapping in a YAML config file, or a one-line ConfigError saying what is wrong."""
+YAML_KINDS = {"config file": ("--config", "a YAML config from configs/"),
+              "world file": ("--world", "a YAML world file such as configs/worlds/indoor.yaml"),
+              "noise file": ("--noise", "a YAML noise file such as configs/noise/kinect_v1.yaml")}
+"""What each kind of settings file is given with and what to give instead, for its errors."""
+
+
+def read_yaml(path: Path, kind: str = "config file") -> dict[str, Any]:
+    """The mapping in a YAML settings file of ``kind`` (a key of :data:`YAML_KINDS`), or a
+    one-line ConfigError naming that file and what is wrong."""
+    option, instead = YAML_KINDS[kind]
     if path.is_dir():
-        raise ConfigError(f"config file {path} is a directory; pass a YAML file from configs/")
+        raise ConfigError(f"{kind} {path} is a directory; pass {instead}")
     if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist; pass one from configs/")
+        raise ConfigError(f"{kind} {path} does not exist; pass {instead}")
     try:
         loaded = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader
     except UnicodeDecodeError:
-        raise ConfigError(f"config file {path} is not a text file; pass a YAML config from configs/") from None
+        raise ConfigError(f"{kind} {path} is not a text file; pass {instead}") from None
     except yaml.YAMLError as exc:
         first = str(exc).splitlines()[0]
-        raise ConfigError(f"config file {path} is not valid YAML ({first})") from None
+        raise ConfigError(f"{kind} {path} is not valid YAML ({first})") from None
+    except ConfigError as exc:  # a key given twice
+        raise ConfigError(f"{kind} {path}: {exc}") from None
     if loaded is None:
-        raise ConfigError(f"config file {path} is empty; give the keys to change (see configs/), or drop "
-                          "--config to use the defaults")
-    data = loaded
-    if not isinstance(data, dict):
-        raise ConfigError(f"config file {path} must hold a mapping of keys to values")
-    return data
+        if kind == "config file":
+            raise ConfigError(f"config file {path} is empty; give the keys to change (see configs/), or drop "
+                              "--config to use the defaults")
+        raise ConfigError(f"{kind} {path} is empty; give {option} {instead}")
+    if not isinstance(loaded, dict):
+        raise ConfigError(f"{kind} {path} must hold a mapping of keys to values")
+    return loaded
 
 
 def load_config(cls: type[T], path: Path | None, overrides: list[str] | None = None) -> T:

@@ -10,6 +10,7 @@ A noise setting is a preset name (``none``, ``kinect``, ``kinect_heavy``) or a Y
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -98,9 +99,9 @@ def resolve_noise(spec: str, option: str = "--noise") -> NoiseConfig:
     path = Path(spec)
     if not path.is_file():
         raise ConfigError(f"{option} {spec!r} is neither a preset ({', '.join(PRESETS)}) nor a YAML file")
-    data = read_yaml(path)
+    data = read_yaml(path, "noise file")
     base = data.pop("preset", "none")
-    if base not in PRESETS:
+    if not isinstance(base, str) or base not in PRESETS:
         raise ConfigError(f"{path}: preset must be one of {', '.join(PRESETS)}; got {base!r}")
     merged = {f.name: getattr(PRESETS[base], f.name) for f in fields(NoiseConfig)}
     merged.update(data)
@@ -109,6 +110,25 @@ def resolve_noise(spec: str, option: str = "--noise") -> NoiseConfig:
     return cfg
 
 
+def noise_seed(seed: int | None, noise: str) -> int:
+    """The ``--noise-seed`` to use (0 when not given), refused when negative and warned about on
+    stderr when given without a ``--noise`` for it to seed."""
+    if seed is None:
+        return 0
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"--noise-seed must be a non-negative integer; got {seed}")
+    if all(s.strip() in ("", "none") for s in noise.split(",")):
+        print(f"warning: --noise-seed {seed} has nothing to seed without --noise; it is ignored", file=sys.stderr)
+    return seed
+
+
 def noise_label(spec: str) -> str:
     """The name tables and file names use for a noise setting: the preset or the file's stem."""
     return spec if spec in PRESETS else Path(spec).stem
+
+
+def noise_labels(specs: list[str]) -> dict[str, str]:
+    """Each of ``specs``' table label: :func:`noise_label`, or the path as given where two
+    settings would share a label (a/kinect.yaml and b/kinect.yaml), so no two columns collide."""
+    short = [noise_label(s) for s in specs]
+    return {s: label if short.count(label) == 1 else s for s, label in zip(specs, short)}

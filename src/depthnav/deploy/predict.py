@@ -21,6 +21,7 @@ import numpy as np
 
 from depthnav.config import CameraConfig, GenerateConfig, embodiment_differences
 from depthnav.config.noise import noise_label, resolve_noise
+from depthnav.config.noise import noise_seed as checked_noise_seed
 from depthnav.dataset import DEPTH, open_dataset, stored_config
 from depthnav.deploy.bag import is_recording
 from depthnav.deploy.draw import draw_prediction
@@ -186,11 +187,12 @@ def predict(model_path: Path, spec: str, top_k: int = 5, goal: tuple[float, floa
 
 
 def run(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
-        png: Path | None, threads: int = 1, noise: str = "none", noise_seed: int = 0,
+        png: Path | None, threads: int = 1, noise: str = "none", noise_seed: int | None = None,
         recording: RecordingOptions | None = None, inputs: InputOptions | None = None) -> str:
     """`depthnav predict`: the report to print, with the picture drawn to ``png`` when given
     (with noise, the clean input beside the noisy image the prediction was made on); a ROS bag
     goes to :func:`depthnav.deploy.recording.run_recording`."""
+    seed = checked_noise_seed(noise_seed, noise)
     inputs = inputs or InputOptions()
     if is_recording(spec):
         if noise != "none":
@@ -204,12 +206,12 @@ def run(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float,
         files = (model_path, *([Path(spec)] if Path(spec).is_file() else []))
         require_new_file(png, "--png", (".png",), files)
     prediction, depth, model = predict(model_path, spec, top_k, parse_goal(goal) if goal is not None else None, sigma,
-                                       threads, noise, noise_seed, inputs)
+                                       threads, noise, seed, inputs)
     report = format_prediction(prediction)
     report += (f"\n  model call: {1000 * prediction.model_seconds:.2f} ms (the first call of this process, "
                f"{threads} intra-op thread{'s' if threads > 1 else ''})")
     if noise != "none":
-        report += f"\npredicted on a noisy copy of the input ({noise_label(noise)}, noise seed {noise_seed})"
+        report += f"\npredicted on a noisy copy of the input ({noise_label(noise)}, noise seed {seed})"
     if png is not None:
         camera = model.embodiment.camera
         clean = model_frame(spec, camera, inputs)[0] if noise != "none" else None

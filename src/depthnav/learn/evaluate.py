@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from depthnav.config import GenerateConfig, embodiment_differences, to_dict
-from depthnav.config.noise import NoiseConfig, noise_label, resolve_noise
+from depthnav.config.noise import NoiseConfig, noise_labels, resolve_noise
+from depthnav.config.noise import noise_seed as checked_noise_seed
 from depthnav.errors import DepthnavError
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, model_from_checkpoint
 from depthnav.learn.data import DatasetMeta, DepthDataset, make_loader, read_meta
@@ -65,7 +66,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
     the clean scene's."""
     settings = _check_request(checkpoints, noises or ["none"])
     report = EvalReport(str(data))
-    labels = column_labels(checkpoints)
+    labels, noise_names = column_labels(checkpoints), noise_labels(list(settings))
     for i, path in enumerate(checkpoints):
         ckpt = load_checkpoint(path)
         cfg = checkpoint_config(ckpt)
@@ -84,7 +85,7 @@ def evaluate(checkpoints: list[Path], data: Path, batch_size: int = 256, force: 
             metrics = _metrics(model, cfg.head, data, meta, sensor, batch_size, angles, threshold, tie)
             name = f"{labels[i]} ({cfg.arch}, {cfg.head})"
             if list(settings) != ["none"]:
-                name += f" [{noise_label(spec)}]"
+                name += f" [{noise_names[spec]}]"
             report.columns[name] = metrics
             report.info[name] = {"epoch": int(ckpt["epoch"]), "labels": cfg.labels, "head": cfg.head,
                                  "arch": cfg.arch, "threshold": threshold, "samples": meta.n_samples,
@@ -177,13 +178,14 @@ def write_json(report: EvalReport, path: Path) -> None:
 
 
 def run(checkpoints: list[Path], data: Path, json_out: Path | None, force: bool,
-        noise: str = "none", noise_seed: int = 0) -> str:
+        noise: str = "none", noise_seed: int | None = None) -> str:
     """`depthnav evaluate`: the table to print (and the JSON written when asked); ``noise`` is a
-    comma-separated list of noise settings."""
+    comma-separated list of noise settings, ``noise_seed`` their seed (None: 0)."""
+    seed = checked_noise_seed(noise_seed, noise)
     if json_out is not None:
         require_new_file(json_out, "--json", (".json",), (data, *checkpoints))
     specs = [s.strip() for s in noise.split(",") if s.strip()]
-    report = evaluate(checkpoints, data, force=force, noises=specs, noise_seed=noise_seed)
+    report = evaluate(checkpoints, data, force=force, noises=specs, noise_seed=seed)
     text = format_table(report)
     if json_out is not None:
         write_json(report, json_out)

@@ -100,6 +100,11 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
     nav_overrides, embodiment_overrides = split_overrides(overrides)
     cfg = load_config(NavigateConfig, config, nav_overrides)
     check_world_name(cfg.world)
+    forest_only = [o.split("=", 1)[0].strip() for o in nav_overrides
+                   if o.split("=", 1)[0].strip() in ("barrels", "scenes") or o.startswith("forest.")]
+    if cfg.world != "forest" and forest_only:
+        flag = f"--set {forest_only[0]}" if "." in forest_only[0] else f"--{forest_only[0]}"
+        raise DepthnavError(f"{flag} is the forest's; world {cfg.world} has its own objects and episodes: drop it")
     if save_mjcf is not None:
         require_new_file(save_mjcf, "--save-mjcf", (".xml", ".mjcf"), ())
     setup, warned = resolve_models(model_paths, embodiment_overrides, force)

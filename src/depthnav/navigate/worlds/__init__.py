@@ -60,8 +60,9 @@ def world_episodes(cfg: NavigateConfig, robot: RobotConfig) -> int:
 
 def file_world(cfg: NavigateConfig, robot: RobotConfig) -> FileWorld:
     """The world file ``cfg.world``, loaded once per process."""
-    return _cached(f"file:{cfg.world}:{robot.radius}:{robot.safety_expansion}:{cfg.planner.route.resolution}",
-                   lambda: load_world_file(Path(cfg.world), robot, cfg.planner.route.resolution))
+    return _cached(f"file:{cfg.world}:{robot.radius}:{robot.safety_expansion}:{cfg.planner.route.resolution}:"
+                   f"{cfg.goal_tolerance}",
+                   lambda: load_world_file(Path(cfg.world), robot, cfg.planner.route.resolution, cfg.goal_tolerance))
 
 
 def sector_layout(cfg: NavigateConfig, robot: RobotConfig) -> SectorLayout:

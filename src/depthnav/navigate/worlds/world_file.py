@@ -127,12 +127,18 @@ def _object(spec: Any, where: str) -> tuple[np.ndarray, str]:
     return objects.from_spec(spec, where), str(spec.get("kind"))
 
 
-def _objects(specs: list[Any], walls: np.ndarray, where: str) -> tuple[list[np.ndarray], list[str]]:
-    """Objects that overlap neither each other nor a wall."""
+def _objects(specs: list[Any], walls: np.ndarray, where: str,
+             bounds: tuple[float, float, float, float]) -> tuple[list[np.ndarray], list[str]]:
+    """Objects inside ``bounds`` (x0, x1, y0, y1 metres) that overlap neither each other nor a wall."""
     objs: list[np.ndarray] = []
     kinds: list[str] = []
+    x0, x1, y0, y1 = bounds
     for i, spec in enumerate(specs):
         obj, kind = _object(spec, f"{where}object {i}")
+        xy = np.asarray(obj, dtype=float).reshape(-1, 8)[:, 1:3]
+        if not ((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)).all():
+            raise DepthnavError(f"{where}object {i} ({kind}) at ({xy[0, 0]:g}, {xy[0, 1]:g}) lies outside the world's "
+                                f"bounds (x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); move it inside or widen bounds")
         for j, other in enumerate(objs):
             if objects.footprints_overlap(obj, other):
                 raise DepthnavError(f"{where}objects {j} ({kinds[j]}) and {i} ({kind}) overlap; move one of them")
@@ -185,7 +191,7 @@ def _robot_grid(solids: np.ndarray, bounds: tuple[float, float, float, float], r
 
 
 def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float, where: str,
-             shared: Callable[[], OccupancyGrid]) -> FileEpisode:
+             shared: Callable[[], OccupancyGrid], goal_tolerance: float) -> FileEpisode:
     """One episode, its start and goal free and connected on its own world (``shared``: the grid
     of the file's own objects, built once for every episode that has no objects of its own)."""
     if not isinstance(spec, dict) or not {"start", "goal"} <= set(spec) or set(spec) - set(EPISODE_KEYS):
@@ -196,7 +202,7 @@ def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float,
     if "objects" in spec:
         if not isinstance(spec["objects"], list):
             raise DepthnavError(f"{where}: objects must be a list")
-        episode.objects, episode.kinds = _objects(spec["objects"], world.walls, f"{where}: ")
+        episode.objects, episode.kinds = _objects(spec["objects"], world.walls, f"{where}: ", world.bounds)
     if "key" in spec:
         key = _numbers(spec["key"], 2, f"{where} key")
         if any(k < 0 or k != int(k) for k in key):
@@ -212,15 +218,20 @@ def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float,
             raise DepthnavError(f"{where} {label} ({px}, {py}) is inside or too close to an obstacle for the robot "
                                 f"({checked_radius(robot):.3f} m radius)")
     start, goal = episode.start, episode.goal
+    apart = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+    if apart <= goal_tolerance:
+        raise DepthnavError(f"{where}: the goal ({goal[0]:g}, {goal[1]:g}) is {apart:g} m from the start, within the "
+                            f"goal tolerance ({goal_tolerance:g} m): the episode would succeed at once; move the goal")
     if shortest_path(grid, np.array(start[:2]), np.array(goal)) is None:
         raise DepthnavError(f"{where}: the goal ({goal[0]}, {goal[1]}) cannot be reached from the start "
                             f"({start[0]}, {start[1]}) with the walls and objects in place")
     return episode
 
 
-def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWorld:
+def load_world_file(path: Path, robot: RobotConfig, resolution: float, goal_tolerance: float = 0.0) -> FileWorld:
     """Read and check the world file ``path`` for ``robot`` (its checked radius decides what
-    overlaps and what is reachable).
+    overlaps and what is reachable); every episode's goal must lie farther than
+    ``goal_tolerance`` metres from its start.
 
     Raises:
         DepthnavError: one line naming the file and the item at fault.
@@ -229,7 +240,7 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWo
     if path.is_dir():
         raise DepthnavError(f"--world {path} is a directory; give a YAML world file or one of forest, "
                             "sector_sparse, sector_dense")
-    data = read_yaml(path)
+    data = read_yaml(path, "world file")
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
         raise DepthnavError(f"{where}: unknown key {unknown[0]!r}; a world file has {', '.join(TOP_KEYS)}")
@@ -237,14 +248,14 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float) -> FileWo
         raise DepthnavError(f"{where}: direct must be true or false")
     bounds, thickness, height = _floor(data, where)
     walls = _walls(data, bounds, thickness, height, where)
-    objs, kinds = _objects(_list(data, "objects", where), walls, f"{where}: ")
+    objs, kinds = _objects(_list(data, "objects", where), walls, f"{where}: ", bounds)
     world = FileWorld(str(data.get("name") or path.stem), bounds, walls, objs, kinds,
                       direct=bool(data.get("direct", False)), wall_size=(thickness, height))
     raw = _list(data, "episodes", where)
     if not raw:
         raise DepthnavError(f"{where}: give at least one episode, e.g. episodes: [{{start: [1, 1, 0], goal: [9, 7]}}]")
     shared = functools.cache(lambda: _robot_grid(world.solids, bounds, robot, resolution))
-    world.episodes = [_episode(spec, world, robot, resolution, f"{where}: episode {i}", shared)
+    world.episodes = [_episode(spec, world, robot, resolution, f"{where}: episode {i}", shared, goal_tolerance)
                       for i, spec in enumerate(raw)]
     return world
 
