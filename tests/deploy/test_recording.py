@@ -161,6 +161,9 @@ def test_bad_recordings_are_one_line_errors(tmp_path, model, images):
            topic=TOPIC)
     refuse(tmp_path / "rgb.bag", rf"holds no depth image topic \(Image 16UC1 or 32FC1, or compressedDepth\) "
                                  rf"\(left out, not depth: {TOPIC}\)", intrinsics="1,1,0,0")
+    for ros in (1, 2):  # a topic declared with no message: said so, not blamed on its camera_info
+        empty = write_bag(tmp_path / f"empty{ros}{'.bag' if ros == 1 else ''}", images[:0], info=False, ros=ros)
+        refuse(empty, rf"holds no messages on {TOPIC} \(the topic is declared but empty\)", topic=TOPIC)
     broken = tmp_path / "broken.bag"
     broken.write_bytes(bag.read_bytes()[:200])
     proc = cli("predict", str(broken), "--model", str(model), "--csv", str(csv_out))

@@ -83,8 +83,11 @@ def read_recording(spec: str, topic: str | None, camera: CameraConfig,
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             topic = _choose_topic(reader, topic, spec)
-            source, where = _intrinsics(reader, topic, intrinsics, spec)
             connections = [c for c in reader.connections if c.topic == topic]
+            if sum(int(getattr(c, "msgcount", 1)) for c in connections) == 0:  # before its camera_info is sought
+                raise DepthnavError(f"{spec} holds no messages on {topic} (the topic is declared but empty); "
+                                    "record it again, or choose another --topic")
+            source, where = _intrinsics(reader, topic, intrinsics, spec)
             frames: list[Frame] = []
             mapping: FrameMap | None = None
             for conn, received, raw in reader.messages(connections=connections):
