@@ -15,7 +15,7 @@ from typing import Any, Sequence
 from depthnav.config import GenerateConfig, NavigateConfig, collect_overrides, load_config
 from depthnav.envs.config import EnvConfig, RewardConfig, env_config
 from depthnav.errors import DepthnavError
-from depthnav.navigate.models import check_planner_steps, resolve_models, split_overrides
+from depthnav.navigate.models import check_planner_steps, check_simulated_camera, resolve_models, split_overrides
 from depthnav.navigate.specs import EpisodeSpec, n_world_episodes, spec_world
 from depthnav.navigate.worlds import check_world_name
 
@@ -78,11 +78,7 @@ def resolve(world: str, model: str | Path | None = None, config: str | Path | No
     for line in warned:
         warnings.warn(line.removeprefix("warning: "), stacklevel=3)
     embodiment = setup.embodiment
-    cam, robot = embodiment.camera, embodiment.robot
-    if not (cam.level and robot.floor_tolerance < cam.mount_z < robot.height):
-        raise DepthnavError(f"the environments simulate level cameras inside the robot's height band only; the "
-                            f"model's camera is at {cam.mount_z:g} m, pitch {cam.pitch:g}, roll {cam.roll:g} rad: "
-                            "use a model trained for such a camera")
+    check_simulated_camera(embodiment, "the environments simulate", "use a model trained for such a camera")
     check_planner_steps(nav, embodiment)
     episodes = n_world_episodes(nav, embodiment)
     # Build one world now, so a forest that cannot be placed or a bad world file fails here.

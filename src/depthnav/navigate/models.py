@@ -110,6 +110,16 @@ def check_planner_steps(cfg: NavigateConfig, embodiment: GenerateConfig) -> None
                             f"trajectory.pose_dt ({embodiment.trajectory.pose_dt})")
 
 
+def check_simulated_camera(embodiment: GenerateConfig, subject: str, instead: str) -> None:
+    """Refuse a camera the episodes cannot simulate: tilted, or mounted outside the robot's
+    height band (the cost map, memory and recovery are written for a level camera in it);
+    the line starts with ``subject`` (e.g. "navigate simulates") and ends with ``instead``."""
+    cam, robot = embodiment.camera, embodiment.robot
+    if not (cam.level and robot.floor_tolerance < cam.mount_z < robot.height):
+        raise DepthnavError(f"{subject} level cameras inside the robot's height band only; the model's camera is at "
+                            f"{cam.mount_z:g} m, pitch {cam.pitch:g}, roll {cam.roll:g} rad: {instead}")
+
+
 def resolve_planners(names: str, models: dict[str, Path]) -> tuple[list[str], list[str]]:
     """The planners to run and one-line notes about the ones skipped for a missing model."""
     wanted = list(PLANNERS) if names == "all" else [n.strip() for n in names.split(",") if n.strip()]

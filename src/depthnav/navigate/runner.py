@@ -33,7 +33,7 @@ from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.geometry import World
 from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
-from depthnav.navigate.models import ModelSetup, check_planner_steps
+from depthnav.navigate.models import ModelSetup, check_planner_steps, check_simulated_camera
 from depthnav.navigate.record import EpisodeRecorder, RecordTarget, bag_metadata
 from depthnav.navigate.routing.route import Route, shortest_length
 from depthnav.navigate.routing.seen import SeenMap
@@ -192,11 +192,8 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         raise DepthnavError(f"--workers {workers} x --threads {cfg.threads} oversubscribes this machine's {cores} "
                             f"cores; lower one of them (e.g. --threads {max(cores // workers, 1)})")
     embodiment = setup.embodiment
-    cam, robot = embodiment.camera, embodiment.robot
-    if not (cam.level and robot.floor_tolerance < cam.mount_z < robot.height):
-        raise DepthnavError(f"navigate simulates level cameras inside the robot's height band only; the model's "
-                            f"camera is at {cam.mount_z:g} m, pitch {cam.pitch:g}, roll {cam.roll:g} rad: use a "
-                            "model trained for such a camera, or run `depthnav predict` on this one's images")
+    check_simulated_camera(embodiment, "navigate simulates", "use a model trained for such a camera, or run `depthnav "
+                           "predict` on this one's images")
     check_planner_steps(cfg, embodiment)
     specs = episode_specs(cfg, planners, ks, n_world_episodes(cfg, embodiment))
     check_scenes(cfg, embodiment, specs)
