@@ -129,16 +129,21 @@ def collect_overrides(sets: list[str], **named: Any) -> list[str]:
     return out
 
 
-YAML_KINDS = {"config file": ("--config", "a YAML config from configs/"),
-              "world file": ("--world", "a YAML world file such as configs/worlds/indoor.yaml"),
-              "noise file": ("--noise", "a YAML noise file such as configs/noise/kinect_v1.yaml")}
-"""What each kind of settings file is given with and what to give instead, for its errors."""
+YAML_KINDS = {
+    "config file": ("a YAML config from configs/",
+                    "give the keys to change (see configs/), or drop --config to use the defaults"),
+    "world file": ("a YAML world file such as configs/worlds/indoor.yaml",
+                   "give --world a YAML world file such as configs/worlds/indoor.yaml"),
+    "noise file": ("a YAML noise file such as configs/noise/kinect_v1.yaml",
+                   "give --noise a YAML noise file such as configs/noise/kinect_v1.yaml"),
+}
+"""Each kind of settings file: what to pass instead of a bad one, and what to do about an empty one."""
 
 
 def read_yaml(path: Path, kind: str = "config file") -> dict[str, Any]:
     """The mapping in a YAML settings file of ``kind`` (a key of :data:`YAML_KINDS`), or a
     one-line ConfigError naming that file and what is wrong."""
-    option, instead = YAML_KINDS[kind]
+    instead, when_empty = YAML_KINDS[kind]
     if path.is_dir():
         raise ConfigError(f"{kind} {path} is a directory; pass {instead}")
     if not path.is_file():
@@ -153,10 +158,7 @@ def read_yaml(path: Path, kind: str = "config file") -> dict[str, Any]:
     except ConfigError as exc:  # a key given twice
         raise ConfigError(f"{kind} {path}: {exc}") from None
     if loaded is None:
-        if kind == "config file":
-            raise ConfigError(f"config file {path} is empty; give the keys to change (see configs/), or drop "
-                              "--config to use the defaults")
-        raise ConfigError(f"{kind} {path} is empty; give {option} {instead}")
+        raise ConfigError(f"{kind} {path} is empty; {when_empty}")
     if not isinstance(loaded, dict):
         raise ConfigError(f"{kind} {path} must hold a mapping of keys to values")
     return loaded

@@ -9,7 +9,7 @@ import sys
 from contextlib import nullcontext
 from pathlib import Path
 
-from depthnav.config import NavigateConfig, load_config
+from depthnav.config import NavigateConfig, load_config, parse_override
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.navigate import plots, report, results
 from depthnav.navigate.models import ModelSetup, resolve_models, resolve_planners, split_overrides
@@ -100,10 +100,9 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
     nav_overrides, embodiment_overrides = split_overrides(overrides)
     cfg = load_config(NavigateConfig, config, nav_overrides)
     check_world_name(cfg.world)
-    forest_only = [o.split("=", 1)[0].strip() for o in nav_overrides
-                   if o.split("=", 1)[0].strip() in ("barrels", "scenes") or o.startswith("forest.")]
+    forest_only = [key for key, _ in map(parse_override, nav_overrides) if key[0] in ("barrels", "scenes", "forest")]
     if cfg.world != "forest" and forest_only:
-        flag = f"--set {forest_only[0]}" if "." in forest_only[0] else f"--{forest_only[0]}"
+        flag = f"--set {'.'.join(forest_only[0])}" if len(forest_only[0]) > 1 else f"--{forest_only[0][0]}"
         raise DepthnavError(f"{flag} is the forest's; world {cfg.world} has its own objects and episodes: drop it")
     if save_mjcf is not None:
         require_new_file(save_mjcf, "--save-mjcf", (".xml", ".mjcf"), ())
