@@ -79,7 +79,8 @@ class Cdr:
 
     def stamp(self, ns: int) -> None:
         """builtin_interfaces/Time of ``ns`` nanoseconds."""
-        self.pack(_TIME, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+        self.align(4)
+        self.raw(stamp_bytes(ns))
 
     def header(self, ns: int, frame: str) -> None:
         """std_msgs/Header."""
