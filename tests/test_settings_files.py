@@ -34,16 +34,11 @@ def test_an_empty_file_is_named_as_what_it_is(tmp_path, kind, loader):
     assert message.startswith(f"{kind} {empty} is empty") and "--config" not in message
 
 
-def test_a_duplicate_key_names_the_file_and_the_line_of_the_second():
-    text = "name: a\nbounds: {x: [0, 6], y: [0, 6]}\n" + EPISODE + "name: b\n"
-    path = Path(__file__).parent / "__dup_world.yaml"
-    try:
-        path.write_text(text)
-        with pytest.raises(ConfigError, match=r"world file .*__dup_world.yaml: key 'name' is given twice "
-                                              r"\(the second at line 5\)"):
-            load_world_file(path, ROBOT, 0.05)
-    finally:
-        path.unlink()
+def test_a_duplicate_key_names_the_file_and_the_line_of_the_second(tmp_path):
+    path = _write(tmp_path, "dup.yaml", "name: a\nbounds: {x: [0, 6], y: [0, 6]}\n" + EPISODE + "name: b\n")
+    with pytest.raises(ConfigError, match=r"world file .*dup.yaml: key 'name' is given twice "
+                                          r"\(the second at line 5\)"):
+        load_world_file(path, ROBOT, 0.05)
 
 
 def test_a_noise_preset_that_is_not_a_name_is_refused(tmp_path):
