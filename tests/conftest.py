@@ -271,7 +271,7 @@ def forest_episode(cfg, embodiment, planner, barrels, renderer: str = "gl", reco
     """Run one episode of ``planner`` in the walled barrel forest around ``barrels`` (n, 4)."""
     from depthnav.navigate.episode import run_episode
     from depthnav.navigate.routing.route import Route
-    from depthnav.navigate.runner import scene_mjcf
+    from depthnav.navigate.drive_parts import scene_mjcf
     from depthnav.navigate.worlds.forest import forest_world
     from depthnav.sensor import make_renderer
 

@@ -17,7 +17,8 @@ from depthnav.analytic_renderer import FLOOR_HALF, AnalyticDepthRenderer, primit
 from depthnav.camera import pixel_rays
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.generate.stage import generate
-from depthnav.navigate.runner import EpisodeRunner, scene_mjcf
+from depthnav.navigate.drive_parts import scene_mjcf
+from depthnav.navigate.runner import EpisodeRunner
 from depthnav.navigate.worlds import episode_world
 from depthnav.navigate.worlds.world_file import load_world_file
 from depthnav.scene import (FLOOR_HALF_SIZE, build_mixed_model, place_solids, sample_obstacles, sample_solids,
@@ -76,7 +77,7 @@ def test_worlds_render_as_mj_multiray_renders_them(name, tmp_path):
     scene = _world(name, tmp_path)
     raycast = make_renderer("raycast", ROBOT, CAMERA, 0, scene_mjcf(scene, EMB))
     nav = load_config(NavigateConfig, None, ["renderer=analytic"])
-    analytic = EpisodeRunner(nav, EMB, {}).renderer(scene)  # the navigate runner's own construction
+    analytic = EpisodeRunner(nav, EMB, {}).renderers.renderer(scene)  # the navigate runner's own construction
     assert isinstance(analytic, AnalyticDepthRenderer)
     poses = [scene.start] + _hard_poses(scene.solids, scene.bounds, np.random.default_rng(len(name)))
     seen = 0

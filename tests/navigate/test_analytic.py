@@ -155,7 +155,7 @@ def test_world_and_local_frames_round_trip():
 def test_the_fallback_is_reached_when_every_learned_candidate_is_rejected(fallback):
     """A barrel 2.2 m dead ahead: the k = 5 most confident (straightest) angles are all stopped
     short of the required 2 m free; widening reaches the outer angles that pass it."""
-    from depthnav.navigate.runner import scene_mjcf
+    from depthnav.navigate.drive_parts import scene_mjcf
     from depthnav.navigate.worlds.forest import forest_world
 
     cfg = NavigateConfig()

@@ -13,7 +13,7 @@ from depthnav.collision import PerceptionChecker, checked_radius
 from depthnav.config import GenerateConfig, NavigateConfig, load_config
 from depthnav.navigate.grid import OccupancyGrid
 from depthnav.navigate.results import spl
-from depthnav.navigate.runner import scene_mjcf
+from depthnav.navigate.drive_parts import scene_mjcf
 from depthnav.navigate.geometry import World
 from depthnav.navigate.worlds import episode_world
 from depthnav.navigate.worlds.forest import forest_world

@@ -1,6 +1,6 @@
-"""Which world episode a reset drives, and the parts it is driven with, exactly as `depthnav
-navigate` builds them (:meth:`depthnav.navigate.runner.EpisodeRunner._drive`): the episode's
-world, the knowledge, the route (and the seen map), the renderer with the sensor noise.
+"""Which world episode a reset drives, and the parts it is driven with, built by the code that
+builds navigate's (:func:`depthnav.navigate.drive_parts.drive_parts`): the episode's world, the
+knowledge, the route (and the seen map), the renderer with the sensor noise.
 
 An episode is ``(barrels, scene)``: in the forest the barrel count and the scene index of the run
 seed (``nav.seed``), elsewhere ``barrels = 0`` and the start/goal pair (a sector world) or the
@@ -18,17 +18,12 @@ from typing import Any
 import numpy as np
 
 from depthnav import rng as streams
-from depthnav.config.noise import resolve_noise
 from depthnav.envs.settings import EnvSettings
 from depthnav.errors import DepthnavError
+from depthnav.navigate.drive_parts import SceneRenderers, drive_parts
 from depthnav.navigate.geometry import World
-from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.routing.route import Route
-from depthnav.navigate.routing.seen import SeenMap
-from depthnav.navigate.runner import scene_mjcf
 from depthnav.navigate.specs import EpisodeSpec, spec_world
-from depthnav.noise import NoisyRenderer, SensorNoise
-from depthnav.sensor import make_renderer
 
 SCENES = 2 ** 31
 """Forest scenes and sector pairs a seeded reset draws from (each index is another world)."""
@@ -99,46 +94,21 @@ class EpisodeParts:
 
 
 class PartsMaker:
-    """Builds each episode's parts; keeps the renderer while the world stays the same (one per
-    thread: an OpenGL renderer belongs to the thread that made it)."""
+    """Builds each episode's parts as navigate does (:func:`depthnav.navigate.drive_parts.drive_parts`),
+    keeping the renderer while the world stays the same (one per thread: an OpenGL renderer
+    belongs to the thread that made it)."""
 
     def __init__(self, settings: EnvSettings) -> None:
         self.settings = settings
-        nav, embodiment = settings.nav, settings.embodiment
-        noise = resolve_noise(nav.sensor_noise, "sensor_noise")
-        self.noise = SensorNoise(noise, embodiment.camera, "navigate/noise", nav.seed) if noise.active else None
-        self._mjcf: str | None = None
-        self._renderer: Any = None
-
-    def renderer(self, world: World) -> Any:
-        """A renderer of ``world``'s model (reused while the world stays the same)."""
-        embodiment = self.settings.embodiment
-        mjcf = scene_mjcf(world, embodiment)
-        if mjcf != self._mjcf:
-            self.close()
-            self._renderer = make_renderer(self.settings.nav.renderer, embodiment.robot, embodiment.camera, 0, mjcf,
-                                           solids=world.solids)
-            self._mjcf = mjcf
-        return self._renderer
+        self.renderers = SceneRenderers(settings.nav, settings.embodiment)
 
     def parts(self, episode: Episode, route_class: type[Route] = Route) -> EpisodeParts:
-        """The world, knowledge, route (a ``route_class``) and renderer of ``episode``, as
-        navigate builds them."""
+        """The world, knowledge, route (a ``route_class``) and renderer of ``episode``."""
         nav, embodiment = self.settings.nav, self.settings.embodiment
         spec = episode.spec(self.settings)
         world = spec_world(nav, embodiment, spec)
-        memory = nav.planner.egocylindrical if nav.planner.memory == "egocylindrical" else None
-        knowledge = make_knowledge(spec.knowledge, embodiment, world.bounds, nav.planner.costmap, memory)
-        key = world.key or (spec.barrels, spec.scene)
-        seen = SeenMap(world, embodiment.robot, embodiment.camera, nav.planner.costmap,
-                       nav.planner.route.resolution) if nav.planner.global_map == "seen" else None
-        route = route_class(world, embodiment.robot, nav.planner.route, seen)
-        renderer = self.renderer(world)
-        if self.noise is not None:  # the same scene gives every planner the same noise stream
-            renderer = NoisyRenderer(renderer, self.noise, *key)
-        return EpisodeParts(episode, world, knowledge, route, renderer, (int(key[0]), int(key[1])))
+        drive = drive_parts(nav, embodiment, world, spec, self.renderers, route_class)
+        return EpisodeParts(episode, world, drive.knowledge, drive.route, drive.renderer, drive.key)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-        self._renderer, self._mjcf = None, None
+        self.renderers.close()

@@ -33,7 +33,7 @@ from depthnav.config import GenerateConfig, NavigateConfig, RobotConfig, load_co
 from depthnav.navigate.geometry import World
 from depthnav.navigate.grid import OccupancyGrid
 from depthnav.navigate.routing.astar import _shortest_path_reference, shortest_path
-from depthnav.navigate.runner import scene_mjcf
+from depthnav.navigate.drive_parts import scene_mjcf
 from depthnav.navigate.worlds import episode_world, sector_layout
 from depthnav.sensor import make_renderer
 

@@ -21,28 +21,24 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from depthnav import objects, states
+from depthnav import states
 from depthnav import rng as streams
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml, from_dict
-from depthnav.config.noise import resolve_noise
 from depthnav.deploy.modelfile import LoadedModel, load_model
 from depthnav.engines import Engine, Probe, Task, config_digest, open_engine
 from depthnav.errors import DepthnavError
 from depthnav.navigate import results
+from depthnav.navigate.drive_parts import SceneRenderers, drive_parts
 from depthnav.navigate.episode import EpisodeResult, run_episode
 from depthnav.navigate.geometry import World
-from depthnav.navigate.knowledge import make_knowledge
 from depthnav.navigate.local import NEEDS_HEAD, make_planner
 from depthnav.navigate.models import ModelSetup, check_planner_steps, check_simulated_camera
 from depthnav.navigate.record import EpisodeRecorder, RecordTarget, bag_metadata
-from depthnav.navigate.routing.route import Route, shortest_length
-from depthnav.navigate.routing.seen import SeenMap
+from depthnav.navigate.routing.route import shortest_length
 from depthnav.navigate.worlds.world_file import episodes_yaml
 from depthnav.navigate.specs import EpisodeSpec, check_scenes, episode_specs, n_world_episodes, spec_world
-from depthnav.noise import NoisyRenderer, SensorNoise
 from depthnav.paths import prepare_output
 from depthnav.provenance import provenance
-from depthnav.scene import world_mjcf
 from depthnav.sensor import make_renderer
 
 
@@ -50,11 +46,6 @@ WARMUP_DRIVE_S = 2.0
 """Simulated seconds of the warm-up drive before a process's first episode of a planner and
 knowledge mode: long enough for a few replannings, looks and steps (every compiled kernel and the
 scripted model run once), seconds."""
-
-
-def scene_mjcf(scene: World, embodiment: GenerateConfig) -> str:
-    """The MJCF of an episode's world with the robot and its camera (openable in MuJoCo's viewer)."""
-    return world_mjcf(objects.mjcf_geoms(scene.solids), embodiment.robot, embodiment.camera, f"depthnav_{scene.name}")
 
 
 class EpisodeRunner:
@@ -74,21 +65,7 @@ class EpisodeRunner:
         """The recorder of the last recorded episode (its clocks, for the benchmark)."""
         self._warm: set[tuple[str, str]] = set()
         """(planner, knowledge) pairs this process has warmed up."""
-        self._mjcf: str | None = None
-        self._renderer: Any = None
-        noise = resolve_noise(cfg.sensor_noise, "sensor_noise")
-        self.noise = SensorNoise(noise, embodiment.camera, "navigate/noise", cfg.seed) if noise.active else None
-
-    def renderer(self, scene: World) -> Any:
-        """A renderer of ``scene``'s model (reused while the world stays the same)."""
-        mjcf = scene_mjcf(scene, self.embodiment)
-        if mjcf != self._mjcf:
-            if self._renderer is not None:
-                self._renderer.close()
-            self._renderer = make_renderer(self.cfg.renderer, self.embodiment.robot, self.embodiment.camera, 0, mjcf,
-                                           solids=scene.solids)  # what the analytic renderer draws
-            self._mjcf = mjcf
-        return self._renderer
+        self.renderers = SceneRenderers(cfg, embodiment)
 
     def __call__(self, spec: EpisodeSpec) -> tuple[EpisodeSpec, EpisodeResult]:
         return self.run(spec)
@@ -124,23 +101,12 @@ class EpisodeRunner:
         """One drive of ``spec`` through ``scene`` under ``cfg``, with a fresh planner, knowledge
         and route (the route's first global plan is timed as global planning)."""
         embodiment = self.embodiment
-        kind = "perception" if spec.knowledge == "none" else spec.knowledge
-        memory = cfg.planner.egocylindrical if cfg.planner.memory == "egocylindrical" else None
-        knowledge = make_knowledge(kind, embodiment, scene.bounds, cfg.planner.costmap, memory)
-        key = scene.key or (spec.barrels, spec.scene)  # a replayed episode keeps its streams
-        seed = streams.integer_seed("navigate/planner", cfg.seed, *key)
-        planner = make_planner(spec.planner, cfg.planner, embodiment, knowledge, scene.goal,
+        parts = drive_parts(cfg, embodiment, scene, spec, self.renderers)
+        seed = streams.integer_seed("navigate/planner", cfg.seed, *parts.key)
+        planner = make_planner(spec.planner, cfg.planner, embodiment, parts.knowledge, scene.goal,
                                self.models.get(NEEDS_HEAD.get(spec.planner, "")), seed, spec.k)
-        t0 = time.perf_counter()
-        seen = SeenMap(scene, embodiment.robot, embodiment.camera, cfg.planner.costmap,
-                       cfg.planner.route.resolution) if cfg.planner.global_map == "seen" else None
-        route = Route(scene, embodiment.robot, cfg.planner.route, seen)
-        routing = time.perf_counter() - t0
-        renderer = self.renderer(scene)
-        if self.noise is not None:  # the same scene gives every planner the same noise stream
-            renderer = NoisyRenderer(renderer, self.noise, *key)
-        result = run_episode(cfg, embodiment, planner, renderer, scene, route, record, recorder)
-        result.timings["global"] += routing
+        result = run_episode(cfg, embodiment, planner, parts.renderer, scene, parts.route, record, recorder)
+        result.timings["global"] += parts.routing_seconds
         return result
 
 

@@ -14,7 +14,8 @@ from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_
 from depthnav.navigate import plots, report, results
 from depthnav.navigate.models import ModelSetup, resolve_models, resolve_planners, split_overrides
 from depthnav.navigate.record import RecordTarget
-from depthnav.navigate.runner import EpisodeRunner, run_navigation, scene_mjcf
+from depthnav.navigate.drive_parts import scene_mjcf
+from depthnav.navigate.runner import EpisodeRunner, run_navigation
 from depthnav.navigate.specs import EpisodeSpec, episode_specs, n_world_episodes, spec_world
 from depthnav.navigate.worlds import check_world_name
 from depthnav.paths import OutputLock, aside, replace_directory, require_new_file, require_writable
