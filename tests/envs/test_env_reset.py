@@ -44,7 +44,7 @@ def test_an_episode_named_in_options_is_navigates(tmp_path):
         assert np.array_equal(world.solids, expected.solids)
         assert (info["barrels"], info["scene"], info["outcome"], info["time"]) == (7, 4, None, 0.0)
         # the first image is the one navigate's first replanning renders, NaN for no return
-        renderer = EpisodeRunner(nav, GenerateConfig(), {}).renderer(expected)
+        renderer = EpisodeRunner(nav, GenerateConfig(), {}).renderers.renderer(expected)
         image = renderer.render(None, expected.start)
         assert np.array_equal(np.where(np.isinf(obs["depth"]), np.nan, obs["depth"]), image, equal_nan=True)
         np.testing.assert_allclose(obs["goal"], [8.0, 0.0])
