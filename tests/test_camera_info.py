@@ -93,7 +93,14 @@ def test_generate_takes_the_camera_from_the_calibration(tmp_path):
     (D435, ["--set", "camera.pitch=0.2"], "the analytic renderer draws level cameras only"),
     (D435, ["--set", "camera.pitch=abc", "--renderer", "raycast"], "camera.pitch must be a number"),
     ("image_width: 100000\nimage_height: 100000\ncamera_matrix: {data: [615, 0, 50000, 0, 615, 50000, 0, 0, 1]}\n",
-     [], "give a field of view of horizontal 178.6 and vertical 178.6 deg, wider than the 170 deg"),
+     [], "fx 615, fy 615 give its 100000x100000 frames a field of view of 178.6 x 178.6 deg, wider than the 170 deg"),
+    # Refused as the calibration is read, before it is scaled: fx = 1 sees nearly 180 deg, and a
+    # principal point in a corner with a tiny focal length puts one edge nearly 90 deg off axis
+    # while the whole field of view stays under 170 deg (scaled to 160x120 it passed before).
+    ("image_width: 640\nimage_height: 480\ncamera_matrix: {data: [1, 0, 319.5, 0, 1, 239.5, 0, 0, 1]}\n", [],
+     "fx 1, fy 1 give its 640x480 frames a field of view of 179.6 x 179.5 deg, wider than the 170 deg"),
+    ("image_width: 640\nimage_height: 480\ncamera_matrix: {data: [1, 0, 2, 0, 1, 2, 0, 0, 1]}\n", [],
+     "put the right edge of its 640x480 frames 89.9 deg off the optical axis"),
 ])
 def test_bad_calibrations_are_one_line_errors(tmp_path, content, args, pattern):
     path = tmp_path / "camera.yaml"

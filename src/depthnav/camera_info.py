@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from depthnav.analytic_renderer import AnalyticDepthRenderer
-from depthnav.config import GenerateConfig, load_config
+from depthnav.config import CameraConfig, GenerateConfig, load_config
 from depthnav.config.generate import MIN_IMAGE_SIDE
 from depthnav.errors import DepthnavError
 
@@ -35,6 +35,46 @@ BAG_SUFFIXES = (".bag", ".db3", ".mcap")
 DEFAULT_WIDTH = 160
 """Without --image-size, the calibration is divided by the smallest whole factor that brings its
 width to at most this many pixels (640x480 -> 160x120, a Kinect's 4x decimation)."""
+MAX_FOV = CameraConfig.MAX_FOV
+"""Widest field of view on either axis, degrees (170): nearer 180 a pinhole camera maps the whole
+view into a few pixels about its principal point."""
+MAX_EDGE_ANGLE = MAX_FOV / 2
+"""Largest angle, degrees (85), from the optical axis to an edge of the image: a principal point
+near one edge with a tiny focal length puts that side nearly 90 deg off axis however narrow the
+other side is."""
+
+
+def edge_angles(width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> dict[str, float]:
+    """Degrees from the optical axis to each outer pixel edge (left, right, top, bottom) of a
+    ``width`` x ``height`` pixel image with focal lengths ``fx``, ``fy`` and principal point
+    ``cx``, ``cy`` (pixels, 0-indexed pixel centres, so the edges are at -0.5 and width - 0.5);
+    negative when the principal point lies beyond that edge."""
+    return {"left": math.degrees(math.atan((cx + 0.5) / fx)),
+            "right": math.degrees(math.atan((width - 0.5 - cx) / fx)),
+            "top": math.degrees(math.atan((cy + 0.5) / fy)),
+            "bottom": math.degrees(math.atan((height - 0.5 - cy) / fy))}
+
+
+def pinhole_problem(width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> str | None:
+    """What makes these intrinsics (pixels) of a ``width`` x ``height`` image no pinhole camera's,
+    as a phrase for a one-line error, or None: fx, fy not positive and finite, cx, cy not finite,
+    the principal point outside the image (beyond its outer pixel edges), a field of view over
+    :data:`MAX_FOV` on an axis, or an edge more than :data:`MAX_EDGE_ANGLE` off the optical axis."""
+    if not (all(math.isfinite(v) for v in (fx, fy, cx, cy)) and fx > 0 and fy > 0):
+        return f"fx, fy ({fx:g}, {fy:g}) must be positive finite pixels and cx, cy ({cx:g}, {cy:g}) finite"
+    if not (-0.5 <= cx <= width - 0.5 and -0.5 <= cy <= height - 0.5):
+        return f"the principal point ({cx:g}, {cy:g}) lies outside its {width}x{height} frames"
+    e = edge_angles(width, height, fx, fy, cx, cy)
+    fov = f"{e['left'] + e['right']:.1f} x {e['top'] + e['bottom']:.1f} deg"
+    if max(e["left"] + e["right"], e["top"] + e["bottom"]) > MAX_FOV:
+        return (f"fx {fx:g}, fy {fy:g} give its {width}x{height} frames a field of view of {fov}, wider than the "
+                f"{MAX_FOV:g} deg depthnav takes for a pinhole camera")
+    side = max(e, key=lambda k: e[k])
+    if e[side] > MAX_EDGE_ANGLE:
+        return (f"fx {fx:g}, fy {fy:g} with the principal point ({cx:g}, {cy:g}) put the {side} edge of its "
+                f"{width}x{height} frames {e[side]:.1f} deg off the optical axis (a field of view of {fov}), beyond "
+                f"the {MAX_EDGE_ANGLE:g} deg a pinhole camera sees to one side")
+    return None
 
 
 @dataclass
@@ -119,6 +159,10 @@ def checked_info(info: CameraInfo, spec: str) -> CameraInfo:
                             f"its {info.width}x{info.height} image; check the file")
     if not all(math.isfinite(c) for c in info.distortion):
         raise DepthnavError(f"--camera-info {spec}: its distortion coefficients are not finite numbers")
+    problem = pinhole_problem(info.width, info.height, info.fx, info.fy, info.cx, info.cy)
+    if problem is not None:
+        raise DepthnavError(f"--camera-info {spec}: {problem}; check the calibration (a fisheye lens is "
+                            "calibrated as equidistant)")
     return info
 
 

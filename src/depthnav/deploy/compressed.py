@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import io
 import struct
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from depthnav.errors import DepthnavError
+from depthnav.deploy.depth_image import FrameError, check_depths
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 HEADER_BYTES = 12
@@ -58,17 +59,18 @@ def depth_format(fmt: str) -> DepthFormat | None:
 
 def decode_compressed(msg: Any, spec: str) -> np.ndarray:
     """(height, width) float32 metres of a compressedDepth sensor_msgs/CompressedImage, NaN = no
-    return; a one-line error for another format, the rvl codec or damaged data."""
+    return; a one-line :class:`~depthnav.deploy.depth_image.FrameError` for another format, the
+    rvl codec or damaged data (a PNG that does not decode, a header or depths no camera gives)."""
     fmt = depth_format(msg.format)
     if fmt is None:
-        raise DepthnavError(f"{spec}: CompressedImage format {msg.format!r} is not compressedDepth (a colour "
-                            "image, not depth); choose the camera's depth topic with --topic")
+        raise FrameError(spec, f"CompressedImage format {str(msg.format)[:60]!r} is not compressedDepth (a colour "
+                               "image, not depth); choose the camera's depth topic with --topic")
     if fmt.codec != "png":
-        raise DepthnavError(f"{spec}: compressedDepth codec {fmt.codec!r} is not supported (depthnav reads png); "
-                            + REPUBLISH)
+        raise FrameError(spec, f"compressedDepth codec {fmt.codec!r} is not supported (depthnav reads png); "
+                               + REPUBLISH)
     if fmt.encoding not in DEPTH_ENCODINGS:
-        raise DepthnavError(f"{spec}: compressedDepth of encoding {fmt.encoding!r} is not a depth encoding depthnav "
-                            f"reads ({' or '.join(DEPTH_ENCODINGS)})")
+        raise FrameError(spec, f"compressedDepth of encoding {fmt.encoding!r} is not a depth encoding depthnav "
+                               f"reads ({' or '.join(DEPTH_ENCODINGS)})")
     data = bytes(msg.data)
     if data.startswith(PNG_SIGNATURE):
         quant = None  # an older publisher: no header
@@ -76,23 +78,26 @@ def decode_compressed(msg: Any, spec: str) -> np.ndarray:
         quant = struct.unpack("<iff", data[:HEADER_BYTES])[1:]
         data = data[HEADER_BYTES:]
     else:
-        raise DepthnavError(f"{spec}: a compressedDepth message holds no PNG (neither at byte 0 nor after the "
-                            f"{HEADER_BYTES}-byte header); check the recording")
+        raise FrameError(spec, "a compressedDepth message holds no PNG (neither at byte 0 nor after the "
+                               f"{HEADER_BYTES}-byte header); check the recording")
     values = _png16(data, spec)
     if fmt.encoding == "16UC1":
         depth = values.astype(np.float32) / 1000.0
+        check_depths(depth, spec)
         depth[values == 0] = np.nan
         return depth
     if quant is None:
-        raise DepthnavError(f"{spec}: a 32FC1 compressedDepth message has no header, so no depth quantisation to "
-                            "undo; " + REPUBLISH)
+        raise FrameError(spec, "a 32FC1 compressedDepth message has no header, so no depth quantisation to undo; "
+                               + REPUBLISH)
     a, b = quant
     if not (np.isfinite(a) and np.isfinite(b) and a > 0):
-        raise DepthnavError(f"{spec}: a 32FC1 compressedDepth message's header gives no usable depth quantisation "
-                            f"(depthQuantA {a:g}, depthQuantB {b:g}; the transport writes A > 0); check the recording, or "
-                            "record the raw depth topic")
+        raise FrameError(spec, f"a 32FC1 compressedDepth message's header gives no usable depth quantisation "
+                               f"(depthQuantA {a:g}, depthQuantB {b:g}; the transport writes A > 0); check the "
+                               "recording, or record the raw depth topic")
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = (np.float64(a) / (values.astype(np.float64) - np.float64(b))).astype(np.float32)
+    check_depths(np.where(values == 0, 0.0, depth), spec)
+    with np.errstate(invalid="ignore"):
         depth[(values == 0) | ~np.isfinite(depth) | (depth <= 0)] = np.nan
     return depth
 
@@ -102,11 +107,14 @@ def _png16(data: bytes, spec: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(io.BytesIO(data)) as img:
-            mode = img.mode
-            pixels = np.asarray(img)
-    except (UnidentifiedImageError, OSError, ValueError):
-        raise DepthnavError(f"{spec}: a compressedDepth message's PNG does not decode; check the recording") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)  # a damaged header's size
+            with Image.open(io.BytesIO(data)) as img:
+                mode = img.mode
+                pixels = np.asarray(img)
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, EOFError, Image.DecompressionBombWarning,
+            Image.DecompressionBombError):  # PIL's errors for damaged data (a bad CRC is a SyntaxError)
+        raise FrameError(spec, "a compressedDepth message's PNG does not decode; check the recording") from None
     if pixels.ndim != 2 or mode not in ("I;16", "I;16B", "I;16L", "I"):
-        raise DepthnavError(f"{spec}: a compressedDepth PNG is {mode}, not 16-bit greyscale; check the recording")
+        raise FrameError(spec, f"a compressedDepth PNG is {mode}, not 16-bit greyscale; check the recording")
     return pixels.astype(np.uint16)

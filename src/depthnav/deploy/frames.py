@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from depthnav import camera_info
 from depthnav.config import CameraConfig
 from depthnav.deploy.distortion import MODELS, distort, is_distorted
 from depthnav.errors import DepthnavError
@@ -37,6 +38,10 @@ RGB-D benchmark's fifths of a millimetre, metres (float .npy default)."""
 DEPTH_SCALE_RANGE = (1e-3, 1e6)
 """Numbers ``--depth-scale`` takes, units per metre: kilometres to micrometres."""
 AXES = (("horizontal", "left", "right"), ("vertical", "top", "bottom"))
+OFF_CENTRE = 0.2
+"""Largest distance of a camera's principal point from its frames' centre, as a share of their
+width (height), not warned about: real cameras sit within a few per cent of it, and intrinsics
+of another image size (640x480 ones given for 1280x960 frames) put it far off."""
 
 
 @dataclass(frozen=True)
@@ -70,14 +75,26 @@ class InputOptions:
 
 
 def parse_intrinsics(text: str) -> Intrinsics:
-    """``fx,fy,cx,cy`` in pixels, or a one-line error."""
+    """``fx,fy,cx,cy`` in pixels, optionally followed by ``,width,height`` of the frames they are
+    for (pixels; a frame of another size is then refused), or a one-line error."""
+    parts = text.split(",")
     try:
-        fx, fy, cx, cy = (float(v) for v in text.split(","))
+        if len(parts) not in (4, 6):
+            raise ValueError(text)
+        fx, fy, cx, cy = (float(v) for v in parts[:4])
+        width, height = (int(v) for v in parts[4:]) if len(parts) == 6 else (0, 0)
     except ValueError:
-        raise DepthnavError(f"--intrinsics {text!r} must be four numbers fx,fy,cx,cy in pixels") from None
+        raise DepthnavError(f"--intrinsics {text!r} must be four numbers fx,fy,cx,cy in pixels, optionally followed by "
+                            "the frames' width,height (whole pixels), e.g. 615,615,319.5,239.5,640,480") from None
+    if len(parts) == 6 and not (width > 0 and height > 0):
+        raise DepthnavError(f"--intrinsics {text!r}: the frames' width and height must be positive pixels")
     if not (fx > 0 and fy > 0 and all(math.isfinite(v) for v in (fx, fy, cx, cy))):
         raise DepthnavError(f"--intrinsics {text!r}: fx and fy must be positive pixels, cx and cy finite")
-    return Intrinsics(fx, fy, cx, cy)
+    if width:
+        problem = camera_info.pinhole_problem(width, height, fx, fy, cx, cy)
+        if problem is not None:
+            raise DepthnavError(f"--intrinsics {text!r}: {problem}; check fx,fy,cx,cy,width,height (pixels)")
+    return Intrinsics(fx, fy, cx, cy, width, height)
 
 
 def parse_depth_scale(text: str | None, default: float) -> float:
@@ -101,10 +118,7 @@ def parse_depth_scale(text: str | None, default: float) -> float:
 def edge_angles(c: Intrinsics) -> dict[str, float]:
     """Degrees from the optical axis to each outer pixel edge of the image (left, right, top,
     bottom); negative when the principal point lies beyond that edge."""
-    return {"left": math.degrees(math.atan((c.cx + 0.5) / c.fx)),
-            "right": math.degrees(math.atan((c.width - 0.5 - c.cx) / c.fx)),
-            "top": math.degrees(math.atan((c.cy + 0.5) / c.fy)),
-            "bottom": math.degrees(math.atan((c.height - 0.5 - c.cy) / c.fy))}
+    return camera_info.edge_angles(c.width, c.height, c.fx, c.fy, c.cx, c.cy)
 
 
 def fov_text(c: Intrinsics) -> str:
@@ -189,6 +203,9 @@ def frame_map(source: Intrinsics, camera: CameraConfig, spec: str) -> FrameMap:
     fmap = FrameMap(source, camera, np.clip(np.nan_to_num(rows), 0, source.height - 1).astype(np.int64),
                     np.clip(np.nan_to_num(cols), 0, source.width - 1).astype(np.int64), covered)
     padded = int((~covered).sum())
+    off = _off_centre(source, spec)
+    if off is not None:
+        fmap.warnings.append(off)
     if undistort:
         _check_lens(source, xd, yd, covered, spec)
     if padded and any(s > 0 for s in short.values()):
@@ -208,21 +225,30 @@ def frame_map(source: Intrinsics, camera: CameraConfig, spec: str) -> FrameMap:
 
 
 def _check_source(source: Intrinsics, spec: str) -> None:
-    """A one-line error unless ``source`` is a pinhole camera with its principal point inside its
-    image and a field of view under :attr:`CameraConfig.MAX_FOV` on each axis."""
-    remedy = "check --intrinsics fx,fy,cx,cy (pixels) or the camera_info"
-    if not (-0.5 <= source.cx <= source.width - 0.5 and -0.5 <= source.cy <= source.height - 0.5):
-        raise DepthnavError(f"{spec}: its camera's principal point ({source.cx:g}, {source.cy:g}) lies outside its "
-                            f"{source.width}x{source.height} frames; {remedy}")
-    e = edge_angles(source)
-    if max(e["left"] + e["right"], e["top"] + e["bottom"]) > CameraConfig.MAX_FOV:
-        raise DepthnavError(f"{spec}: fx {source.fx:g}, fy {source.fy:g} give its {source.width}x{source.height} frames "
-                            f"a field of view of {fov_text(source)}, wider than the {CameraConfig.MAX_FOV:g} deg "
-                            f"depthnav takes for a pinhole camera; {remedy}")
+    """A one-line error unless ``source`` is a pinhole camera (:func:`depthnav.camera_info.pinhole_problem`:
+    positive finite focal lengths, its principal point inside its image, a field of view under
+    :data:`depthnav.camera_info.MAX_FOV` on each axis and no edge beyond
+    :data:`depthnav.camera_info.MAX_EDGE_ANGLE` off axis) with finite distortion coefficients."""
+    problem = camera_info.pinhole_problem(source.width, source.height, source.fx, source.fy, source.cx, source.cy)
+    if problem is not None:
+        raise DepthnavError(f"{spec}: {problem}; check --intrinsics fx,fy,cx,cy (pixels) or the camera_info")
     if not all(math.isfinite(c) for c in source.distortion):
         raise DepthnavError(f"{spec}: the camera_info's distortion coefficients D ({', '.join(map(str, source.distortion))}) "
                             "are not all finite numbers; calibrate the camera again, or give --intrinsics fx,fy,cx,cy "
                             "to read the frames as a pinhole camera's")
+
+
+def _off_centre(source: Intrinsics, spec: str) -> str | None:
+    """The warning (without ``warning: ``) for a principal point more than :data:`OFF_CENTRE` of
+    the frames' size from their centre, or None."""
+    off = max(abs(source.cx - (source.width - 1) / 2) / source.width,
+              abs(source.cy - (source.height - 1) / 2) / source.height)
+    if off <= OFF_CENTRE:
+        return None
+    return (f"{spec}: its camera's principal point ({source.cx:g}, {source.cy:g}) lies {100 * off:.0f}% of the frame "
+            f"size from the centre of its {source.width}x{source.height} frames ({(source.width - 1) / 2:g}, "
+            f"{(source.height - 1) / 2:g}); intrinsics of another image size? Give --intrinsics "
+            "fx,fy,cx,cy,width,height to have the frames' size checked")
 
 
 def _check_lens(source: Intrinsics, xd: np.ndarray, yd: np.ndarray, covered: np.ndarray, spec: str) -> None:
@@ -259,10 +285,15 @@ def _padding_warning(spec: str, short: dict[str, float], model: Intrinsics, padd
 
 
 def source_for(shape: tuple[int, int], given: Intrinsics | None, camera: CameraConfig, spec: str) -> Intrinsics:
-    """The camera of a single (H, W) frame: ``given`` (``--intrinsics``) at the frame's size, else
-    the model's own when the frame has the model's size; else a one-line error asking for it."""
+    """The camera of a single (H, W) frame: ``given`` (``--intrinsics``) at the frame's size (a
+    one-line error when ``given`` names another size), else the model's own when the frame has
+    the model's size; else a one-line error asking for it."""
     h, w = shape
     if given is not None:
+        if given.width and (given.width, given.height) != (w, h):
+            raise DepthnavError(f"{spec} is {w}x{h} but --intrinsics gives a {given.width}x{given.height} camera; give "
+                                "the intrinsics of the frame's size (fx, cx scale with the width, fy, cy with the "
+                                "height)")
         return replace(given, width=w, height=h)
     if (h, w) == (camera.height, camera.width):
         return camera_intrinsics(camera)

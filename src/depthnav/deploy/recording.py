@@ -2,7 +2,8 @@
 every depth frame of a ROS bag (:mod:`depthnav.deploy.bag`), in the model's format, ranked by
 the model and checked against its training images; a per-frame CSV, a contact sheet and a video.
 
-The CSV holds one row per frame: ``frame`` (index), ``stamp_ns`` (header stamp), ``time_s``
+The CSV holds one row per frame ranked: ``frame`` (its index among them: a message skipped as no
+depth frame has no row), ``stamp_ns`` (header stamp), ``time_s``
 (seconds from the first frame), ``angle1, confidence1, ...`` (the top k), ``to_goal_angles`` (with
 ``--goal``: the to-goal candidates, radians, space-separated), ``n_free`` (collision_free head:
 how many angles have confidence >= 0.5, the predicted-free decision; empty for the other heads),
@@ -65,8 +66,8 @@ def _check_outputs(spec: str, model_path: Path, png: Path | None, opts: Recordin
 
 def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sigma: float, threads: int,
                   png: Path | None, opts: RecordingOptions, inputs: InputOptions | None = None) -> str:
-    """`depthnav predict RECORDING`: the report; warnings (field of view, the out-of-distribution
-    summary) go to stderr, the CSV (``opts.csv``), contact sheet (``png``) and video
+    """`depthnav predict RECORDING`: the report; warnings (messages skipped as no depth frame, field
+    of view, the out-of-distribution summary) go to stderr, the CSV (``opts.csv``), contact sheet (``png``) and video
     (``opts.video``) are written whole, then renamed into place."""
     inputs = inputs or InputOptions()
     _check_outputs(spec, model_path, png, opts, inputs)
@@ -82,12 +83,14 @@ def run_recording(model_path: Path, spec: str, top_k: int, goal: str | None, sig
                    for f in frames]
     checks = [checker.check(f.depth) for f in frames]
     elapsed = time.perf_counter() - start
-    for line in recording.mapping.warnings + [checker.missing or checker.recording_warning(checks) or "",
-                                              _empty_warning(recording, camera)]:
+    for line in recording.skipped + recording.mapping.warnings + [
+            checker.missing or checker.recording_warning(checks) or "", _empty_warning(recording, camera)]:
         if line:
             print(f"warning: {line}", file=sys.stderr)
     stamps = [(f.stamp_ns - frames[0].stamp_ns) / 1e9 for f in frames]
-    lines = [f"{spec}: {len(frames)} frames of {recording.topic}, resampled to the model's "
+    left_out = recording.messages - len(frames)
+    skipped = f" ({left_out} of its {recording.messages} messages skipped: see the warnings)" if left_out > 0 else ""
+    lines = [f"{spec}: {len(frames)} frames of {recording.topic}{skipped}, resampled to the model's "
              f"{camera.width}x{camera.height} with intrinsics from {recording.where}", *recording.mapping.notes,
              _timing(len(frames), elapsed, predictions), _ood_line(checks)]
     if opts.csv is not None:
