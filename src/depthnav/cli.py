@@ -191,8 +191,8 @@ def predict(
     noise_seed: Optional[int] = typer.Option(None, help="Seed of the noise (default 0)."),
     topic: Optional[str] = typer.Option(None, help="A recording's depth topic (Image or compressedDepth), e.g. "
                                         "/camera/depth/image_raw (default: its only depth topic)."),
-    intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy of the input's camera, pixels (default: the "
-                                             "model's for a frame of its size, a bag's camera_info)."),
+    intrinsics: Optional[str] = typer.Option(None, help="fx,fy,cx,cy[,width,height] of the input's camera, "
+                                             "pixels (default: the model's for a frame of its size, a bag's camera_info)."),
     depth_scale: Optional[str] = typer.Option(None, help="Units per metre of a .png or .npy frame: mm (1000, the "
                                               "PNG default), tum (5000), m (1) or a number."),
     csv: Optional[Path] = typer.Option(None, help="A recording's per-frame predictions to this CSV."),
