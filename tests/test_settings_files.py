@@ -49,7 +49,8 @@ def test_a_noise_preset_that_is_not_a_name_is_refused(tmp_path):
 def test_an_object_outside_the_bounds_is_refused(tmp_path):
     path = _write(tmp_path, "w.yaml", "bounds: {x: [0, 6], y: [0, 6]}\nobjects:\n"
                                       "  - {kind: cylinder, x: 20, y: 20, radius: 0.2, height: 0.5}\n" + EPISODE)
-    with pytest.raises(DepthnavError, match=r"object 0 \(cylinder\) at \(20, 20\) lies outside the world's bounds"):
+    with pytest.raises(DepthnavError, match=r"w.yaml:3: objects\[0\] \(cylinder\) at \(20, 20\) lies outside the "
+                                            r"world's bounds"):
         load_world_file(path, ROBOT, 0.05)
 
 
@@ -94,3 +95,44 @@ def test_negative_noise_seeds_are_one_line_in_evaluate_and_predict(tmp_path):
 def test_noise_files_of_one_stem_get_labels_that_differ():
     assert noise_labels(["kinect", "a/kinect.yaml", "b/kinect.yaml", "c/heavy.yaml"]) == {
         "kinect": "kinect", "a/kinect.yaml": "a/kinect.yaml", "b/kinect.yaml": "b/kinect.yaml", "c/heavy.yaml": "heavy"}
+
+
+@pytest.mark.parametrize("overrides, robot_height", [(["planner.costmap.min_height=0.6"], 0.48),
+                                                     (["robot.height=0.3", "planner.costmap.min_height=0.3"], 0.3)])
+def test_a_marking_height_at_or_above_the_robot_is_refused(tmp_path, overrides, robot_height):
+    with pytest.raises(DepthnavError, match=rf"^planner.costmap.min_height \({overrides[-1].split('=')[1]} m\) must be "
+                                            rf"below the robot's height \(robot.height {robot_height:g} m\)"):
+        stage.run(None, overrides, [], "exhaustive", tmp_path / "out", 1, None, None, False, False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_marking_height_above_the_robot_is_one_line_in_navigate_and_the_environments(tmp_path):
+    out = tmp_path / "run"
+    assert_one_line_error(cli("navigate", "--planners", "exhaustive", "--set", "planner.costmap.min_height=1",
+                              "--out", str(out)), "planner.costmap.min_height (1 m) must be below the robot's height")
+    assert not out.exists()
+    gymnasium = pytest.importorskip("gymnasium")  # the environments are the [gym] extra's
+    pytest.importorskip("depthnav.envs")  # registers them
+    with pytest.raises(DepthnavError, match=r"planner.costmap.min_height \(1 m\) must be below"):
+        gymnasium.make("depthnav/Forest-v0", overrides=["planner.costmap.min_height=1"])
+
+
+def test_a_k_sweep_without_a_learned_planner_is_refused(tmp_path):
+    out = tmp_path / "out"
+    assert_one_line_error(cli("navigate", "--planners", "exhaustive,dwa", "--k", "2,3", "--scenes", "1", "--barrels",
+                              "3", "--out", str(out)),
+                          "--k 2,3 sweeps the candidate count of the learned planners (learned_to_goal, "
+                          "learned_gaussian); none of the planners to run (exhaustive, dwa) uses k")
+    with pytest.raises(DepthnavError, match=r"none of the planners to run \(exhaustive, dwa, mppi\) uses k"):
+        stage.run(None, [], [], "all", out, 1, "3", None, False, False)  # all: no model, no learned planner
+    assert not out.exists()
+
+
+def test_a_k_sweep_warns_about_the_named_planners_it_does_not_run(capsys):
+    assert stage._check_sweep(None, None, "exhaustive", ["exhaustive"]) == []
+    assert stage._check_sweep("2,3", [2, 3], "learned_gaussian", ["learned_gaussian"]) == []
+    assert stage._check_sweep("2,3", [2, 3], "all", ["exhaustive", "learned_gaussian"]) == []  # all: the sweep's own
+    assert stage._check_sweep("2,3", [2, 3], "exhaustive,dwa,learned_gaussian",
+                              ["exhaustive", "dwa", "learned_gaussian"]) == [
+        "warning: --k 2,3 runs the k sweep of the learned planners only; exhaustive, dwa are not run (drop --k to run "
+        "them)"]

@@ -13,11 +13,12 @@ and a :data:`Point` ``[x, y]`` (a scalar is refused: ``goal=8`` is not a point).
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import types
 import typing
 from pathlib import Path
-from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, Iterable, Iterator, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -33,8 +34,38 @@ Point = Annotated[tuple[float, float], POINT]
 T = TypeVar("T")
 
 
+class LinedDict(dict):
+    """A mapping read from a YAML file that knows where it was written: ``line`` is the 1-based
+    line of the mapping, ``key_lines`` that of each key."""
+
+    line: int = 0
+    key_lines: dict[Any, int] = {}
+
+
+class LinedList(list):
+    """A list read from a YAML file: ``line`` is its 1-based line, ``item_lines`` each item's."""
+
+    line: int = 0
+    item_lines: list[int] = []
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, refusing a key given twice in one mapping (it keeps the last)."""
+    """PyYAML's safe loader, refusing a key given twice in one mapping (it keeps the last), whose
+    mappings and lists are :class:`LinedDict` and :class:`LinedList` (:func:`key_line` reads them)."""
+
+    def construct_lined_map(self, node: yaml.MappingNode) -> Iterator[LinedDict]:
+        data = LinedDict()
+        data.line = node.start_mark.line + 1
+        yield data
+        data.update(self.construct_mapping(node))  # refuses a duplicate key, flattens << merges
+        data.key_lines = {self.construct_object(k): k.start_mark.line + 1 for k, _ in node.value}
+
+    def construct_lined_seq(self, node: yaml.SequenceNode) -> Iterator[LinedList]:
+        data = LinedList()
+        data.line = node.start_mark.line + 1
+        data.item_lines = [item.start_mark.line + 1 for item in node.value]
+        yield data
+        data.extend(self.construct_sequence(node))
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
@@ -47,6 +78,38 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                                   "keep one")
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:map", _UniqueKeyLoader.construct_lined_map)
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:seq", _UniqueKeyLoader.construct_lined_seq)
+yaml.SafeDumper.add_representer(LinedDict, yaml.representer.SafeRepresenter.represent_dict)  # written back as read
+yaml.SafeDumper.add_representer(LinedList, yaml.representer.SafeRepresenter.represent_list)
+
+
+def key_line(data: Any, keys: tuple[Any, ...]) -> int:
+    """The 1-based line of the key (or list item) at the path ``keys`` (e.g. ``("objects", 2,
+    "radius")``) in ``data`` from :func:`read_yaml`; where the path ends early (a key left out),
+    the line of the deepest mapping or list it reaches; 0 for data not read from a file."""
+    line, node = getattr(data, "line", 0), data
+    for key in keys:
+        if isinstance(node, LinedDict) and key in node:
+            line, node = node.key_lines.get(key, line), node[key]
+        elif isinstance(node, LinedList) and isinstance(key, int) and 0 <= key < len(node):
+            line, node = node.item_lines[key], node[key]
+        else:
+            break
+    return line
+
+
+def dotted(keys: tuple[Any, ...]) -> str:
+    """The path ``("objects", 2, "radius")`` as a user writes it: ``objects[2].radius``."""
+    return "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in keys).lstrip(".")
+
+
+def did_you_mean(word: Any, known: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the known name closest to a misspelt ``word``, else ``""``."""
+    close = difflib.get_close_matches(str(word), list(known), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
@@ -65,8 +128,8 @@ def from_dict(cls: type[T], data: dict[str, Any], prefix: str = "") -> T:
             raise ConfigError(f"config key '{prefix}{key}' is now '{prefix}{renamed[key]}'; rename it in the "
                               "YAML file or --set")
         if key not in fields:
-            raise ConfigError(f"unknown config key '{prefix}{key}' (known keys here: "
-                              f"{', '.join(sorted(fields))})")
+            raise ConfigError(f"unknown config key '{prefix}{key}'{did_you_mean(key, fields)}; known keys here: "
+                              f"{', '.join(sorted(fields))}")
         kwargs[key] = _convert(hints[key], value, f"{prefix}{key}")
     return cls(**kwargs)
 
@@ -153,8 +216,10 @@ def read_yaml(path: Path, kind: str = "config file") -> dict[str, Any]:
     except UnicodeDecodeError:
         raise ConfigError(f"{kind} {path} is not a text file; pass {instead}") from None
     except yaml.YAMLError as exc:
-        first = str(exc).splitlines()[0]
-        raise ConfigError(f"{kind} {path} is not valid YAML ({first})") from None
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{kind} {path} is not valid YAML{at} ({problem})") from None
     except ConfigError as exc:  # a key given twice
         raise ConfigError(f"{kind} {path}: {exc}") from None
     if loaded is None:
@@ -162,6 +227,31 @@ def read_yaml(path: Path, kind: str = "config file") -> dict[str, Any]:
     if not isinstance(loaded, dict):
         raise ConfigError(f"{kind} {path} must hold a mapping of keys to values")
     return loaded
+
+
+def from_settings_file(cls: type[T], data: dict[str, Any], path: Path, prefix: str, base: dict[str, Any],
+                       besides: tuple[str, ...] = ()) -> T:
+    """``cls`` from the mapping ``data`` that :func:`read_yaml` read from ``path`` (less its keys
+    ``besides``, the caller's), over ``base`` (valid values of every field), validated. Each key is
+    built and validated on its own first, so a bad one is a one-line ConfigError ``FILE:LINE: ...``
+    with the line of that key."""
+    own = {key: value for key, value in data.items() if key not in besides}
+    for key, value in own.items():
+        try:
+            _validated(from_dict(cls, {**base, key: value}, prefix))
+        except ConfigError as exc:
+            raise ConfigError(f"{path}:{key_line(data, (key,))}: {exc}") from None
+    try:
+        return _validated(from_dict(cls, {**base, **own}, prefix))
+    except ConfigError as exc:  # keys that are fine alone and wrong together
+        raise ConfigError(f"{path}:{key_line(data, ())}: {exc}") from None
+
+
+def _validated(cfg: T) -> T:
+    validate = getattr(cfg, "validate", None)
+    if validate is not None:
+        validate()
+    return cfg
 
 
 def load_config(cls: type[T], path: Path | None, overrides: list[str] | None = None) -> T:
@@ -256,6 +346,8 @@ def _convert_scalar(tp: Any, value: Any, key: str) -> Any:
             raise ConfigError(f"{key} must be finite; got {value!r}")
         return result
     if tp is str:
+        if isinstance(value, (list, dict)):
+            raise ConfigError(f"{key} must be text; got {value!r}")
         return str(value)
     return value
 

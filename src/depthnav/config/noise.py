@@ -14,7 +14,7 @@ import sys
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-from depthnav.config.loader import from_dict, non_negative, read_yaml
+from depthnav.config.loader import did_you_mean, from_settings_file, key_line, non_negative, read_yaml, to_dict
 from depthnav.errors import ConfigError
 
 
@@ -68,11 +68,15 @@ class NoiseConfig:
             if getattr(self, name) > 1:
                 raise ConfigError(f"{prefix}{name} is a probability; got {getattr(self, name)} (use 0..1)")
         if not 0 < self.max_incidence < math.pi / 2:
-            raise ConfigError(f"{prefix}max_incidence must be in (0, pi/2) radians; got {self.max_incidence}")
+            degrees = (f" ({self.max_incidence:g} degrees is {math.radians(self.max_incidence):.4g} rad)"
+                       if 1 < self.max_incidence < 90 else "")
+            raise ConfigError(f"{prefix}max_incidence must be in (0, pi/2) radians; got {self.max_incidence}{degrees}")
         if self.shadow_side not in ("left", "right"):
             raise ConfigError(f"{prefix}shadow_side must be left or right; got {self.shadow_side!r}")
-        if self.hole_radius > 10 or self.native_width < 1:
-            raise ConfigError(f"{prefix}hole_radius must be at most 10 pixels and native_width at least 1")
+        if self.hole_radius > 10:
+            raise ConfigError(f"{prefix}hole_radius must be at most 10 pixels; got {self.hole_radius}")
+        if self.native_width < 1:
+            raise ConfigError(f"{prefix}native_width must be at least 1 pixel; got {self.native_width}")
 
     @property
     def active(self) -> bool:
@@ -100,14 +104,11 @@ def resolve_noise(spec: str, option: str = "--noise") -> NoiseConfig:
     if not path.is_file():
         raise ConfigError(f"{option} {spec!r} is neither a preset ({', '.join(PRESETS)}) nor a YAML file")
     data = read_yaml(path, "noise file")
-    base = data.pop("preset", "none")
+    base = data.get("preset", "none")
     if not isinstance(base, str) or base not in PRESETS:
-        raise ConfigError(f"{path}: preset must be one of {', '.join(PRESETS)}; got {base!r}")
-    merged = {f.name: getattr(PRESETS[base], f.name) for f in fields(NoiseConfig)}
-    merged.update(data)
-    cfg = from_dict(NoiseConfig, merged, "noise.")
-    cfg.validate()
-    return cfg
+        raise ConfigError(f"{path}:{key_line(data, ('preset',))}: preset must be one of {', '.join(PRESETS)}; "
+                          f"got {base!r}{did_you_mean(base, PRESETS) if isinstance(base, str) else ''}")
+    return from_settings_file(NoiseConfig, data, path, "noise.", to_dict(PRESETS[base]), besides=("preset",))
 
 
 def noise_seed(seed: int | None, noise: str) -> int:

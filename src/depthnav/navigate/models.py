@@ -103,11 +103,19 @@ def resolve_models(paths: list[Path], embodiment_overrides: list[str], force: bo
 
 
 def check_planner_steps(cfg: NavigateConfig, embodiment: GenerateConfig) -> None:
-    """The planners integrate at planner.integration_dt, which must divide the pose step."""
+    """The planner settings the embodiment bounds: the planners integrate at
+    planner.integration_dt, which must divide the pose step (seconds), and the cost map marks
+    points from planner.costmap.min_height up to the robot's height (metres), a band that must
+    not be empty."""
     steps = embodiment.trajectory.pose_dt / cfg.planner.integration_dt
     if abs(steps - round(steps)) > 1e-9:
         raise DepthnavError(f"planner.integration_dt ({cfg.planner.integration_dt}) must divide the model's "
                             f"trajectory.pose_dt ({embodiment.trajectory.pose_dt})")
+    low, top = cfg.planner.costmap.min_height, embodiment.robot.height
+    if low >= top:
+        raise DepthnavError(f"planner.costmap.min_height ({low:g} m) must be below the robot's height (robot.height "
+                            f"{top:g} m): the cost map marks points from there up to the robot's top, so nothing "
+                            "would ever be marked; lower planner.costmap.min_height")
 
 
 def check_simulated_camera(embodiment: GenerateConfig, subject: str, instead: str) -> None:

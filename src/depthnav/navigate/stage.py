@@ -12,11 +12,12 @@ from pathlib import Path
 from depthnav.config import NavigateConfig, load_config, parse_override
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.navigate import plots, report, results
-from depthnav.navigate.models import ModelSetup, resolve_models, resolve_planners, split_overrides
+from depthnav.navigate.models import (ModelSetup, check_planner_steps, resolve_models, resolve_planners,
+                                     split_overrides)
 from depthnav.navigate.record import RecordTarget
 from depthnav.navigate.drive_parts import scene_mjcf
 from depthnav.navigate.runner import EpisodeRunner, run_navigation
-from depthnav.navigate.specs import EpisodeSpec, episode_specs, n_world_episodes, spec_world
+from depthnav.navigate.specs import LEARNED, EpisodeSpec, episode_specs, n_world_episodes, spec_world
 from depthnav.navigate.worlds import check_world_name
 from depthnav.paths import OutputLock, aside, replace_directory, require_new_file, require_writable
 
@@ -34,6 +35,34 @@ def _candidate_counts(ks: str | None, default: int, n_angles: int) -> list[int] 
     if k_list is not None and len(set(k_list)) != len(k_list):
         raise DepthnavError(f"--k {ks!r} gives a candidate count twice; give each once")
     return k_list
+
+
+def _check_forest_flags(cfg: NavigateConfig, nav_overrides: list[str]) -> None:
+    """Refuse --barrels, --scenes and forest.* in a world that is not the forest: it has its own
+    objects and episodes."""
+    forest_only = [key for key, _ in map(parse_override, nav_overrides) if key[0] in ("barrels", "scenes", "forest")]
+    if cfg.world != "forest" and forest_only:
+        flag = f"--set {'.'.join(forest_only[0])}" if len(forest_only[0]) > 1 else f"--{forest_only[0][0]}"
+        raise DepthnavError(f"{flag} is the forest's; world {cfg.world} has its own objects and episodes: drop it")
+
+
+def _check_sweep(ks: str | None, k_list: list[int] | None, planners: str, chosen: list[str]) -> list[str]:
+    """The warning lines of a ``--k`` sweep: it runs the learned planners only (their candidate
+    count k), so a --k with none of them chosen is refused (the run would have no episode), and
+    the other planners named in --planners are warned about (they are not run)."""
+    if k_list is None:
+        return []
+    learned = [p for p in chosen if p in LEARNED]
+    others = [p for p in chosen if p not in LEARNED]
+    if not learned:
+        raise DepthnavError(f"--k {ks} sweeps the candidate count of the learned planners ({', '.join(LEARNED)}); "
+                            f"none of the planners to run ({', '.join(chosen)}) uses k: add one of them (with a "
+                            "collision_free --model) or drop --k")
+    if others and planners != "all":
+        one = len(others) == 1
+        return [f"warning: --k {ks} runs the k sweep of the learned planners only; {', '.join(others)} "
+                f"{'is' if one else 'are'} not run (drop --k to run {'it' if one else 'them'})"]
+    return []
 
 
 def _extras(cfg: NavigateConfig, setup: ModelSetup, specs: list[EpisodeSpec], work: Path, out: Path,
@@ -101,15 +130,14 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
     nav_overrides, embodiment_overrides = split_overrides(overrides)
     cfg = load_config(NavigateConfig, config, nav_overrides)
     check_world_name(cfg.world)
-    forest_only = [key for key, _ in map(parse_override, nav_overrides) if key[0] in ("barrels", "scenes", "forest")]
-    if cfg.world != "forest" and forest_only:
-        flag = f"--set {'.'.join(forest_only[0])}" if len(forest_only[0]) > 1 else f"--{forest_only[0][0]}"
-        raise DepthnavError(f"{flag} is the forest's; world {cfg.world} has its own objects and episodes: drop it")
+    _check_forest_flags(cfg, nav_overrides)
     if save_mjcf is not None:
         require_new_file(save_mjcf, "--save-mjcf", (".xml", ".mjcf"), ())
     setup, warned = resolve_models(model_paths, embodiment_overrides, force)
+    check_planner_steps(cfg, setup.embodiment)
     k_list = _candidate_counts(ks, cfg.planner.learned.k, setup.embodiment.trajectory.n_angles)
     chosen, notes = resolve_planners(planners, setup.models)
+    warned += _check_sweep(ks, k_list, planners, chosen)
     specs = episode_specs(cfg, chosen, k_list, n_world_episodes(cfg, setup.embodiment))
     if episode is not None and not 0 <= episode < len(specs):
         raise DepthnavError(f"--episode {episode} is out of range; this run has episodes 0..{len(specs) - 1}")

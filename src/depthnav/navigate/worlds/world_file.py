@@ -23,15 +23,17 @@ episodes:                        # start (x, y, heading) and goal (x, y), metres
 Object kinds and their keys are those of :func:`depthnav.objects.from_spec`; a wall or an
 object may instead be given by its exact solids, ``{kind: can, solids: [[kind, x, y, z_bottom,
 z_top, half_a, half_b, yaw], ...]}`` (the rows of :mod:`depthnav.objects`; walls without a kind),
-as ``episodes.yaml`` does. Refused with one line naming the item: unknown keys, bad numbers,
-objects that overlap each other or a wall, a start or goal outside the floor or inside an
-obstacle, a goal the start cannot reach.
+as ``episodes.yaml`` does. Refused with one line ``FILE:LINE: ...`` naming the key or item at
+fault and its line (:mod:`.file_items` checks the pieces): unknown keys (with a did-you-mean),
+values of the wrong type, not finite, out of range or in the wrong unit (a heading or yaw beyond
+2 pi is taken for degrees), objects or walls outside the bounds, objects that overlap each other
+or a wall, a start or goal outside the floor or inside an obstacle, a goal within the goal
+tolerance of its start, a goal the start cannot reach.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -42,13 +44,18 @@ import yaml
 from depthnav import objects
 from depthnav.collision import checked_radius
 from depthnav.config import RobotConfig, read_yaml
+from depthnav.config.loader import did_you_mean, dotted
 from depthnav.errors import DepthnavError
 from depthnav.navigate.geometry import Layout, World, boundary_walls, with_walls
 from depthnav.navigate.grid import OccupancyGrid
 from depthnav.navigate.routing.astar import shortest_path
+from depthnav.navigate.worlds.file_items import (Source, as_list, built, heading, numbers_list, object_spec, raw_solids,
+                                                 real)
 
 TOP_KEYS = ("name", "bounds", "wall_thickness", "wall_height", "direct", "walls", "objects", "episodes")
 EPISODE_KEYS = ("start", "goal", "objects", "key")
+MAX_WIDTH = 200.0
+"""The widest world, metres."""
 
 
 @dataclass
@@ -83,102 +90,85 @@ class FileWorld(Layout):
                      kinds=list(kinds), objects=list(objs), wall_size=self.wall_size, key=e.key)
 
 
-def _numbers(value: Any, n: int, what: str) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != n or isinstance(value, str):
-        raise DepthnavError(f"{what} must be a list of {n} numbers; got {value!r}")
-    out = []
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise DepthnavError(f"{what} must be a list of {n} finite numbers; got {value!r}")
-        out.append(float(v))
-    return tuple(out)
-
-
-def _list(data: dict[str, Any], key: str, where: str) -> list[Any]:
-    value = data.get(key) or []
-    if not isinstance(value, list):
-        raise DepthnavError(f"{where}: {key} must be a list")
-    return value
-
-
-def _raw_solids(value: Any, where: str) -> np.ndarray:
-    """(m, 8) solids given row by row, each checked."""
-    if not isinstance(value, list) or not value:
-        raise DepthnavError(f"{where}: solids must be a non-empty list of [kind, x, y, z_bottom, z_top, half_a, "
-                            "half_b, yaw] rows")
-    rows = np.array([_numbers(row, 8, f"{where}: solids[{i}]") for i, row in enumerate(value)])
-    kind, z0, z1, a, b = rows[:, 0], rows[:, 3], rows[:, 4], rows[:, 5], rows[:, 6]
-    if not (np.isin(kind, (0, 1)).all() and (z0 >= 0).all() and (z1 > z0).all() and (a > 0).all()
-            and ((kind == 0) | (b > 0)).all()):
-        raise DepthnavError(f"{where}: each solid needs kind 0 (cylinder) or 1 (box), 0 <= z_bottom < z_top and "
-                            "positive sizes")
-    return rows
-
-
-def _object(spec: Any, where: str) -> tuple[np.ndarray, str]:
-    """One object (its solids and kind) from its spec or its exact solids."""
-    if isinstance(spec, dict) and "solids" in spec:
-        if set(spec) != {"kind", "solids"} or spec["kind"] not in objects.OBJECT_KINDS:
-            raise DepthnavError(f"{where}: an object given by its solids is {{kind: <one of "
-                                f"{', '.join(objects.OBJECT_KINDS)}>, solids: [[...], ...]}}")
-        return _raw_solids(spec["solids"], where), str(spec["kind"])
-    if not isinstance(spec, dict):
-        raise DepthnavError(f"{where} must be a mapping with a kind, e.g. {{kind: box, x: 1, ...}}")
-    return objects.from_spec(spec, where), str(spec.get("kind"))
-
-
-def _objects(specs: list[Any], walls: np.ndarray, where: str,
+def _objects(src: Source, keys: tuple[Any, ...], specs: Any, walls: np.ndarray,
              bounds: tuple[float, float, float, float]) -> tuple[list[np.ndarray], list[str]]:
-    """Objects inside ``bounds`` (x0, x1, y0, y1 metres) that overlap neither each other nor a wall."""
+    """The objects ``specs`` at ``keys``: inside ``bounds`` (x0, x1, y0, y1 metres), overlapping
+    neither each other nor a wall."""
     objs: list[np.ndarray] = []
     kinds: list[str] = []
     x0, x1, y0, y1 = bounds
-    for i, spec in enumerate(specs):
-        obj, kind = _object(spec, f"{where}object {i}")
+    for i, spec in enumerate(as_list(src, keys, specs)):
+        at = keys + (i,)
+        obj, kind = object_spec(src, at, spec)
         xy = np.asarray(obj, dtype=float).reshape(-1, 8)[:, 1:3]
         if not ((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)).all():
-            raise DepthnavError(f"{where}object {i} ({kind}) at ({xy[0, 0]:g}, {xy[0, 1]:g}) lies outside the world's "
-                                f"bounds (x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); move it inside or widen bounds")
+            raise src.at(at, f"{dotted(at)} ({kind}) at ({xy[0, 0]:g}, {xy[0, 1]:g}) lies outside the world's bounds "
+                             f"(x {x0:g} to {x1:g}, y {y0:g} to {y1:g} m); move it inside or widen bounds")
         for j, other in enumerate(objs):
             if objects.footprints_overlap(obj, other):
-                raise DepthnavError(f"{where}objects {j} ({kinds[j]}) and {i} ({kind}) overlap; move one of them")
+                raise src.at(at, f"{dotted(keys)} {j} ({kinds[j]}) and {i} ({kind}) overlap; move one of them")
         if objects.footprints_overlap(obj, walls):
-            raise DepthnavError(f"{where}object {i} ({kind}) overlaps a wall; move it")
+            raise src.at(at, f"{dotted(at)} ({kind}) overlaps a wall; move it")
         objs.append(obj)
         kinds.append(kind)
     return objs, kinds
 
 
-def _floor(data: dict[str, Any], where: str) -> tuple[tuple[float, float, float, float], float, float]:
+def _floor(src: Source) -> tuple[tuple[float, float, float, float], float, float]:
     """(bounds, wall thickness, wall height) of a world file, checked."""
-    b = data.get("bounds")
-    if not isinstance(b, dict) or set(b) != {"x", "y"}:
-        raise DepthnavError(f"{where}: bounds must be {{x: [x_min, x_max], y: [y_min, y_max]}} in metres")
-    x0, x1 = _numbers(b["x"], 2, f"{where}: bounds.x")
-    y0, y1 = _numbers(b["y"], 2, f"{where}: bounds.y")
-    if not (x0 < x1 and y0 < y1) or max(x1 - x0, y1 - y0) > 200:
-        raise DepthnavError(f"{where}: bounds must have x_min < x_max and y_min < y_max, at most 200 m wide")
+    data, shape = src.data, "{x: [x_min, x_max], y: [y_min, y_max]} in metres"
+    if "bounds" not in data:
+        raise src.at(("bounds",), f"bounds is missing; give bounds: {shape}")
+    b = data["bounds"]
+    if not isinstance(b, dict):
+        raise src.bad(("bounds",), f"must be {shape}; got {b!r}")
+    for key in b:
+        if key not in ("x", "y"):
+            raise src.at(("bounds", key), f"unknown key {key!r} in bounds{did_you_mean(key, 'xy')}; bounds is {shape}")
+    extent = []
+    for axis in ("x", "y"):
+        if axis not in b:
+            raise src.bad(("bounds",), f"needs {axis}: bounds is {shape}")
+        low, high = numbers_list(src, ("bounds", axis), b[axis], 2, f"[{axis}_min, {axis}_max] in metres")
+        if not low < high or high - low > MAX_WIDTH:
+            raise src.bad(("bounds", axis), f"[{low:g}, {high:g}] must have {axis}_min < {axis}_max and span at "
+                                            f"most {MAX_WIDTH:g} m")
+        extent += [low, high]
     size = []
     for key, default, top in (("wall_thickness", 0.1, 10), ("wall_height", 1.0, 100)):
         value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < top:
-            raise DepthnavError(f"{where}: {key} must be a positive number of metres below {top}; got {value!r}")
+        if not (real(value) and 0 < value < top):
+            raise src.bad((key,), f"must be a positive number of metres below {top}; got {value!r}")
         size.append(float(value))
-    return (x0, x1, y0, y1), size[0], size[1]
+    return (extent[0], extent[1], extent[2], extent[3]), size[0], size[1]
 
 
-def _walls(data: dict[str, Any], bounds: tuple[float, float, float, float], thickness: float, height: float,
-           where: str) -> np.ndarray:
-    """The boundary walls, then the interior ones."""
+def _walls(src: Source, bounds: tuple[float, float, float, float], thickness: float, height: float) -> np.ndarray:
+    """The boundary walls, then the interior ones (whose ends lie inside ``bounds``)."""
     walls = [boundary_walls(bounds, thickness, height)]
-    for i, spec in enumerate(_list(data, "walls", where)):
-        if isinstance(spec, dict) and set(spec) == {"solids"}:
-            walls.append(_raw_solids(spec["solids"], f"{where}: wall {i}"))
+    x0, x1, y0, y1 = bounds
+    for i, spec in enumerate(as_list(src, ("walls",), src.data.get("walls"))):
+        at = ("walls", i)
+        if isinstance(spec, dict) and "solids" in spec:
+            odd = [key for key in spec if key != "solids"]
+            if odd:
+                raise src.at(at + (odd[0],), f"{dotted(at)}: a wall given by its solids is {{solids: [[...], ...]}} "
+                                             f"alone; drop {odd[0]}")
+            walls.append(raw_solids(src, at + ("solids",), spec["solids"]))
             continue
         if not isinstance(spec, dict):
-            raise DepthnavError(f"{where}: wall {i} must be a mapping like {{x0: 0, y0: 0, x1: 4, y1: 0}}")
-        walls.append(objects.from_spec({"kind": "wall", "thickness": thickness, "height": height, **spec},
-                                       f"{where}: wall {i}"))
+            raise src.bad(at, f"must be a mapping like {{x0: 0, y0: 0, x1: 4, y1: 0}} (metres); got {spec!r}")
+        if spec.get("kind", "wall") != "wall":
+            raise src.bad(at + ("kind",), f"must be wall (or left out); got {spec['kind']!r}: other kinds go in "
+                                          "objects")
+        spec = {key: value for key, value in spec.items() if key != "kind"}
+        walls.append(built(src, at, spec, "wall", {"thickness": thickness, "height": height}))
+        for xk, yk in (("x0", "y0"), ("x1", "y1")):
+            px, py = spec[xk], spec[yk]
+            if not (x0 <= px <= x1 and y0 <= py <= y1):
+                raise src.at(at + (xk if not x0 <= px <= x1 else yk,),
+                             f"{dotted(at)} end ({px:g}, {py:g}) lies outside the world's bounds (x {x0:g} to "
+                             f"{x1:g}, y {y0:g} to {y1:g} m); move it inside or widen bounds")
     return np.concatenate(walls)
 
 
@@ -190,42 +180,85 @@ def _robot_grid(solids: np.ndarray, bounds: tuple[float, float, float, float], r
                                      (robot.floor_tolerance, robot.height))
 
 
-def _episode(spec: Any, world: FileWorld, robot: RobotConfig, resolution: float, where: str,
-             shared: Callable[[], OccupancyGrid], goal_tolerance: float) -> FileEpisode:
-    """One episode, its start and goal free and connected on its own world (``shared``: the grid
-    of the file's own objects, built once for every episode that has no objects of its own)."""
-    if not isinstance(spec, dict) or not {"start", "goal"} <= set(spec) or set(spec) - set(EPISODE_KEYS):
-        raise DepthnavError(f"{where} must be {{start: [x, y, heading], goal: [x, y]}} (optionally with objects "
-                            "and key)")
-    episode = FileEpisode(_numbers(spec["start"], 3, f"{where} start"),  # type: ignore[arg-type]
-                          _numbers(spec["goal"], 2, f"{where} goal"))  # type: ignore[arg-type]
-    if "objects" in spec:
-        if not isinstance(spec["objects"], list):
-            raise DepthnavError(f"{where}: objects must be a list")
-        episode.objects, episode.kinds = _objects(spec["objects"], world.walls, f"{where}: ", world.bounds)
+def _episode_keys(src: Source, i: int, spec: Any) -> FileEpisode:
+    """Episode ``i``'s keys, each checked for its type and unit (not yet against the world)."""
+    at, shape = ("episodes", i), "{start: [x, y, heading], goal: [x, y]} (optionally with objects and key)"
+    if not isinstance(spec, dict):
+        raise src.bad(at, f"must be {shape}; got {spec!r}")
+    for key in spec:
+        if key not in EPISODE_KEYS:
+            raise src.at(at + (key,), f"unknown key {key!r} in {dotted(at)}{did_you_mean(key, EPISODE_KEYS)}; an "
+                                      f"episode is {shape}")
+    for key in ("start", "goal"):
+        if key not in spec:
+            raise src.bad(at, f"needs {key}: an episode is {shape}")
+    start = numbers_list(src, at + ("start",), spec["start"], 3, "[x, y, heading] (metres, radians)")
+    heading(src, at + ("start",), start[2], "heading")
+    goal = numbers_list(src, at + ("goal",), spec["goal"], 2, "[x, y] in metres")
+    episode = FileEpisode(start, goal)  # type: ignore[arg-type]
     if "key" in spec:
-        key = _numbers(spec["key"], 2, f"{where} key")
-        if any(k < 0 or k != int(k) for k in key):
-            raise DepthnavError(f"{where} key must be two non-negative integers; got {spec['key']!r}")
+        key = spec["key"]
+        if not (isinstance(key, list) and len(key) == 2 and all(real(k) and k >= 0 and k == int(k) for k in key)):
+            raise src.bad(at + ("key",), f"must be two non-negative integers [barrel count, scene]; got {key!r}")
         episode.key = (int(key[0]), int(key[1]))
+    return episode
+
+
+def _nearest(world: FileWorld, episode: FileEpisode, at: tuple[Any, ...], point: tuple[float, float]) -> str:
+    """The object of the episode's world nearest ``point`` (or a wall), as the file names it."""
+    own = episode.objects is not None
+    objs, kinds = (episode.objects, episode.kinds) if own else (world.objects, world.kinds)
+    base = at + ("objects",) if own else ("objects",)
+    xy = np.array(point, dtype=float)
+    near = [(float(objects.footprint_distance(obj, xy).min()), f"{dotted(base + (i,))} ({kind})")
+            for i, (obj, kind) in enumerate(zip(objs or [], kinds or []))]
+    return min(near + [(float(objects.footprint_distance(world.walls, xy).min()), "a wall")])[1]
+
+
+def _episode(src: Source, i: int, world: FileWorld, robot: RobotConfig, resolution: float,
+             shared: Callable[[], OccupancyGrid], goal_tolerance: float) -> FileEpisode:
+    """Episode ``i``, its start and goal free and connected on its own world (``shared``: the grid
+    of the file's own objects, built once for every episode that has no objects of its own)."""
+    at = ("episodes", i)
+    spec = src.data["episodes"][i]
+    episode = _episode_keys(src, i, spec)
+    if "objects" in spec:
+        episode.objects, episode.kinds = _objects(src, at + ("objects",), spec["objects"], world.walls, world.bounds)
     x0, x1, y0, y1 = world.bounds
     grid = (shared() if episode.objects is None
             else _robot_grid(with_walls(episode.objects, world.walls), world.bounds, robot, resolution))
     for label, (px, py) in (("start", episode.start[:2]), ("goal", episode.goal)):
         if not (x0 <= px <= x1 and y0 <= py <= y1):
-            raise DepthnavError(f"{where} {label} ({px}, {py}) lies outside the bounds")
+            raise src.at(at + (label,), f"{dotted(at + (label,))} ({px:g}, {py:g}) lies outside the bounds (x {x0:g} "
+                                        f"to {x1:g}, y {y0:g} to {y1:g} m); move it inside")
         if not grid.is_free((px, py)):
-            raise DepthnavError(f"{where} {label} ({px}, {py}) is inside or too close to an obstacle for the robot "
-                                f"({checked_radius(robot):.3f} m radius)")
+            near = _nearest(world, episode, at, (px, py))
+            raise src.at(at + (label,), f"{dotted(at + (label,))} ({px}, {py}) is inside or too close to an obstacle "
+                                        f"({near}) for the robot ({checked_radius(robot):.3f} m radius); move one of "
+                                        "them")
     start, goal = episode.start, episode.goal
     apart = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
     if apart <= goal_tolerance:
-        raise DepthnavError(f"{where}: the goal ({goal[0]:g}, {goal[1]:g}) is {apart:g} m from the start, within the "
-                            f"goal tolerance ({goal_tolerance:g} m): the episode would succeed at once; move the goal")
+        raise src.at(at + ("goal",), f"episode {i}: the goal ({goal[0]:g}, {goal[1]:g}) is {apart:g} m from the "
+                                     f"start, within the goal tolerance ({goal_tolerance:g} m): the episode would "
+                                     "succeed at once; move the goal")
     if shortest_path(grid, np.array(start[:2]), np.array(goal)) is None:
-        raise DepthnavError(f"{where}: the goal ({goal[0]}, {goal[1]}) cannot be reached from the start "
-                            f"({start[0]}, {start[1]}) with the walls and objects in place")
+        raise src.at(at + ("goal",), f"episode {i}: the goal ({goal[0]}, {goal[1]}) cannot be reached from the start "
+                                     f"({start[0]}, {start[1]}) with the walls and objects in place")
     return episode
+
+
+def _top(src: Source) -> None:
+    """The file's own keys: known ones, a text name and a true/false direct."""
+    for key in src.data:
+        if key not in TOP_KEYS:
+            raise src.at((key,), f"unknown key {key!r} in the world file{did_you_mean(key, TOP_KEYS)}; a world file "
+                                 f"has {', '.join(TOP_KEYS)}")
+    name = src.data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise src.bad(("name",), f"must be text, e.g. name: my_lab; got {name!r}")
+    if not isinstance(src.data.get("direct", False), bool):
+        raise src.bad(("direct",), f"must be true or false; got {src.data['direct']!r}")
 
 
 def load_world_file(path: Path, robot: RobotConfig, resolution: float, goal_tolerance: float = 0.0) -> FileWorld:
@@ -234,29 +267,24 @@ def load_world_file(path: Path, robot: RobotConfig, resolution: float, goal_tole
     ``goal_tolerance`` metres from its start.
 
     Raises:
-        DepthnavError: one line naming the file and the item at fault.
+        DepthnavError: one line ``FILE:LINE: ...`` naming the key or item at fault and its line.
     """
-    where = str(path)
     if path.is_dir():
         raise DepthnavError(f"--world {path} is a directory; give a YAML world file or one of forest, "
                             "sector_sparse, sector_dense")
-    data = read_yaml(path, "world file")
-    unknown = sorted(set(data) - set(TOP_KEYS))
-    if unknown:
-        raise DepthnavError(f"{where}: unknown key {unknown[0]!r}; a world file has {', '.join(TOP_KEYS)}")
-    if not isinstance(data.get("direct", False), bool):
-        raise DepthnavError(f"{where}: direct must be true or false")
-    bounds, thickness, height = _floor(data, where)
-    walls = _walls(data, bounds, thickness, height, where)
-    objs, kinds = _objects(_list(data, "objects", where), walls, f"{where}: ", bounds)
-    world = FileWorld(str(data.get("name") or path.stem), bounds, walls, objs, kinds,
-                      direct=bool(data.get("direct", False)), wall_size=(thickness, height))
-    raw = _list(data, "episodes", where)
-    if not raw:
-        raise DepthnavError(f"{where}: give at least one episode, e.g. episodes: [{{start: [1, 1, 0], goal: [9, 7]}}]")
+    src = Source(path, read_yaml(path, "world file"))
+    _top(src)
+    bounds, thickness, height = _floor(src)
+    walls = _walls(src, bounds, thickness, height)
+    objs, kinds = _objects(src, ("objects",), src.data.get("objects"), walls, bounds)
+    world = FileWorld(str(src.data.get("name") or path.stem), bounds, walls, objs, kinds,
+                      direct=bool(src.data.get("direct", False)), wall_size=(thickness, height))
+    if not as_list(src, ("episodes",), src.data.get("episodes")):
+        raise src.at(("episodes",), "episodes is missing or empty; give at least one, e.g. episodes: "
+                                    "[{start: [1, 1, 0], goal: [9, 7]}]")
     shared = functools.cache(lambda: _robot_grid(world.solids, bounds, robot, resolution))
-    world.episodes = [_episode(spec, world, robot, resolution, f"{where}: episode {i}", shared, goal_tolerance)
-                      for i, spec in enumerate(raw)]
+    world.episodes = [_episode(src, i, world, robot, resolution, shared, goal_tolerance)
+                      for i in range(len(src.data["episodes"]))]
     return world
 
 
