@@ -217,7 +217,7 @@ def navigate(
     barrels: Optional[str] = typer.Option(None, help="Barrel counts, e.g. 3,5,7."),
     scenes: Optional[int] = typer.Option(None, help="Scenes per barrel count."),
     out: Path = typer.Option(..., help="Results directory."),
-    k: Optional[str] = typer.Option(None, help="Candidate-count sweep on the denser forest, e.g. 2,3,5,7."),
+    k: Optional[str] = typer.Option(None, help="Learned planners' k sweep on the denser forest, e.g. 2,3,5,7."),
     episode: Optional[int] = typer.Option(None, help="After the run, draw this episode top-down."),
     workers: int = typer.Option(1, help="Worker processes; the results do not depend on it."),
     seed: Optional[int] = typer.Option(None, help="Seed (overrides the config)."),
