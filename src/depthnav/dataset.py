@@ -25,6 +25,7 @@ import yaml
 
 from depthnav.config import CameraConfig, GenerateConfig, SceneConfig, from_dict, to_dict
 from depthnav.config.backdrop import BACKDROP_WALLS
+from depthnav.dataset_checksums import checksum_failure
 from depthnav.errors import DepthnavError
 from depthnav.objects import SOLID_COLUMNS
 from depthnav.paths import require_input_file
@@ -177,9 +178,9 @@ class DatasetWriter:
             f[label_key(checker, "distance")].attrs["units"] = "m"
         for key, (columns, dtype) in (STATE_KEYS.items() if from_run is not None else ()):
             f.create_dataset(key, shape=(n, columns), dtype=dtype, chunks=(rows, columns), **packed)
-        f.create_dataset(ANGLES, data=angles).attrs["units"] = "rad"
-        f.create_dataset(POSES, data=poses).attrs["columns"] = ["x", "y", "heading"]
-        f.create_dataset(TIMES, data=times).attrs["units"] = "s"
+        f.create_dataset(ANGLES, data=angles, fletcher32=True).attrs["units"] = "rad"
+        f.create_dataset(POSES, data=poses, fletcher32=True).attrs["columns"] = ["x", "y", "heading"]
+        f.create_dataset(TIMES, data=times, fletcher32=True).attrs["units"] = "s"
         for key, value in vars(cfg.trajectory).items():
             f[POSES].attrs[key] = value
         camera = f.create_group(CAMERA)
@@ -218,10 +219,11 @@ class DatasetWriter:
 def _write_stats(f: h5py.File, stats: PixelStats) -> None:
     group = f.create_group(STATS)
     group.attrs["n_images"] = stats.n_images
-    group.create_dataset("mean", data=stats.mean).attrs["units"] = "m"
-    group.create_dataset("std", data=stats.std).attrs["units"] = "m"
-    group.create_dataset("valid_fraction", data=stats.valid_fraction)
-    group.create_dataset("count", data=stats.count)
+    checked = {"fletcher32": True}  # uncompressed: HDF5's checksum makes a damaged byte an error on reading
+    group.create_dataset("mean", data=stats.mean, **checked).attrs["units"] = "m"
+    group.create_dataset("std", data=stats.std, **checked).attrs["units"] = "m"
+    group.create_dataset("valid_fraction", data=stats.valid_fraction, **checked)
+    group.create_dataset("count", data=stats.count, **checked)
 
 
 def write_virtual(path: Path, cfg: GenerateConfig, shards: list[Path], stats: PixelStats,
@@ -336,7 +338,7 @@ def open_dataset(path: Path) -> h5py.File:
         f.close()
         raise DepthnavError(f"{path} is incomplete or damaged (missing {', '.join(missing) or 'the complete flag'}); "
                             "regenerate it with `depthnav generate --overwrite`")
-    problem = _inconsistency(f, cfg, version)
+    problem = _inconsistency(f, cfg, version) or checksum_failure(f)
     if problem:
         f.close()
         raise DepthnavError(f"{path} is damaged ({problem}); regenerate it with `depthnav generate --overwrite`")

@@ -58,6 +58,21 @@ def saved_torch_kind(path: Path) -> Literal["model", "checkpoint"] | None:
     return "checkpoint" if any(n.endswith("/data.pkl") for n in names) else None
 
 
+def zip_damage(path: Path) -> str | None:
+    """What is damaged in the zip ``path`` (a model file or checkpoint saved by torch): the first
+    member whose bytes fail the CRC-32 the zip stores for it, or None when every member checks
+    (or the file is no zip: its reader says what it is). torch itself reads tensors without this
+    check, so a flipped byte in a weight would otherwise load as a silently different model."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+    except zipfile.BadZipFile as exc:
+        return str(exc)
+    except (OSError, EOFError, ValueError, NotImplementedError):
+        return None
+    return None if bad is None else f"{bad} fails its CRC-32 check"
+
+
 def require_writable(path: Path, option: str) -> None:
     """Raise unless ``path`` can be created or replaced (its directory exists and is writable)."""
     path = Path(path)

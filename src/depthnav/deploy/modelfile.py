@@ -21,7 +21,7 @@ import numpy as np
 
 from depthnav.config import GenerateConfig, from_dict, to_dict
 from depthnav.errors import ConfigError, DepthnavError
-from depthnav.paths import require_input_file, saved_torch_kind
+from depthnav.paths import require_input_file, saved_torch_kind, zip_damage
 from depthnav.trajectory import departure_angles
 
 META_FILE = "depthnav.json"
@@ -103,6 +103,9 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
     if path.suffix == ".onnx":
         module, text = _load_onnx(path, not_ours, threads)
     else:
+        damage = zip_damage(path)
+        if damage is not None:
+            raise DepthnavError(f"model file {path} is damaged ({damage}); export it again with `depthnav export`")
         module, text = _load_torch(path, not_ours)
         if threads is not None:
             import torch

@@ -25,7 +25,7 @@ from depthnav.config import GenerateConfig, TrainConfig, from_dict
 from depthnav.errors import DepthnavError
 from depthnav.learn.model import DepthNavNet
 from depthnav.learn.preprocess import Preprocess
-from depthnav.paths import require_input_file, saved_torch_kind
+from depthnav.paths import require_input_file, saved_torch_kind, zip_damage
 
 FORMAT = "depthnav.checkpoint"
 VERSION = 2
@@ -45,6 +45,10 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
                               f"give a checkpoint file such as {Path(path) / 'best.pt'}")
     if saved_torch_kind(path) == "model":
         raise DepthnavError(f"{path} is an exported model, not a checkpoint; give the run's best.pt or last.pt")
+    damage = zip_damage(path)
+    if damage is not None:
+        raise DepthnavError(f"checkpoint {path} is damaged ({damage}); use another checkpoint (last.pt or "
+                            "best.pt) or retrain")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # damaged zip, pickle or tensor data
