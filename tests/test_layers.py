@@ -14,7 +14,7 @@ STAGE_ORDER = ("envs", "navigate", "deploy", "learn", "generate")
 """The stages, each allowed to import only those after it: the Gymnasium environments run
 navigate's episodes, navigation loads exported model files (deploy), export reads checkpoints
 (learn), the training benchmarks make data (generate)."""
-CLI = ("depthnav.cli", "depthnav.cli_errors")
+CLI = ("depthnav.cli", "depthnav.cli_errors", "depthnav.launch")
 BOTTOM = ("depthnav", "depthnav.config", "depthnav.errors")
 """config and the error classes it raises: imported by everything, importing nothing above."""
 

@@ -28,7 +28,18 @@ EXTRAS = {"torch": ("PyTorch", "learn"), "torchvision": ("PyTorch", "learn"),
 
 
 def _terminate(signum: int, frame: Any) -> None:
+    """SIGTERM: the run stops. Children the same signal ended (DataLoader workers, when the
+    whole process group got it) are then expected, so torch's SIGCHLD check, which would raise
+    "worker killed by signal" in the middle of the clean-up, is replaced first by a handler
+    that does nothing (not SIG_DFL: a SIGCHLD already caught would be reported as "ignored due
+    to race condition")."""
+    if hasattr(signal, "SIGCHLD"):
+        signal.signal(signal.SIGCHLD, _child_exited)
     raise Terminated()
+
+
+def _child_exited(signum: int, frame: Any) -> None:
+    """SIGCHLD while a run stops: its children are waited for by whoever started them."""
 
 
 def _redeliver(unraisable: Any) -> None:
@@ -88,6 +99,8 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # the launcher's start-up handler ends here
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _terminate)
         sys.unraisablehook = _redeliver
         try:

@@ -7,7 +7,7 @@ import os
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Protocol
+from typing import Any, Callable, Collection, Iterator, Protocol
 
 from depthnav.errors import DepthnavError
 
@@ -48,7 +48,9 @@ class Probe:
 class Engine(Protocol):
     """Runs a task's items: in order (``ordered``) or as they finish."""
 
-    def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]: ...
+    def map(self, task: Task, items: Collection[Any], ordered: bool = True) -> Iterator[Any]:
+        """``task`` over ``items`` (any sized iterable, iterated once, lazily where it can be)."""
+        ...
 
     def check(self, probe: Probe) -> int:
         """Refuse, in one line, workers that would not run the task as this process would;

@@ -16,7 +16,7 @@ import hashlib
 import os
 import threading
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Collection, Iterator
 
 import yaml
 
@@ -124,7 +124,7 @@ class DaskEngine:
                                     "every worker and the client share")
         return len(reports)
 
-    def map(self, task: Task, items: list[Any], ordered: bool = True) -> Iterator[Any]:
+    def map(self, task: Task, items: Collection[Any], ordered: bool = True) -> Iterator[Any]:
         if not items:
             return iter(())
         futures = self._submit(task, items)
@@ -183,9 +183,9 @@ class DaskEngine:
         it on one worker), a task's result is computed again."""
         return self.client.submit(_value, payload, pure=False)
 
-    def _submit(self, task: Task, items: list[Any]) -> list[Any]:
+    def _submit(self, task: Task, items: Collection[Any]) -> list[Any]:
         payload = self._share(task.payload)
-        futures = self.client.map(_dask_call, items, factory=task.factory, payload=payload, worker_key=task.key,
+        futures = self.client.map(_dask_call, list(items), factory=task.factory, payload=payload, worker_key=task.key,
                                   pure=False, retries=2)
         self.futures.update(futures)
         return futures

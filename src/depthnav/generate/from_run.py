@@ -7,8 +7,8 @@ labels are the run's (``embodiment.yaml``), its renderer the run's unless ``--re
 otherwise. Its seed is by default derived from the run (:func:`derived_seed`), so files made
 from two runs never share (seed, split) and ``depthnav train`` takes one as the other's
 held-out set. Blocks, resumption and assembly are those of :mod:`depthnav.generate.stage`; the
-run's identity (the states file's hash, ``--every``, ``--jitter``) is part of the manifest, so a
-changed run is refused on resume.
+run's identity (the states file's hash, ``--every``, ``--jitter``) and the noise file's hash are
+part of the manifest, so a changed run or noise file is refused on resume.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from depthnav.errors import ConfigError, DepthnavError
 from depthnav.generate.navigate_run import NavigateRun, parse_jitter, read_run, select_states
 from depthnav.generate.on_policy import FromRunGenerator, RunSamples, from_run_worker
 from depthnav.generate.partial import PartialRun, partial_dir
-from depthnav.generate.stage import BlockWorker, GenerateResult, _fill, _prepare, interruptible
+from depthnav.generate.stage import BlockWorker, GenerateResult, _fill, _manifest, _prepare, interruptible
 from depthnav.paths import OutputLock
 from depthnav.sensor import make_renderer
 from depthnav.states import STATES_FILE
@@ -119,7 +119,7 @@ def plan_from_run(run_dir: Path, every: int = 1, jitter: str | None = None,
     identity = _identity(run, every, steps)
     schema = FromRunFile(max(samples.counts()[0], 1),
                          json.dumps({**run.identity(), **identity, "selected": cfg.samples}, sort_keys=True))
-    manifest = {"schema_version": FROM_RUN_VERSION, "config": config_yaml(cfg), "from_run": identity}
+    manifest = _manifest(cfg, FROM_RUN_VERSION, from_run=identity)  # with the noise file's hash
     return FromRunPlan(cfg, samples, mixed_objects(samples), identity, schema, manifest)
 
 

@@ -16,7 +16,7 @@ import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -84,8 +84,35 @@ class PartialRun:
     def done_blocks(self, n_blocks: int) -> set[int]:
         """Blocks whose part file is complete, undamaged and made by this run's manifest; any
         other part (damaged, truncated, or left by another config or seed) is deleted, so it is
-        regenerated rather than mixed in."""
-        return {b for b in range(n_blocks) if self.block_path(b).is_file() and self._valid(self.block_path(b), b)}
+        regenerated rather than mixed in. The directory is listed once: the time taken grows
+        with the parts on disk, not with ``n_blocks``."""
+        return {b for b in sorted(self.block_files(n_blocks)) if self._valid(self.block_path(b), b)}
+
+    def block_files(self, n_blocks: int) -> set[int]:
+        """The blocks below ``n_blocks`` that have a part file, unchecked (one directory listing;
+        what an interrupted run reports as kept, without reading a part)."""
+        return self._numbered("block_", n_blocks, self.block_path)
+
+    def summary_files(self, n_shards: int) -> set[int]:
+        """The shards below ``n_shards`` that have a statistics summary, unchecked (one listing)."""
+        return self._numbered("shard_", n_shards, self.summary_path)
+
+    def _numbered(self, prefix: str, below: int, path_of: Callable[[int], Path]) -> set[int]:
+        """The indices below ``below`` of the files ``path_of(index)`` names that exist here."""
+        found: set[int] = set()
+        try:
+            entries = os.scandir(self.root)
+        except FileNotFoundError:
+            return found
+        with entries:
+            for entry in entries:
+                name, digits = entry.name, entry.name[len(prefix):-len(".npz")]
+                if not (name.startswith(prefix) and name.endswith(".npz") and digits.isascii() and digits.isdigit()):
+                    continue
+                index = int(digits)
+                if index < below and name == path_of(index).name and entry.is_file():
+                    found.add(index)
+        return found
 
     def _valid(self, path: Path, index: int) -> dict[str, np.ndarray] | None:
         """The arrays of part ``path`` if it is whole and made by this run as part ``index``;
@@ -146,6 +173,24 @@ class PartialRun:
 
     def remove(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
+
+
+class BlocksLeft:
+    """The blocks of ``range(n_blocks)`` not in ``done``, in order, made as they are iterated: a
+    run of millions of blocks starts at once and holds no list of them."""
+
+    def __init__(self, n_blocks: int, done: set[int]) -> None:
+        self.n_blocks, self.done = n_blocks, done
+        self.count = n_blocks - sum(1 for b in done if 0 <= b < n_blocks)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[int]:
+        return (b for b in range(self.n_blocks) if b not in self.done)
+
+    def __contains__(self, block: object) -> bool:
+        return isinstance(block, int) and 0 <= block < self.n_blocks and block not in self.done
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:

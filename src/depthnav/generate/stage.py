@@ -22,19 +22,20 @@ from tqdm import tqdm
 from depthnav.backdrop import cans_as_solids, sample_walls, with_backdrop
 from depthnav.collision import PerceptionChecker, WorldChecker, checked_radius
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
-from depthnav.config.noise import resolve_noise
+from depthnav.config.noise import PRESETS, resolve_noise
 from depthnav.dataset import (BACKDROP, OBJECT_INDEX, OBSTACLES, SCHEMA_VERSION, SOLIDS, FromRunFile, config_yaml,
                               open_dataset, pad_solids, per_sample_keys)
 from depthnav.errors import DepthnavError, Interrupted, interrupt_behind, interrupts_held, signal_name
 from depthnav.engines import DaskEngine, Engine, Probe, Task, check_worker_count, config_digest, open_engine
 from depthnav.generate.blocks import STAGES, make_block
 from depthnav.generate.assemble import Assembler, VirtualAssembler, n_blocks, run_provenance, trajectory_family
-from depthnav.generate.partial import MANIFEST, PartialRun, partial_dir
+from depthnav.generate.partial import MANIFEST, BlocksLeft, PartialRun, partial_dir
 from depthnav.generate.shards import DASK_SHARD_BLOCKS, ShardLayout, finished_shard, shard_dir, shard_worker
 from depthnav.objects import SolidChecker
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.scene import sample_obstacles, sample_solids
 from depthnav.sensor import scene_renderer
+from depthnav.settings_files import FileRecord, file_records, refuse_changed
 from depthnav.noise import SensorNoise
 from depthnav import rng as streams
 from depthnav.trajectory import departure_angles, trajectory_poses
@@ -134,13 +135,41 @@ class BlockWorker:
 
 
 def block_worker(config_yaml: str, root: str, poses: np.ndarray) -> BlockWorker:
-    """The task factory every engine's worker calls once: its renderer, checkers and part writer."""
-    return BlockWorker(SampleGenerator(from_dict(GenerateConfig, yaml.safe_load(config_yaml)), poses),
-                       PartialRun(Path(root)))
+    """The task factory every engine's worker calls once: its renderer, checkers and part writer.
+    A worker started after a settings file of the run changed (a dask worker that joins late)
+    refuses in one line rather than add blocks made with the edited file."""
+    cfg = from_dict(GenerateConfig, yaml.safe_load(config_yaml))
+    partial = PartialRun(Path(root))
+    generator = SampleGenerator(cfg, poses)
+    refuse_changed(partial.manifest().get("files"), settings_files(cfg), f"the run in {partial.root} started",
+                   "restore it and rerun with --resume, or pass --overwrite to start over")
+    return BlockWorker(generator, partial)
 
 
-def _manifest(cfg: GenerateConfig) -> dict[str, object]:
-    return {"schema_version": SCHEMA_VERSION, "config": config_yaml(cfg)}
+def settings_files(cfg: GenerateConfig) -> dict[str, FileRecord]:
+    """The settings files a generate run reads (the noise YAML; a preset is none), with each
+    one's sha256 (:mod:`depthnav.settings_files`); the ``--config`` file is in the config itself."""
+    return file_records({"noise": cfg.noise}, PRESETS)
+
+
+def _manifest(cfg: GenerateConfig, schema_version: int = SCHEMA_VERSION, **extra: object) -> dict[str, object]:
+    """What identifies a run's parts: the schema, the resolved config, ``extra`` (a from-run
+    file's run) and, when it reads any, its settings files' hashes (``files``; left out without
+    one, so a clean run's manifest, and its shard names, are what they always were)."""
+    files = settings_files(cfg)
+    return {"schema_version": schema_version, "config": config_yaml(cfg), **extra, **({"files": files} if files else {})}
+
+
+def _same_run(partial: PartialRun, manifest: dict[str, object]) -> bool:
+    """Whether ``partial`` holds the run ``manifest`` describes; a one-line DepthnavError naming
+    the settings file when that file's contents are all that changed since it was started."""
+    stored, now = partial.manifest(), dict(manifest)
+    if stored == now:
+        return True
+    if {k: v for k, v in stored.items() if k != "files"} == {k: v for k, v in now.items() if k != "files"}:
+        refuse_changed(stored.get("files"), now.get("files") or {}, f"the interrupted run in {partial.root}",
+                       "restore it, or pass --overwrite to start over")
+    return False
 
 
 def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool,
@@ -155,7 +184,7 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool,
     if resume and overwrite:
         raise DepthnavError("--resume and --overwrite contradict each other; pass one of them")
     if resume and out.is_file():
-        if partial.exists and partial.manifest() == manifest:
+        if partial.exists and _same_run(partial, manifest):
             return partial  # an interrupted --overwrite: finish it, then replace the old file
         open_dataset(out).close()  # a foreign or damaged file fails here with its reason
         raise DepthnavError(f"{out} is already complete; nothing to resume "
@@ -164,7 +193,7 @@ def _prepare(cfg: GenerateConfig, out: Path, resume: bool, overwrite: bool,
     if partial.exists:
         if overwrite:
             partial.remove()
-        elif partial.manifest() != manifest:
+        elif not _same_run(partial, manifest):
             raise DepthnavError(f"{partial.root} holds an interrupted run with a different config, "
                                 "seed or sample count; rerun with its settings, or pass "
                                 "--overwrite to start over")
@@ -273,9 +302,9 @@ def _interrupted(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: En
         engine.close()
         kept = 0
         if partial.root.is_dir():
-            kept = len(partial.done_blocks(n_blocks(cfg)))
+            kept = len(partial.block_files(n_blocks(cfg)))  # listed, not read: the line comes at once
             if layout is not None:  # blocks held by the shards a dask run finished
-                kept += sum(len(layout.blocks(k)) for k in range(layout.n_shards) if partial.summary_path(k).is_file())
+                kept += sum(len(layout.blocks(k)) for k in partial.summary_files(layout.n_shards))
         if out.exists():
             how = (f"the old {out} is unchanged; rerun with --resume instead of --overwrite to finish "
                    "the new one and replace it")
@@ -290,7 +319,7 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, t
     in this process (a from-run file with ``from_run``)."""
     total_blocks = n_blocks(cfg)
     done = partial.done_blocks(total_blocks)
-    pending = [b for b in range(total_blocks) if b not in done]
+    pending = BlocksLeft(total_blocks, done)
     timings = dict.fromkeys(STAGES, 0.0)
     started = time.perf_counter()
     bar = tqdm(total=cfg.samples, initial=_samples_in(cfg, done), unit="sample", desc="generate",

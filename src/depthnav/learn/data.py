@@ -6,8 +6,8 @@ cross a fork. Targets are small and computed once from the stored distances.
 
 from __future__ import annotations
 
+import hashlib
 import signal
-
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +20,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from depthnav.config import GenerateConfig, embodiment_differences
 from depthnav.dataset import ANGLES, CAMERA, DEPTH, READABLE_VERSIONS, STATS, label_key, open_dataset, stored_config
+from depthnav.engines.local import quiet_orphan
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
 from depthnav.noise import SensorNoise
@@ -49,10 +50,25 @@ class DatasetMeta:
     """(N, A) the chosen checker's free distance per angle, metres."""
     embodiment: GenerateConfig
     """The file's resolved generation config (robot, camera, scene, trajectory, labels)."""
+    fingerprint: str = ""
+    """64 hex digits: SHA-256 of what is read here (:func:`fingerprint`), which a checkpoint
+    records so ``--resume`` knows another file of the same seed, split and size."""
 
 
 def read_meta(path: Path, labels: str) -> DatasetMeta:
-    """Read a dataset's metadata and the chosen labels, with one-line errors for bad files."""
+    """Read a dataset's metadata and the chosen labels, with one-line errors for bad files (one
+    whose superblock reads but whose objects do not is damaged, and named so)."""
+    try:
+        return _read_meta(path, labels)
+    except (OSError, KeyError) as exc:  # h5py: a damaged object header, chunk or attribute
+        if isinstance(exc, OSError) and (exc.errno is not None or "errno = " in str(exc)):
+            raise  # the system's error (permissions, I/O), which the command names as such
+        why = str(exc.args[0] if exc.args else type(exc).__name__).splitlines()[0][:160]
+        raise DepthnavError(f"{path} is damaged ({why}); regenerate it with `depthnav generate`") from None
+
+
+def _read_meta(path: Path, labels: str) -> DatasetMeta:
+    """:func:`read_meta`, letting h5py's errors out."""
     with open_dataset(path) as f:
         key = label_key(labels, "distance")
         if key not in f:
@@ -64,13 +80,29 @@ def read_meta(path: Path, labels: str) -> DatasetMeta:
         if not np.any(f[STATS]["valid_fraction"][:] > 0):
             raise DepthnavError(f"{path} holds no valid depth at all (every pixel of every image is no-return); "
                                 "check its camera settings and regenerate it")
-        return DatasetMeta(
+        meta = DatasetMeta(
             path=Path(path), n_samples=n, image_size=tuple(f[DEPTH].shape[1:]),
             angles=f[ANGLES][:], threshold=float(f["labels"].attrs["collision_free_threshold"]),
             schema_version=int(f.attrs["schema_version"]), seed=int(f.attrs["seed"]),
             split=str(f.attrs["split"]), camera={k: float(v) for k, v in f[CAMERA].attrs.items()},
             mean=f[STATS]["mean"][:], std=f[STATS]["std"][:], valid_fraction=f[STATS]["valid_fraction"][:],
             count=_counts(f[STATS], n), distance=_finite(f[key][:], path, key), embodiment=stored_config(f))
+        meta.fingerprint = fingerprint(str(f.attrs["config"]), meta, key)
+        return meta
+
+
+def fingerprint(config: str, meta: DatasetMeta, label_key: str) -> str:
+    """64 hex digits: SHA-256 over a file's stored config text, schema version, seed, split,
+    sample count, per-pixel stats (mean, std, count) and label distances (``label_key``'s) as
+    :func:`read_meta` read them: different for another file of the same seed, split and size
+    (other scenes, noise or stats) without reading its images."""
+    digest = hashlib.sha256(f"{config}\n{meta.schema_version}:{meta.seed}:{meta.split}:{meta.n_samples}:"
+                            f"{label_key}".encode())
+    for array in (meta.mean, meta.std, meta.count, meta.distance):
+        value = np.ascontiguousarray(array)
+        digest.update(f"{value.dtype.str}{value.shape}".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()
 
 
 def _counts(stats: h5py.Group, n: int) -> np.ndarray:
@@ -187,7 +219,7 @@ class DepthDataset(Dataset):
 
     def _depth(self) -> h5py.Dataset:
         if self._file is None:  # opened in the process that reads
-            self._file = h5py.File(self.path, "r")
+            self._file = _open_images(self.path)
         return self._file[DEPTH]
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -251,7 +283,7 @@ def noisy(noise: SensorNoise | None, epoch: int | None, images: torch.Tensor, in
 
 def _read_all(path: Path, block: int = 500) -> torch.Tensor:
     """Every depth image of ``path`` as one (N, H, W) float32 tensor, decompressed block-wise."""
-    with h5py.File(path, "r") as f:
+    with _open_images(path) as f:
         depth = f[DEPTH]
         out = torch.empty(depth.shape, dtype=torch.float32)
         view = out.numpy()
@@ -266,6 +298,17 @@ def _read_all(path: Path, block: int = 500) -> torch.Tensor:
         raise DepthnavError(f"{path} is damaged: its depth images hold infinite values (no return is NaN); "
                             "regenerate it with `depthnav generate`")
     return out
+
+
+def _open_images(path: Path) -> h5py.File:
+    """``path`` opened to read its images: a file that became unreadable after its metadata was
+    read (truncated or replaced while a run uses it) is one line naming it, not an OSError that
+    the command would pin on whichever file it opened last (a checkpoint, a --val file)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise DepthnavError(f"{path} cannot be read as HDF5 ({str(exc).splitlines()[0][:160]}); "
+                            "regenerate it with `depthnav generate`") from None
 
 
 def _whole_batch(batch: Any) -> Any:
@@ -303,11 +346,28 @@ class _QuietLoader(DataLoader):
             return super().__iter__()
         old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
         try:
-            return super().__iter__()
+            batches = super().__iter__()
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        return _one_line(batches)
+
+
+def _one_line(batches: Any) -> Any:
+    """``batches`` with a DepthnavError raised in a worker (torch raises it again here with the
+    worker's traceback as its message) cut back to its own line."""
+    try:
+        yield from batches
+    except DepthnavError as exc:
+        lines = [line for line in str(exc).splitlines() if line.strip()]
+        if len(lines) < 2:
+            raise
+        prefix = f"{type(exc).__module__}.{type(exc).__qualname__}: "
+        raise DepthnavError(lines[-1][len(prefix):] if lines[-1].startswith(prefix) else lines[-1]) from None
 
 
 def _ignore_ctrl_c(worker_id: int) -> None:
+    """A loader worker's start: Ctrl-C ignored, silent once the main process is gone or drops
+    a request (:func:`~depthnav.engines.local.quiet_orphan`), then the stop signals unblocked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    quiet_orphan(forked=True)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)

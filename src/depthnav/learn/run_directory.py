@@ -14,12 +14,13 @@ import numpy as np
 import torch
 
 from depthnav.config import TrainConfig, dump_yaml, embodiment_differences, to_dict
-from depthnav.config.noise import NoiseConfig
+from depthnav.config.noise import PRESETS, NoiseConfig, resolve_noise
 from depthnav.errors import DepthnavError
 from depthnav.learn.checkpoint import checkpoint_config, checkpoint_embodiment, load_checkpoint, save_checkpoint
 from depthnav.learn.data import DatasetMeta
 from depthnav.learn.model import DepthNavNet
 from depthnav.provenance import provenance
+from depthnav.settings_files import FileRecord, changed_line, file_records, refuse_changed
 
 LAST, BEST = "last.pt", "best.pt"
 """The checkpoints in a run directory: the latest epoch's, and the best validation loss's."""
@@ -61,9 +62,31 @@ def check_resume(cfg: TrainConfig, ckpt: dict[str, Any]) -> TrainConfig:
     if cfg.epochs <= done:
         raise DepthnavError(f"the run already has {done} epochs; nothing to resume with --epochs {cfg.epochs} "
                             f"(pass --epochs greater than {done} to extend it)")
+    check_resume_augment(cfg, ckpt)
     for key in RESUME_FREE:
         setattr(saved, key, getattr(cfg, key))
     return saved
+
+
+def augment_files(augment: str) -> dict[str, FileRecord]:
+    """The settings file a run's ``--augment`` names, with its sha256 (none for a preset)."""
+    return file_records({"augment": augment}, PRESETS)
+
+
+def check_resume_augment(cfg: TrainConfig, ckpt: dict[str, Any]) -> None:
+    """A resumed run must draw the noise it was trained with: refuse, naming the file, when the
+    ``--augment`` file (the same path, as :func:`check_resume` made sure) holds other bytes than
+    the checkpoint's run read (``settings_files``), or resolves to other noise parameters than
+    it recorded (``augment.noise``, which checkpoints from before the hash was kept hold too)."""
+    now = augment_files(cfg.augment)
+    if not now:
+        return
+    since, fix = "the run's checkpoints were written", "restore it, or start a new --out"
+    refuse_changed(ckpt.get("settings_files"), now, since, fix)
+    saved = ckpt.get("augment")
+    if isinstance(saved, dict) and saved.get("setting") == cfg.augment and "noise" in saved \
+            and saved["noise"] != to_dict(resolve_noise(cfg.augment, "augment")):
+        raise DepthnavError(changed_line("augment", cfg.augment, since, fix))
 
 
 def trained_files(ckpt: dict[str, Any]) -> list[dict[str, Any]]:
@@ -89,6 +112,7 @@ def check_resume_data(ckpt: dict[str, Any], metas: list[DatasetMeta], weights: l
         if differ:
             raise DepthnavError(f"--data {meta.path} is not the file this run was trained on ({'; '.join(differ[:4])}); "
                                 f"resume with {was['path']} or start a new --out")
+        _check_fingerprint("--data", was, meta, "trained")
         if float(was["weight"]) != weight:
             raise DepthnavError(f"the run weighted --data {was['path']} by {float(was['weight']):g}, not {weight:g}; "
                                 "resume with the same --data-weights or start a new --out")
@@ -104,6 +128,26 @@ def check_resume_val(ckpt: dict[str, Any], metas: list[DatasetMeta]) -> None:
     if [(s["seed"], s["split"], s["n_samples"]) for s in saved] != now:
         raise DepthnavError(f"the run validated on {', '.join(s['path'] for s in saved)}; resume with the same "
                             "--val list (best.pt compares their losses) or start a new --out")
+    for was, meta in zip(saved, metas):
+        _check_fingerprint("--val", was, meta, "validated")
+
+
+def _check_fingerprint(option: str, was: dict[str, Any], meta: DatasetMeta, done: str) -> None:
+    """Refuse, naming the file, a ``--data`` or ``--val`` file whose contents (its fingerprint:
+    :func:`depthnav.learn.data.fingerprint`) are not those of the file the run ``done`` (trained,
+    validated) on; a record from before fingerprints were kept is not compared."""
+    if not was.get("fingerprint") or was["fingerprint"] == meta.fingerprint:
+        return
+    if Path(was["path"]) == meta.path:
+        raise DepthnavError(f"{option} {meta.path} changed since the run {done} on it (other scenes, noise, stats "
+                            "or labels for the same seed, split and samples); restore it, or start a new --out")
+    raise DepthnavError(f"{option} {meta.path} is not the file this run {done} on ({was['path']}: the same seed, "
+                        f"split and samples, other contents); resume with {was['path']} or start a new --out")
+
+
+def dataset_records(records: list[dict[str, Any]], metas: list[DatasetMeta]) -> list[dict[str, Any]]:
+    """``records`` (one per file of ``metas``, in order) each with its file's ``fingerprint``."""
+    return [{**record, "fingerprint": meta.fingerprint} for record, meta in zip(records, metas)]
 
 
 def write_pair(run_dir: Path, payload: dict[str, Any]) -> None:
@@ -161,12 +205,14 @@ def kept(run_dir: Path, out: Path) -> str:
 
 def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConfig, epoch: int,
             best_loss: float, meta: DatasetMeta, prior: dict[str, Any], record: dict[str, Any],
-            files: list[dict[str, Any]], noise: NoiseConfig, forced: list[str] | None = None) -> dict[str, Any]:
+            files: list[dict[str, Any]], noise: NoiseConfig, forced: list[str] | None = None,
+            settings: dict[str, FileRecord] | None = None) -> dict[str, Any]:
     """The checkpoint of epoch ``epoch``: the model and optimiser state, the CPU RNG state, the
     resolved config, the training data's generation config and (merged) stats, its prior, the
     training files (``files``: :func:`depthnav.learn.mixture.file_records`; ``dataset`` is the
-    first, as a one-file run always recorded it), the epoch's record and provenance (plain values
-    and tensors, so it loads with weights_only=True)."""
+    first, as a one-file run always recorded it), the augmentation (``augment``) and the settings
+    files the run read (``settings``: :func:`augment_files`, with their sha256), the epoch's record
+    and provenance (plain values and tensors, so it loads with weights_only=True)."""
     first = {key: value for key, value in files[0].items() if key != "weight"}
     return {
         "model": model.state_dict(), "optimizer": optimizer.state_dict(), "epoch": epoch,
@@ -180,7 +226,7 @@ def payload(model: DepthNavNet, optimizer: torch.optim.Optimizer, cfg: TrainConf
                   "valid_fraction": torch.from_numpy(meta.valid_fraction)},
         "dataset": first, "datasets": files,
         "prior": prior, "metrics": _plain(record),
-        "augment": {"setting": cfg.augment, "noise": to_dict(noise)},
+        "augment": {"setting": cfg.augment, "noise": to_dict(noise)}, "settings_files": dict(settings or {}),
         "provenance": provenance(seed=cfg.seed, torch=str(torch.__version__), forced_mismatches=forced or []),
     }
 

@@ -37,12 +37,13 @@ from depthnav.learn.loop import (epoch_loader, forward_module, peak_rss_mib, pic
                                  train_one_epoch, validate)
 from depthnav.learn.mixture import MixedDataset, file_records, parse_weights
 from depthnav.learn.model import DepthNavNet
-from depthnav.learn.run_directory import BEST, LAST, kept, payload, write_pair
+from depthnav.learn.run_directory import BEST, LAST, augment_files, dataset_records, kept, payload, write_pair
 from depthnav.learn.schedule import learning_rate, total_steps
 from depthnav.learn.tensorboard_log import RunLogger
 from depthnav.learn.weights import load_alexnet_weights
 from depthnav.noise import SensorNoise
 from depthnav.paths import OutputLock, aside, prepare_output, replace_directory
+from depthnav.settings_files import FileRecord
 
 
 @dataclass
@@ -90,6 +91,8 @@ class _Data:
     val_targets: list[np.ndarray]
     noise: NoiseConfig
     """The resolved training-image augmentation."""
+    settings: dict[str, FileRecord]
+    """The settings files read (the --augment file), hashed when they were read."""
     in_memory: bool
     dataset_bytes: int
     feature_seconds: float
@@ -221,7 +224,7 @@ def _load_data(run: _Run, progress: bool) -> _Data:
     val_targets = [targets_for(meta, cfg.head, cfg.tie_tolerance) for meta in val_metas]
     dataset_bytes = sum(images_nbytes(meta) for meta in [*metas, *val_metas])
     in_memory = dataset_bytes <= cfg.memory_budget_mb * MIB
-    noise = resolve_noise(cfg.augment, "augment")
+    settings, noise = augment_files(cfg.augment), resolve_noise(cfg.augment, "augment")
     augment = SensorNoise(noise, metas[0].embodiment.camera, "train/augment", cfg.seed) if noise.active else None
     parts = [DepthDataset(meta.path, targets_for(meta, cfg.head, cfg.tie_tolerance), in_memory,
                           augment if len(metas) == 1 else None) for meta in metas]
@@ -235,7 +238,7 @@ def _load_data(run: _Run, progress: bool) -> _Data:
                           dataset.targets)
             for dataset, name in [(train_set, "train"), *((v, "val") for v in val_sets)]]
         feature_seconds = time.perf_counter() - t0
-    return _Data(train_set, val_sets, val_targets, noise, in_memory, dataset_bytes, feature_seconds)
+    return _Data(train_set, val_sets, val_targets, noise, settings, in_memory, dataset_bytes, feature_seconds)
 
 
 def _epochs(run: _Run, sets: _Data, progress: bool, out: Path) -> TrainResult:
@@ -307,13 +310,13 @@ def _checkpoint(run: _Run, sets: _Data, prior: dict[str, Any], record: dict[str,
                 best_loss: float, best_epoch: int, schedule: dict[str, Any]) -> None:
     """Write the epoch's ``last.pt`` (and ``best.pt`` when it is the best) into the run directory."""
     inputs = run.inputs
-    files = file_records(inputs.train_metas, list(inputs.mixture.weights))
+    files = dataset_records(file_records(inputs.train_metas, list(inputs.mixture.weights)), inputs.train_metas)
     saved = payload(run.model, run.optimizer, run.cfg, epoch, best_loss, inputs.train_meta, prior, record, files,
-                    sets.noise, inputs.forced)
+                    sets.noise, inputs.forced, sets.settings)
     saved["best_epoch"] = best_epoch
     saved["schedule"] = schedule
-    held_out = [{"path": str(m.path), "seed": m.seed, "split": m.split, "n_samples": m.n_samples}
-                for m in inputs.val_metas]
+    held_out = dataset_records([{"path": str(m.path), "seed": m.seed, "split": m.split, "n_samples": m.n_samples}
+                                for m in inputs.val_metas], inputs.val_metas)
     saved["val_dataset"], saved["val_datasets"] = held_out[0], held_out
     write_pair(run.run_dir, saved)
 

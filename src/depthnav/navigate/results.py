@@ -19,11 +19,12 @@ import numpy as np
 import yaml
 
 from depthnav.config import GenerateConfig, NavigateConfig, dump_yaml
-from depthnav.config.noise import noise_label
+from depthnav.config.noise import PRESETS, noise_label
 from depthnav.errors import DepthnavError
 from depthnav.navigate.recovery import RECOVERY_BEHAVIOURS
 from depthnav.paths import file_sha256
 from depthnav.provenance import provenance
+from depthnav.settings_files import FileRecord, file_records, refuse_changed
 
 TIMING_COLUMNS = {
     "sensing_ms_per_replanning": ("render", "mapping"),
@@ -65,13 +66,32 @@ EPISODES = "episodes.yaml"
 
 def settings(cfg: NavigateConfig, embodiment: GenerateConfig, planners: list[str], ks: list[int] | None,
              models: dict[str, Path]) -> dict[str, str]:
-    """File name -> text of the files that define a run."""
-    run = {"planners": planners, "k_sweep": ks, "models": {h: str(p) for h, p in sorted(models.items())},
-           "model_sha256": {h: file_sha256(p) for h, p in sorted(models.items())}}
+    """File name -> text of the files that define a run. ``run.yaml`` holds the sha256 of every
+    settings file the run reads: each model file (``model_sha256``), a world file
+    (``world_sha256``) and a sensor-noise file (``files``: ``sensor_noise``'s path and sha256,
+    :mod:`depthnav.settings_files`); a key without a file is left out, so the ``run.yaml`` of a run
+    without a noise file is what it always was."""
+    run: dict[str, Any] = {"planners": planners, "k_sweep": ks,
+                           "models": {h: str(p) for h, p in sorted(models.items())},
+                           "model_sha256": {h: file_sha256(p) for h, p in sorted(models.items())}}
     if Path(cfg.world).is_file():  # a world file: its contents define the run too
         run["world_sha256"] = file_sha256(Path(cfg.world))
+    noise = file_records({"sensor_noise": cfg.sensor_noise}, PRESETS)
+    if noise:
+        run["files"] = noise
     return {"config.yaml": dump_yaml(cfg), "embodiment.yaml": dump_yaml(embodiment),
             "run.yaml": yaml.safe_dump(run, sort_keys=True)}
+
+
+def recorded_files(files: dict[str, str]) -> dict[str, FileRecord]:
+    """Every settings file the defining ``files`` (:func:`settings`' texts) record, as
+    :mod:`depthnav.settings_files` records one: ``model:HEAD``, ``world`` and ``sensor_noise``."""
+    run, nav = yaml.safe_load(files["run.yaml"]) or {}, yaml.safe_load(files["config.yaml"]) or {}
+    out = {f"model:{h}": {"path": str(p), "sha256": str(run.get("model_sha256", {}).get(h))}
+           for h, p in run.get("models", {}).items()}
+    if "world_sha256" in run:
+        out["world"] = {"path": str(nav.get("world")), "sha256": str(run["world_sha256"])}
+    return {**out, **run.get("files", {})}
 
 
 def write_settings(work: Path, files: dict[str, str], forced: list[str], seed: int) -> None:
@@ -91,6 +111,9 @@ def resumable_rows(out: Path, files: dict[str, str]) -> list[dict[str, Any]]:
     for name, text in files.items():
         path = out / name
         if not path.is_file() or path.read_text() != text:
+            if name == "run.yaml" and path.is_file():  # a model, world or noise file changed: name it
+                refuse_changed(recorded_files({**files, name: path.read_text()}), recorded_files(files),
+                               f"the interrupted run in {out}", "restore it, or pass --overwrite to start over")
             raise DepthnavError(f"{out} holds a run with other settings ({name} differs); rerun with that "
                                 "run's options, or pass --overwrite to start over")
     return read_rows(out / PARTIAL)
@@ -102,6 +125,8 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     with open(path, newline="") as fh:
         reader = csv.DictReader(fh)
+        if reader.fieldnames is None:  # empty: the run was killed before its header reached the disk
+            return rows
         if tuple(reader.fieldnames or ()) != CSV_FIELDS:
             raise DepthnavError(f"{path} is not an episode table of this depthnav; pass --overwrite to start over")
         for raw in reader:
