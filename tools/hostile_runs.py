@@ -18,7 +18,7 @@ import numpy as np
 
 from hostile_pass import NAV_FAST, ROOT, TINY, Case, Fixtures, Result, interrupted, refused, run
 
-GEN_LONG = ["generate", "--config", str(TINY), "--samples", "160", "--set", "block_size=4"]
+GEN_LONG = ["generate", "--config", str(TINY), "--samples", "800", "--set", "block_size=4"]
 NAV_LONG = ["navigate", "--scenes", "4", *NAV_FAST]
 TRAIN_LONG = ["--arch", "compact", "--weights", "none", "--epochs", "3", "--batch-size", "8"]
 TIMING = ("_ms_", "warmup_s", "_ms_per_replanning", "inference_threads")
@@ -262,7 +262,7 @@ def edit_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Case]
     def generate_config(d: Path, at: float) -> str:
         config = d / "gen.yaml"
         config.write_text(TINY.read_text())
-        argv = ["generate", "--config", str(config), "--samples", "160", "--set", "block_size=4", "--out", str(d / "o.h5")]
+        argv = ["generate", "--config", str(config), "--samples", "800", "--set", "block_size=4", "--out", str(d / "o.h5")]
         r = run(argv, d, sig=signal.SIGTERM, at=at)
         if r.rc == 0:
             return "clean"

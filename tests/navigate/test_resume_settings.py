@@ -76,3 +76,35 @@ def test_an_edited_model_file_is_refused_by_name(tmp_path, compact_runs):
     _interrupted_run(out, *args)
     model.write_bytes(model.read_bytes() + b"\0")  # another file at the same path
     _refused(out, "model file", model, *args)
+
+
+def test_an_interrupt_while_the_report_is_written_leaves_a_run_that_resumes(tmp_path, monkeypatch):
+    """A signal after the last episode, while the summary and charts are written: the run is
+    not complete yet (no episodes.csv), and --resume writes the report and completes it, with
+    the rows of an uninterrupted run (states.h5 already gathered is kept)."""
+    from depthnav.navigate import report
+
+    args = (*FAST[:-2], *FOREST)  # with recorded states
+    whole = cli(*args, "--out", str(tmp_path / "whole"))
+    assert whole.returncode == 0, whole.stderr
+    write_report = report.write_report
+
+    def interrupted(rows, out):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(report, "write_report", interrupted)
+        stopped = cli(*args, "--out", str(tmp_path / "run"))
+    assert stopped.returncode == 130 and "--resume" in stopped.stderr.splitlines()[-1]
+    run = tmp_path / "run"
+    assert not (run / "episodes.csv").exists() and (run / "episodes.csv.partial").is_file()
+    assert report.write_report is write_report
+    resumed = cli(*args, "--out", str(run), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert (run / "states.h5").is_file() and (run / "summary.json").is_file()
+
+    def rows(path: Path) -> list[dict[str, str]]:
+        import csv
+        with open(path, newline="") as fh:
+            return [{k: v for k, v in r.items() if "_ms_" not in k and k != "warmup_s"} for r in csv.DictReader(fh)]
+    assert rows(run / "episodes.csv") == rows(tmp_path / "whole" / "episodes.csv")

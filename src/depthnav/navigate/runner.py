@@ -209,8 +209,7 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
         bar.close()
     if cfg.record_states:
         _assemble_states(work, len(specs), files)
-    partial.replace(work / results.FINAL)
-    return rows, work
+    return rows, work  # episodes.csv.partial becomes episodes.csv once the report is written too
 
 
 def _episode_states(cfg: NavigateConfig, spec: EpisodeSpec, result: EpisodeResult) -> states.EpisodeStates:
@@ -222,7 +221,10 @@ def _episode_states(cfg: NavigateConfig, spec: EpisodeSpec, result: EpisodeResul
 
 
 def _assemble_states(work: Path, n_episodes: int, files: dict[str, str]) -> None:
-    """Gather the episodes' states into ``RUN/states.h5``, naming the run's settings."""
+    """Gather the episodes' states into ``RUN/states.h5``, naming the run's settings (already
+    done when a run stopped after it, before its report: its parts are gone, the file is there)."""
+    if not (work / states.PARTS_DIR).is_dir() and (work / states.STATES_FILE).is_file():
+        return
     missing = states.missing_parts(work, n_episodes)
     if missing:
         raise DepthnavError(f"{work} lacks the recorded states of episode {missing[0]} (and {len(missing) - 1} more); "

@@ -156,6 +156,7 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
             rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume, dask=dask,
                                         recording=recording)
             text = report.write_report(rows, work) + _extras(cfg, setup, specs, work, out, episode, save_mjcf)
+            (work / results.PARTIAL).replace(work / results.FINAL)  # the run is complete only now
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 where = aside(out) if replacing else out
