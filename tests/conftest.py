@@ -267,6 +267,22 @@ def compact_runs(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path, t
     return CompactRuns(tmp_path_factory.mktemp("compact_runs"), tiny_dataset, tiny_val)
 
 
+@pytest.fixture(scope="session")
+def model(compact_runs: CompactRuns) -> Path:
+    """The session's compact collision-free model, exported to TorchScript (the deploy tests')."""
+    return compact_runs.model("collision_free")
+
+
+@pytest.fixture(scope="session")
+def images(tiny_val: Path):
+    """(3, H, W) float32: the first held-out depth images, metres (NaN: no return)."""
+    import h5py
+    import numpy as np
+
+    with h5py.File(tiny_val) as f:
+        return f["depth"][:3].astype(np.float32)
+
+
 def forest_episode(cfg, embodiment, planner, barrels, renderer: str = "gl", record: bool = True):
     """Run one episode of ``planner`` in the walled barrel forest around ``barrels`` (n, 4)."""
     from depthnav.navigate.episode import run_episode

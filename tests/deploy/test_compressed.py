@@ -13,7 +13,6 @@ import struct
 from pathlib import Path
 from types import SimpleNamespace
 
-import h5py
 import numpy as np
 import pytest
 from PIL import Image
@@ -35,17 +34,6 @@ INFO_TOPIC = "/camera/depth/camera_info"
 COLOUR_TOPIC = "/camera/color/image_raw/compressed"
 QUANTISATION, DEPTH_MAX = 100.0, 10.0
 """The transport's defaults: depth_quantization and depth_max (metres)."""
-
-
-@pytest.fixture(scope="module")
-def model(compact_runs):
-    return compact_runs.model("collision_free")
-
-
-@pytest.fixture(scope="module")
-def images(tiny_val):
-    with h5py.File(tiny_val) as f:
-        return f["depth"][:3].astype(np.float32)
 
 
 def quant() -> tuple[float, float]:

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import h5py
 import numpy as np
 import pytest
 from PIL import Image
@@ -36,17 +35,6 @@ FRAME_ID = "camera"
 QUANT_A = 100.0 * 101.0
 QUANT_B = 1.0 - QUANT_A / 10.0
 """compressed_depth_image_transport's default depthQuantA, depthQuantB (depth_max 10 m)."""
-
-
-@pytest.fixture(scope="module")
-def model(compact_runs):
-    return compact_runs.model("collision_free")
-
-
-@pytest.fixture(scope="module")
-def images(tiny_val):
-    with h5py.File(tiny_val) as f:
-        return f["depth"][:3].astype(np.float32)
 
 
 def _png(values: np.ndarray) -> bytes:

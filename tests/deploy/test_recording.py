@@ -8,7 +8,6 @@ import re
 import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 
@@ -28,18 +27,6 @@ from rosbags.rosbag2 import StoragePlugin, Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 TOPIC, INFO = "/camera/depth/image_raw", "/camera/depth/camera_info"
-
-
-@pytest.fixture(scope="module")
-def model(compact_runs):
-    """The session's compact collision-free model, exported to TorchScript."""
-    return compact_runs.model("collision_free")
-
-
-@pytest.fixture(scope="module")
-def images(tiny_val):
-    with h5py.File(tiny_val) as f:
-        return f["depth"][:3].astype(np.float32)
 
 
 def write_bag(path: Path, frames: np.ndarray, encoding: str = "32FC1", info: bool = True, ros: int = 1,
