@@ -64,9 +64,11 @@ def zip_damage(path: Path) -> str | None:
     (or the file is no zip: its reader says what it is). torch itself reads tensors without this
     check, so a flipped byte in a weight would otherwise load as a silently different model."""
     try:
+        if not zipfile.is_zipfile(path):
+            return None
         with zipfile.ZipFile(path) as z:
             bad = z.testzip()
-    except zipfile.BadZipFile as exc:
+    except zipfile.BadZipFile as exc:  # a zip whose directory or a member's header is damaged
         return str(exc)
     except (OSError, EOFError, ValueError, NotImplementedError):
         return None

@@ -15,7 +15,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import yaml
@@ -145,11 +145,14 @@ def episode_runner(config_yaml: str, embodiment_yaml: str, models: dict[str, str
 def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], out: Path,
                    workers: int = 1, ks: list[int] | None = None, overwrite: bool = False,
                    progress: bool = True, resume: bool = False, dask: str | None = None,
-                   recording: RecordTarget | None = None) -> tuple[list[dict[str, Any]], Path]:
+                   recording: RecordTarget | None = None,
+                   finish: Callable[[list[dict[str, Any]], Path], None] | None = None) -> tuple[list[dict[str, Any]], Path]:
     """Run every episode not yet done into a run directory; returns the rows and that directory
     (``out``, or ``OUT.new`` when overwriting: the caller moves it over ``out`` once complete).
     With ``dask`` (local, local:N or tcp://HOST:PORT) the episodes are tasks on that cluster;
-    with ``recording`` the episodes it wants are written as ROS 2 bags where it says."""
+    with ``recording`` the episodes it wants are written as ROS 2 bags where it says. ``finish``
+    (rows, directory) writes what else the run holds (the report) before ``episodes.csv`` is
+    renamed into place, so a run stopped while it does so stays one ``--resume`` completes."""
     cfg.validate()
     if workers < 1:
         raise DepthnavError(f"--workers must be at least 1; got {workers}")
@@ -169,12 +172,13 @@ def run_navigation(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], 
         models = tuple(Path(p).resolve() for p in setup.models.values())
         writes = recording.directory if recording is not None else None
         engine.check(Probe(config_digest, (NavigateConfig, dump_yaml(cfg)), writes=writes, reads=models))
-        return _run_all(cfg, setup, planners, ks, specs, out, overwrite, progress, resume, engine, recording)
+        return _run_all(cfg, setup, planners, ks, specs, out, overwrite, progress, resume, engine, recording, finish)
 
 
 def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: list[int] | None,
              specs: list[EpisodeSpec], out: Path, overwrite: bool, progress: bool, resume: bool,
-             engine: Engine, recording: RecordTarget | None = None) -> tuple[list[dict[str, Any]], Path]:
+             engine: Engine, recording: RecordTarget | None = None,
+             finish: Callable[[list[dict[str, Any]], Path], None] | None = None) -> tuple[list[dict[str, Any]], Path]:
     files = results.settings(cfg, setup.embodiment, planners, ks, setup.models)
     if specs:
         files[results.EPISODES] = driven_worlds(cfg, setup.embodiment, specs)
@@ -209,7 +213,10 @@ def _run_all(cfg: NavigateConfig, setup: ModelSetup, planners: list[str], ks: li
         bar.close()
     if cfg.record_states:
         _assemble_states(work, len(specs), files)
-    return rows, work  # episodes.csv.partial becomes episodes.csv once the report is written too
+    if finish is not None:
+        finish(rows, work)
+    partial.replace(work / results.FINAL)  # the run is complete only now
+    return rows, work
 
 
 def _episode_states(cfg: NavigateConfig, spec: EpisodeSpec, result: EpisodeResult) -> states.EpisodeStates:

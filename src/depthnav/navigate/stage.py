@@ -153,10 +153,12 @@ def run(config: Path | None, overrides: list[str], model_paths: list[Path], plan
         replacing = overwrite and out.exists()
         recording = None if record is None else _record_target(record, episode, overwrite)
         try:
+            said: list[str] = []
             rows, work = run_navigation(cfg, setup, chosen, out, workers, k_list, overwrite, resume=resume, dask=dask,
-                                        recording=recording)
-            text = report.write_report(rows, work) + _extras(cfg, setup, specs, work, out, episode, save_mjcf)
-            (work / results.PARTIAL).replace(work / results.FINAL)  # the run is complete only now
+                                        recording=recording, finish=lambda rows, work: said.append(
+                                            report.write_report(rows, work)
+                                            + _extras(cfg, setup, specs, work, out, episode, save_mjcf)))
+            text = said[0]
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
                 where = aside(out) if replacing else out
