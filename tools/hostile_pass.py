@@ -83,6 +83,9 @@ def run(argv: list[str], cwd: Path, timeout: float = 180.0, sig: int | None = No
         out, err = proc.communicate()
         rc = None
     end = time.monotonic()
+    if cwd != ROOT:  # kept beside the case, for the cases that are not clean
+        runs = len(list(cwd.glob("stderr_*.txt")))
+        (cwd / f"stderr_{runs}.txt").write_text(f"argv: {argv}\nrc: {rc}\nsignal: {sig} at {at} s\n\n{err}")
     return Result(rc, out, err, end - start, None if sent is None else end - sent)
 
 

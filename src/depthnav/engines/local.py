@@ -224,8 +224,14 @@ class SpawnPool:
         self.handouts.append(handout)
         relay = _Relay()
         self.relays.append(relay)
-        with relay.as_stderr():
-            pool = ctx.Pool(min(self.workers, len(items)), initializer=_init, initargs=(handout.reader, handout.lock))
+        main = threading.current_thread() is threading.main_thread()
+        ignored = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None  # inherited through exec: a
+        try:  # Ctrl-C to the group while a worker's interpreter starts cannot print a traceback from its imports
+            with relay.as_stderr():
+                pool = ctx.Pool(min(self.workers, len(items)), initializer=_init, initargs=(handout.reader, handout.lock))
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, ignored)
         self.pools.append(pool)
         return pool.imap(_call, items) if ordered else pool.imap_unordered(_call, items)
 
