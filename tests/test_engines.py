@@ -47,13 +47,13 @@ def test_a_spawn_pool_builds_one_worker_per_process_in_order_or_as_finished():
         assert isinstance(engine, SpawnPool)
         ordered = list(engine.map(Task(shift, (1,)), items, ordered=True))
         unordered = list(engine.map(Task(shift, (1,)), items, ordered=False))
-        pools = list(engine.pools)
+        processes = [m.process for crew in engine.crews for m in crew.members]
     assert [r[0] for r in ordered] == [i + 1 for i in items]
     assert sorted(r[0] for r in unordered) == [i + 1 for i in items]
     pids = {r[1] for r in ordered}
     assert os.getpid() not in pids and 1 <= len(pids) <= 2
     assert {r[2] for r in ordered + unordered} == {1}  # every worker process built exactly one worker
-    assert all(not p.is_alive() for pool in pools for p in pool._pool)  # terminated on leaving
+    assert processes == []  # each map's workers ended once its results were all in
 
 
 def test_worker_counts_are_checked():

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from importlib.metadata import entry_points
+from pathlib import Path
 
 import pytest
 
@@ -38,3 +39,39 @@ def test_a_signal_at_any_moment_of_start_up_is_at_most_one_line(tmp_path, tiny_d
         assert proc.returncode in (0, -sig, 130, 143), (delay, proc.returncode, err)
         if lines:
             assert lines[0].startswith("interrupted ("), (delay, err)
+
+
+def _wrapped(where: Path, body: str, after: str = "") -> subprocess.CompletedProcess:
+    """``body`` as a command under the CLI's error handling (cli_errors.user_errors) in a fresh
+    interpreter, run as ``python -m`` runs depthnav.launch (a module in ``where``), then ``after``
+    (once the command is over), then the interpreter's own shut-down."""
+    script = ("import ctypes, os, signal, sys, time\n"
+              "from depthnav.cli_errors import user_errors\n"
+              "@user_errors\n"
+              "def command():\n"
+              + "".join(f"    {line}\n" for line in body.splitlines()) +
+              "try:\n    command()\n    code = 0\nexcept BaseException as exc:\n    code = getattr(exc, 'exit_code', 1)\n"
+              f"{after}\nsys.exit(code)\n")
+    (where / "wrapped_command.py").write_text(script)
+    return subprocess.run([sys.executable, "-m", "wrapped_command"], cwd=where, capture_output=True, text=True,
+                          timeout=60)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_after_the_command_is_over_leaves_its_exit_status(tmp_path, sig):
+    late = f"os.kill(os.getpid(), {int(sig)}); time.sleep(0.2)"  # as the interpreter winds down
+    done = _wrapped(tmp_path, "print('done', flush=True)", late)
+    assert (done.returncode, done.stdout, done.stderr) == (0, "done\n", "")
+    refused = _wrapped(tmp_path, "from depthnav.errors import DepthnavError\nraise DepthnavError('bad input')", late)
+    assert (refused.returncode, refused.stderr) == (2, "error: bad input\n")
+
+
+def test_a_ctrl_c_inside_an_extensions_embedded_python_still_exits_130(tmp_path):
+    # pybind11 modules (PyTorch's) run Python snippets through PyRun_String while they load; a Ctrl-C
+    # landing in one is marked unhandled by CPython, which then killed the process by SIGINT (-2) after
+    # the interrupt line, though that line says the interrupt was handled
+    r = _wrapped(tmp_path, "run = ctypes.pythonapi.PyRun_String\n"
+                 "run.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.py_object, ctypes.py_object]\n"
+                 "run.restype = ctypes.py_object\n"
+                 "run(b'raise KeyboardInterrupt', 257, {}, {})")
+    assert (r.returncode, r.stderr) == (130, "interrupted (Ctrl-C): stopped; no output was left half-written\n")

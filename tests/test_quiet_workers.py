@@ -3,6 +3,8 @@
 - A parent killed with SIGKILL (generate, navigate with --workers 2; at start-up and mid-run)
   leaves pool workers that exit within a few seconds without printing, and the rerun with
   --resume still finishes.
+- A worker killed alone (generate, navigate with --workers 2) stops the run at once with one
+  line naming the worker and the signal; the rerun finishes.
 - A huge --samples starts rendering at once (no start-up scan over its 10 million block paths)
   and SIGTERM ends it within a few seconds at any point, with the one-line interrupted message.
 - A DataLoader worker whose request the main process drops (as when a signal stops it mid
@@ -155,6 +157,51 @@ def test_a_killed_navigate_leaves_quiet_workers_and_resumes(tmp_path, when):
     resumed = cli(*args, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 6  # 3 scenes at 2 densities
+
+
+def _worker_of(pid: int) -> int:
+    """The pid of one spawned worker of ``pid``."""
+    for child in sorted(_descendants(pid)):
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                return child
+        except OSError:
+            continue
+    raise AssertionError("no spawned worker")
+
+
+@pytest.mark.parametrize("command", ["generate", "navigate"])
+def test_a_worker_killed_alone_stops_the_run_in_one_line_and_the_rerun_finishes(tmp_path, command):
+    """As the kernel's out-of-memory killer would: the run used to wait for the lost item for ever
+    (multiprocessing.Pool replaced the worker and never heard back)."""
+    if command == "generate":
+        out = tmp_path / "lost.h5"
+        args = ["generate", "--config", str(TINY), "--samples", "600", "--out", str(out)]
+        progress, rerun = (lambda: len(_blocks(out)) >= 2), args
+    else:
+        out = tmp_path / "nav"
+        args = ["navigate", "--scenes", "3", *NAV_FAST, "--out", str(out)]
+        partial = out / "episodes.csv.partial"
+        progress = lambda: partial.is_file() and len(partial.read_text().splitlines()) >= 2  # noqa: E731
+        rerun = [*args, "--resume"]
+    proc = _start(*args, "--workers", "2")
+    try:
+        _wait_for(progress)
+        victim = _worker_of(proc.pid)
+        os.kill(victim, signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        _reap(proc)
+    line = _last_line(err)
+    assert proc.returncode == 1 and "Traceback" not in err, err[-800:]
+    assert line.startswith(f"interrupted (worker process {victim} was killed by SIGKILL (out of memory?)): "), line
+    assert ("finished blocks are kept" if command == "generate" else "finished episodes are kept") in line
+    resumed = cli(*rerun)
+    assert resumed.returncode == 0, resumed.stderr
+    if command == "generate":
+        assert out.is_file() and not partial_dir(out).exists()
+    else:
+        assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 6
 
 
 # A huge --samples starts and stops at once -------------------------------------------------------

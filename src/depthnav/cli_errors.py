@@ -9,6 +9,7 @@ usage errors (a wrong option or value type) are one line too.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import importlib
 import os
@@ -19,7 +20,7 @@ from typing import Any, Callable
 
 import typer
 
-from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind,
+from depthnav.errors import (DepthnavError, Interrupted, Terminated, hold_interrupts, interrupt_behind, interrupt_exit,
                              interrupted_behind, last_opened, os_error_line, signal_name)
 
 EXTRAS = {"torch": ("PyTorch", "learn"), "torchvision": ("PyTorch", "learn"),
@@ -80,9 +81,30 @@ def missing_package_line(exc: ModuleNotFoundError, command: str) -> str | None:
     return f"depthnav {command} needs {what} ({top} is not installed): pip install 'depthnav[{extra}]'"
 
 
+def _settled() -> None:
+    """The command is over (done, refused or stopped) and has said so: Ctrl-C and SIGTERM are
+    ignored from here on, so a late one (while the interpreter shuts down, which for PyTorch's
+    modules takes a while) cannot turn the exit status into a kill by that signal."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _handled_interrupt() -> None:
+    """A Ctrl-C that lands in Python code an extension runs while it loads (pybind11 runs some)
+    is marked unhandled by CPython 3.11, which then ends the process by SIGINT after our line,
+    whatever exit status we chose; this one was handled, so the mark is cleared (where the
+    interpreter exposes it)."""
+    try:
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (ValueError, AttributeError, OSError):
+        pass
+
+
 def _interrupted(name: str, code: int, line: str) -> typer.Exit:
     """Print the interrupt's line and return the exit to raise (130 Ctrl-C, 143 SIGTERM)."""
     hold_interrupts()
+    _handled_interrupt()
     _quiet_cleanup()
     typer.echo(f"interrupted ({name}): {line}", err=True)
     return typer.Exit(code)
@@ -104,29 +126,28 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         signal.signal(signal.SIGTERM, _terminate)
         sys.unraisablehook = _redeliver
         try:
-            value = fn(*args, **kwargs)
-            hold_interrupts()  # done and printed: a late Ctrl-C must not make a finished run look failed
-            return value
+            return fn(*args, **kwargs)
         except Interrupted as exc:
-            raise _interrupted(exc.signal_name, 143 if exc.signal_name == "SIGTERM" else 130, str(exc)) from None
+            raise _interrupted(exc.signal_name, interrupt_exit(exc.signal_name), str(exc)) from None
         except DepthnavError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt as exc:
             said = interrupted_behind(exc)  # a second Ctrl-C cut into the clean-up after the stage's line
             if said is not None:
-                raise _interrupted(said.signal_name, 143 if said.signal_name == "SIGTERM" else 130, str(said)) from None
-            raise _interrupted(signal_name(exc), 143 if isinstance(exc, Terminated) else 130, stopped) from None
+                raise _interrupted(said.signal_name, interrupt_exit(said.signal_name), str(said)) from None
+            raise _interrupted(signal_name(exc), interrupt_exit(signal_name(exc)), stopped) from None
         except Exception as exc:
             behind = interrupt_behind(exc)
             if behind is not None:  # the interrupt surfaced as another error from a clean-up it hit
-                raise _interrupted(signal_name(behind), 143 if isinstance(behind, Terminated) else 130,
-                                   stopped) from None
+                raise _interrupted(signal_name(behind), interrupt_exit(signal_name(behind)), stopped) from None
             line = _error_line(exc, command)
             if line is None:
                 raise
             typer.echo(f"error: {line}", err=True)
             raise typer.Exit(2) from None
+        finally:  # done and printed: a late Ctrl-C or SIGTERM must not make a finished run look failed
+            _settled()
 
     return wrapper
 

@@ -28,6 +28,12 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main process like Ctrl-C so every stage cleans up the same way."""
 
 
+class WorkerLost(KeyboardInterrupt):
+    """A worker process ended before its work was done (killed for memory, say): raised in the
+    main process like an interrupt, so every stage keeps what was finished and says how to go on.
+    The message says which worker and how it ended."""
+
+
 class Interrupted(DepthnavError):
     """A run stopped by Ctrl-C or SIGTERM; the message says what was kept and how to go on."""
 
@@ -85,8 +91,16 @@ def interrupted_behind(exc: BaseException) -> Interrupted | None:
 
 
 def signal_name(exc: KeyboardInterrupt) -> str:
-    """"SIGTERM" or "Ctrl-C", for the interrupt messages."""
+    """"SIGTERM", "Ctrl-C" or what happened to a lost worker, for the interrupt messages."""
+    if isinstance(exc, WorkerLost):
+        return str(exc)
     return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
+
+
+def interrupt_exit(name: str) -> int:
+    """The exit status for an interrupt line headed ``name``: 130 for Ctrl-C, 143 for SIGTERM
+    (the shells' 128 + signal), 1 for a lost worker."""
+    return {"Ctrl-C": 130, "SIGTERM": 143}.get(name, 1)
 
 
 _OPENED: list[str] = []

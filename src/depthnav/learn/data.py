@@ -20,7 +20,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from depthnav.config import GenerateConfig, embodiment_differences
 from depthnav.dataset import ANGLES, CAMERA, DEPTH, READABLE_VERSIONS, STATS, label_key, open_dataset, stored_config
-from depthnav.engines.local import quiet_orphan
+from depthnav.engines.orphans import quiet_orphan
 from depthnav.errors import DepthnavError
 from depthnav.learn.targets import best_angle_index, collision_free_targets, regression_targets
 from depthnav.noise import SensorNoise
@@ -367,7 +367,7 @@ def _one_line(batches: Any) -> Any:
 
 def _ignore_ctrl_c(worker_id: int) -> None:
     """A loader worker's start: Ctrl-C ignored, silent once the main process is gone or drops
-    a request (:func:`~depthnav.engines.local.quiet_orphan`), then the stop signals unblocked."""
+    a request (:func:`~depthnav.engines.orphans.quiet_orphan`), then the stop signals unblocked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     quiet_orphan(forked=True)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
