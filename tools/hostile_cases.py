@@ -323,9 +323,11 @@ def flag_cases(fx: Fixtures) -> list[Case]:
 
 def all_cases(fx: Fixtures, rng: random.Random) -> list[Case]:
     """Every case of the pass, cheapest categories first."""
-    from hostile_runs import References, concurrency_cases, edit_cases, huge_cases, kill_cases, signal_cases
+    from hostile_runs import (References, concurrency_cases, edit_cases, huge_cases, kill_cases, signal_cases,
+                              worker_kill_cases)
 
     refs = References(fx)
     return [*flag_cases(fx), *world_cases(fx), *noise_cases(fx), *damaged_cases(fx), *value_cases(fx),
-            *edit_cases(fx, refs, rng), *signal_cases(fx, refs, rng), *kill_cases(fx, refs, rng), *huge_cases(fx),
+            *edit_cases(fx, refs, rng), *signal_cases(fx, refs, rng), *kill_cases(fx, refs, rng),
+            *worker_kill_cases(fx, refs, rng), *huge_cases(fx),
             *concurrency_cases(fx)]

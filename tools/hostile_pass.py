@@ -37,7 +37,7 @@ SIGNAL_GRACE_S = 10.0
 """How long a run may take to end after SIGTERM or SIGINT, seconds."""
 NAV_FAST = ["--planners", "exhaustive", "--barrels", "3", "--renderer", "raycast",
             "--set", "planner.exhaustive.angles=20", "--set", "planner.dwa.turn_rates=2"]
-TIMED = ("edits", "signals", "kill_parent", "huge", "concurrency")
+TIMED = ("edits", "signals", "kill_parent", "kill_worker", "huge", "concurrency")
 """Categories whose cases time signals, so run one at a time."""
 GEN_FAST = ["--config", str(TINY), "--samples", "4", "--set", "block_size=2"]
 

@@ -1,6 +1,6 @@
 """The process-level cases of tools/hostile_pass.py: settings files edited between runs, signals at
 random points (then --resume, compared with an uninterrupted run), SIGKILL of a parent with
-workers, huge runs and two runs on one output."""
+workers or of one worker, huge runs and two runs on one output."""
 
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ import numpy as np
 from hostile_pass import NAV_FAST, ROOT, TINY, Case, Fixtures, Result, interrupted, refused, run
 
 GEN_LONG = ["generate", "--config", str(TINY), "--samples", "800", "--set", "block_size=4"]
+GEN_SLOW = ["generate", "--config", str(TINY), "--samples", "4000", "--set", "block_size=4"]
+"""Long enough that a second run started 4 s later meets the first still running."""
 NAV_LONG = ["navigate", "--scenes", "4", *NAV_FAST]
 TRAIN_LONG = ["--arch", "compact", "--weights", "none", "--epochs", "3", "--batch-size", "8"]
 TIMING = ("_ms_", "warmup_s", "_ms_per_replanning", "inference_threads")
@@ -169,6 +171,64 @@ def kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Case]
     return cases
 
 
+def _workers(pid: int) -> list[int]:
+    """The spawned worker processes of ``pid`` (Linux: /proc)."""
+    found = []
+    for children in Path(f"/proc/{pid}/task").glob("*/children"):
+        try:
+            kids = [int(k) for k in children.read_text().split()]
+        except OSError:
+            continue
+        for kid in kids:
+            try:
+                if b"spawn_main" in Path(f"/proc/{kid}/cmdline").read_bytes():
+                    found.append(kid)
+            except OSError:
+                continue
+    return sorted(found)
+
+
+def worker_kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Case]:
+    """A worker killed alone (SIGKILL as the out-of-memory killer does, or SIGTERM, SIGSEGV) at a
+    random point of a run with 2 workers: the run ends within seconds with one line naming the
+    worker (or finished first), and the rerun finishes to the uninterrupted result."""
+    cases = []
+    for i in range(10):
+        command = "generate" if i % 2 == 0 else "navigate"
+        at = rng.uniform(2.0, 8.0)
+        sig = rng.choice([signal.SIGKILL, signal.SIGKILL, signal.SIGTERM, signal.SIGSEGV])
+
+        def go(d: Path, command: str = command, at: float = at, sig: int = sig) -> str:
+            argv = ([*GEN_LONG, "--workers", "2", "--out", str(d / "o.h5")] if command == "generate"
+                    else [*NAV_LONG, "--workers", "2", "--out", str(d / "nav")])
+            proc = subprocess.Popen([sys.executable, "-m", "depthnav.launch", *argv], cwd=d, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, start_new_session=True)
+            time.sleep(at)
+            victims = _workers(proc.pid)
+            if proc.poll() is not None or not victims:
+                proc.communicate()
+                return "clean" if proc.returncode == 0 else "noisy"  # finished (or never started workers)
+            os.kill(rng.choice(victims), sig)
+            try:
+                _, err = proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.communicate()
+                return "hang"
+            lines = [x for x in err.replace("\r", "\n").splitlines() if x.strip() and "%|" not in x]
+            if "Traceback" in err:
+                return "traceback"
+            if proc.returncode == 0:
+                return "clean"  # the worker had just finished its last item
+            if proc.returncode != 1 or len(lines) != 1 or not lines[0].startswith("interrupted (worker process "):
+                return "noisy"
+            check = ((lambda: same_dataset(d / "o.h5", refs.generate())) if command == "generate"
+                     else (lambda: same_rows(d / "nav" / "episodes.csv", refs.navigate())))
+            return _resumed(argv, d, check, plain=command == "generate")
+        cases.append(Case("kill_worker", f"{command}_{signal.Signals(sig).name}_{at:.1f}s_{i}", go))
+    return cases
+
+
 def huge_cases(fx: Fixtures) -> list[Case]:
     """Huge runs start producing at once and stop within seconds of a signal."""
     def generate(d: Path, at: float) -> str:
@@ -218,6 +278,9 @@ def concurrency_cases(fx: Fixtures) -> list[Case]:
             first = subprocess.Popen([sys.executable, "-m", "depthnav.launch", *argv(d)], cwd=d, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, start_new_session=True)
             time.sleep(4.0)
+            if first.poll() is not None:
+                first.communicate()
+                return "harness:the first run finished before the second started"
             second = run(argv(d), d)
             out, err = first.communicate(timeout=600)
             if first.returncode != 0 or "Traceback" in err:
@@ -228,9 +291,9 @@ def concurrency_cases(fx: Fixtures) -> list[Case]:
         return go
 
     return [
-        Case("concurrency", "generate_twice", pair(lambda d: [*GEN_LONG, "--out", str(d / "o.h5")], "o.h5")),
+        Case("concurrency", "generate_twice", pair(lambda d: [*GEN_SLOW, "--out", str(d / "o.h5")], "o.h5")),
         Case("concurrency", "generate_twice_overwrite",
-             pair(lambda d: [*GEN_LONG, "--out", str(d / "o.h5"), "--overwrite"], "o.h5")),
+             pair(lambda d: [*GEN_SLOW, "--out", str(d / "o.h5"), "--overwrite"], "o.h5")),
         Case("concurrency", "navigate_twice", pair(lambda d: [*NAV_LONG, "--out", str(d / "nav")],
                                                    "nav/episodes.csv")),
         Case("concurrency", "train_twice", pair(lambda d: ["train", "--data", str(fx.train), "--val", str(fx.test),
