@@ -1,7 +1,8 @@
 """A damaged byte inside a file is an error naming the file, never a silently different result:
 a dataset's uncompressed arrays (statistics, trajectories) carry HDF5's Fletcher-32 checksum
 (its compressed chunks zlib's Adler-32), and a model file's or checkpoint's zip members their
-CRC-32, which depthnav checks before torch reads the tensors (torch does not)."""
+CRC-32, which depthnav checks before torch reads the tensors (torch does not); an ONNX file the
+SHA-256 export records in its metadata."""
 
 from __future__ import annotations
 
@@ -53,3 +54,29 @@ def test_a_flipped_byte_in_a_model_file_or_checkpoint_is_one_line(tmp_path, comp
     proc = cli("export", "--checkpoint", str(bad_ckpt), "--out", str(tmp_path / "m.pt"))
     assert_one_line_error(proc, "checkpoint")
     assert "bad_ckpt.pt is damaged" in proc.stderr and not (tmp_path / "m.pt").exists()
+
+
+def test_a_flipped_byte_in_an_onnx_model_is_one_line(tmp_path, compact_runs, tiny_val):
+    """ONNX has no checksum of its own: export records a SHA-256 of every other byte in the
+    file's metadata, so a flipped weight, metadata or digest byte is an error, not another model."""
+    pytest.importorskip("onnxruntime")
+    import onnx
+
+    from depthnav.deploy.export import export
+    from depthnav.deploy.onnx_digest import DIGEST_KEY
+
+    good = tmp_path / "good.onnx"
+    export(compact_runs.checkpoint("collision_free"), good, "onnx", tiny_val)
+    data = good.read_bytes()
+    at = {"weights": len(data) // 2, "metadata": data.index(b'"generation"') + 3,
+          "digest": data.index(DIGEST_KEY.encode()) + len(DIGEST_KEY) + 10}
+    for name, offset in at.items():
+        bad = _flip(good, offset, tmp_path / f"bad_{name}.onnx")
+        assert_one_line_error(cli("predict", f"{tiny_val}:0", "--model", str(bad)), f"bad_{name}.onnx is damaged")
+    assert cli("predict", f"{tiny_val}:0", "--model", str(good)).returncode == 0
+    older = onnx.load(str(good))  # a file exported before the digest existed still loads, unchecked
+    kept = [p for p in older.metadata_props if p.key != DIGEST_KEY]
+    del older.metadata_props[:]
+    older.metadata_props.extend(kept)
+    onnx.save(older, str(tmp_path / "older.onnx"))
+    assert cli("predict", f"{tiny_val}:0", "--model", str(tmp_path / "older.onnx")).returncode == 0

@@ -39,6 +39,7 @@ from depthnav.dataset import DEPTH, stored_config
 from depthnav.deploy.fused import FusedNet, fusable
 from depthnav.deploy.wrapper import DeployedModel
 from depthnav.deploy.ood_reference import training_reference
+from depthnav.deploy.onnx_digest import DIGEST_KEY, content_digest, onnx_damage
 from depthnav.errors import DepthnavError, Interrupted, interrupts_held, signal_name
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.deploy.modelfile import META_FILE, LoadedModel, embodiment_metadata, load_model
@@ -230,7 +231,11 @@ def write_model_file(wrapper: DeployedModel, images: torch.Tensor, fmt: str, pat
     model = onnx.load(str(path))  # takes in any external weights file the exporter wrote beside it
     entry = model.metadata_props.add()
     entry.key, entry.value = META_FILE, meta
+    digest = model.metadata_props.add()  # ONNX has no checksum of its own: ours covers every other byte
+    digest.key = DIGEST_KEY  # first: the digest leaves out the entry of this key
+    digest.value = content_digest(model.SerializeToString())
     onnx.save(model, str(path))  # one self-contained file
+    assert onnx_damage(path) is None, "the digest covers the bytes as saved"
     _external_data(path).unlink(missing_ok=True)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     return torch.from_numpy(session.run(None, {"depth": images.numpy()})[0])

@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from depthnav.config import GenerateConfig, from_dict, to_dict
+from depthnav.deploy.onnx_digest import onnx_damage
 from depthnav.errors import ConfigError, DepthnavError
 from depthnav.paths import require_input_file, saved_torch_kind, zip_damage
 from depthnav.trajectory import departure_angles
@@ -101,6 +102,9 @@ def load_model(path: Path, threads: int | None = None) -> LoadedModel:
         raise DepthnavError(f"{path} is a training checkpoint, not an exported model; export it with "
                             f"`depthnav export --checkpoint {path} --out MODEL.pt`")
     if path.suffix == ".onnx":
+        damage = onnx_damage(path)
+        if damage is not None:
+            raise DepthnavError(f"model file {path} is damaged ({damage}); export it again with `depthnav export`")
         module, text = _load_onnx(path, not_ours, threads)
     else:
         damage = zip_damage(path)
