@@ -136,6 +136,17 @@ def signal_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Cas
     return cases
 
 
+def _stderr_within(proc: subprocess.Popen, seconds: float) -> str | None:
+    """What ``proc`` wrote to stderr once it ended, or None when it did not end within
+    ``seconds`` (a hang: its whole group is then killed)."""
+    try:
+        return proc.communicate(timeout=seconds)[1]
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        return None
+
+
 def kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Case]:
     """SIGKILL of a parent with 2 workers: the orphans exit within seconds without a word, and the
     rerun resumes to the uninterrupted result."""
@@ -153,11 +164,8 @@ def kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Case]
             if proc.poll() is not None:
                 return "clean"  # finished first: nothing to judge
             os.kill(proc.pid, signal.SIGKILL)
-            try:
-                _, err = proc.communicate(timeout=10)  # EOF only once every worker holding the pipes is gone
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.communicate()
+            err = _stderr_within(proc, 10)  # EOF only once every worker holding the pipes is gone
+            if err is None:
                 return "hang"
             tail = err.replace("\r", "\n")
             if "Traceback" in tail or "Error" in tail:
@@ -209,11 +217,8 @@ def worker_kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> lis
                 proc.communicate()
                 return "clean" if proc.returncode == 0 else "noisy"  # finished (or never started workers)
             os.kill(rng.choice(victims), sig)
-            try:
-                _, err = proc.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.communicate()
+            err = _stderr_within(proc, 10)
+            if err is None:
                 return "hang"
             lines = [x for x in err.replace("\r", "\n").splitlines() if x.strip() and "%|" not in x]
             if "Traceback" in err:
@@ -244,11 +249,8 @@ def huge_cases(fx: Fixtures) -> list[Case]:
         time.sleep(at)
         sent = time.monotonic()
         proc.send_signal(signal.SIGTERM)
-        try:
-            _, err = proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+        err = _stderr_within(proc, 10)
+        if err is None:
             return "hang"
         r = Result(proc.returncode, "", err, 0.0, time.monotonic() - sent)
         judged = interrupted(r, [out]) if proc.returncode != 2 else refused(r, "--samples")
