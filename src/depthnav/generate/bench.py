@@ -8,14 +8,15 @@ spawned worker pool as `generate`, so the two differ only by the labelling and w
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from depthnav.bench_targets import Target, require_count
 from depthnav.config import GenerateConfig, dump_yaml, from_dict, load_config
+from depthnav.engines import SpawnPool, Task
 from depthnav.generate.blocks import STAGES
 from depthnav.generate.stage import generate, sample_rng
 from depthnav.scene import sample_obstacles
@@ -65,9 +66,17 @@ def render_only(cfg: GenerateConfig, workers: int) -> float:
     step = -(-cfg.samples // workers)
     jobs = [(dump_yaml(cfg), s, min(s + step, cfg.samples)) for s in range(0, cfg.samples, step)]
     started = time.perf_counter()
-    with mp.get_context("spawn").Pool(workers) as pool:
-        done = sum(pool.map(_render_range, jobs))
+    pool = SpawnPool(workers)  # spawned even for one worker, as in the end-to-end runs
+    try:
+        done = sum(pool.map(Task(_range_renderer, ()), jobs, ordered=False))
+    finally:
+        pool.close()
     return done / (time.perf_counter() - started)
+
+
+def _range_renderer() -> Callable[[tuple[str, int, int]], int]:
+    """A render-only worker (what :class:`~depthnav.engines.Task` factories return)."""
+    return _render_range
 
 
 def run_benchmark(samples: int, renderer: str, config: Path | None, baseline: str | None = "gl") -> BenchResult:
