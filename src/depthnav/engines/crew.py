@@ -139,20 +139,25 @@ class Crew:
     def __init__(self, ctx: Any, size: int) -> None:
         self.ctx, self.size = ctx, size
         self.members: list[_Member] = []
+        self.blob = b""
 
     def start(self, task: Task) -> None:
-        """Spawn the workers, then hand each the task (after all have started, so no worker's
-        start-up waits on another's)."""
-        blob = pickle.dumps((task.factory, task.payload), protocol=pickle.HIGHEST_PROTOCOL)  # fails here, if at all
+        """Spawn the workers (each is handed the task once the results are first asked for, when
+        all have started: no worker's start-up waits on another's, and Ctrl-C, which the caller
+        may hold off while processes start, is not held off meanwhile)."""
+        self.blob = pickle.dumps((task.factory, task.payload), protocol=pickle.HIGHEST_PROTOCOL)  # or fails here
         for _ in range(self.size):
             ours, theirs = self.ctx.Pipe(duplex=True)
             process = self.ctx.Process(target=serve, args=(theirs,), daemon=True, name="depthnav-worker")
             self.members.append(_Member(process, ours))
             process.start()
             theirs.close()
+
+    def _brief(self) -> None:
+        """Hand every worker the task (a worker reads it once its interpreter is up)."""
         for member in self.members:
             try:
-                member.conn.send_bytes(blob)
+                member.conn.send_bytes(self.blob)
             except OSError:  # it died at start: its sentinel says how
                 pass
 
@@ -160,6 +165,7 @@ class Crew:
         """The workers' results for ``items`` (read lazily, :data:`DEPTH` per worker ahead), in
         the items' order or as they come; a worker's error is raised here, with its traceback
         as the cause."""
+        self._brief()
         source = enumerate(items)
         left = [True]  # whether ``source`` may hold more
         waiting: dict[int, Any] = {}
