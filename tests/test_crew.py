@@ -7,6 +7,7 @@
   signal (a Pool replaced the worker and waited for ever for the lost item's result).
 - A worker's error, and a worker that cannot be built, reach the caller as the error raised.
 - Items go one to each worker before a second to any, and come back in order when asked.
+- A SIGTERM while workers are being spawned is put off until they have started.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import pytest
 
 from depthnav.engines import SpawnPool, Task, open_engine
 from depthnav.engines.crew import RemoteTraceback, how_it_ended
+from depthnav.engines.local import signals_held_while_spawning
 from depthnav.errors import DepthnavError, WorkerLost
 
 HANG_S = 30.0
@@ -113,3 +115,27 @@ def test_how_a_worker_ended_is_said_plainly():
     assert how_it_ended(-signal.SIGKILL) == "was killed by SIGKILL (out of memory?)"
     assert how_it_ended(-signal.SIGTERM) == "was killed by SIGTERM"
     assert how_it_ended(3) == "exited with status 3"
+
+
+def test_a_sigterm_while_workers_spawn_is_put_off_until_they_have_started():
+    # one that cut a start short left the new worker a truncated start-up message (a traceback
+    # from multiprocessing's spawn code) and the main process's stderr on the workers' relay pipe
+    class Stop(Exception):
+        pass
+
+    def stop(signum: int, frame: object) -> None:
+        raise Stop()
+
+    saved_term, saved_int = signal.signal(signal.SIGTERM, stop), signal.getsignal(signal.SIGINT)
+    reached = False
+    try:
+        with pytest.raises(Stop):
+            with signals_held_while_spawning():
+                assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # inherited by the new workers
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.2)  # the handler would have run here
+                reached = True
+        assert reached
+        assert signal.getsignal(signal.SIGTERM) is stop and signal.getsignal(signal.SIGINT) is saved_int
+    finally:
+        signal.signal(signal.SIGTERM, saved_term)

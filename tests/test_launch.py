@@ -75,3 +75,14 @@ def test_a_ctrl_c_inside_an_extensions_embedded_python_still_exits_130(tmp_path)
                  "run.restype = ctypes.py_object\n"
                  "run(b'raise KeyboardInterrupt', 257, {}, {})")
     assert (r.returncode, r.stderr) == (130, "interrupted (Ctrl-C): stopped; no output was left half-written\n")
+
+
+def test_the_closing_line_never_trails_an_open_progress_bar(tmp_path):
+    # a signal or error landing between a stage's progress bar and its try left the bar open, and
+    # the one line was written straight after the bar's text, inside its line
+    r = _wrapped(tmp_path, "from tqdm import tqdm\nbar = tqdm(total=10, desc='work')\nbar.update(1)\n"
+                 "from depthnav.errors import DepthnavError\nraise DepthnavError('bad input')")
+    assert r.returncode == 2
+    lines = r.stderr.replace("\r", "\n").splitlines()
+    assert "error: bad input" in lines, r.stderr
+    assert all("%|" not in line for line in lines[lines.index("error: bad input"):]), r.stderr

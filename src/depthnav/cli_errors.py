@@ -101,12 +101,25 @@ def _handled_interrupt() -> None:
         pass
 
 
+def say(line: str) -> None:
+    """Write a command's one closing line to stderr, on a line of its own: a progress bar the
+    signal or error left open (one made just before its stage's ``try``) is closed first, so
+    the line never trails the bar's text."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        try:
+            bar.close()
+        except Exception:  # a bar half-built when the signal came: it prints nothing more
+            pass
+    typer.echo(line, err=True)
+
+
 def _interrupted(name: str, code: int, line: str) -> typer.Exit:
     """Print the interrupt's line and return the exit to raise (130 Ctrl-C, 143 SIGTERM)."""
     hold_interrupts()
     _handled_interrupt()
     _quiet_cleanup()
-    typer.echo(f"interrupted ({name}): {line}", err=True)
+    say(f"interrupted ({name}): {line}")
     return typer.Exit(code)
 
 
@@ -130,7 +143,7 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         except Interrupted as exc:
             raise _interrupted(exc.signal_name, interrupt_exit(exc.signal_name), str(exc)) from None
         except DepthnavError as exc:
-            typer.echo(f"error: {exc}", err=True)
+            say(f"error: {exc}")
             raise typer.Exit(2) from None
         except KeyboardInterrupt as exc:
             said = interrupted_behind(exc)  # a second Ctrl-C cut into the clean-up after the stage's line
@@ -144,7 +157,7 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             line = _error_line(exc, command)
             if line is None:
                 raise
-            typer.echo(f"error: {line}", err=True)
+            say(f"error: {line}")
             raise typer.Exit(2) from None
         finally:  # done and printed: a late Ctrl-C or SIGTERM must not make a finished run look failed
             _settled()

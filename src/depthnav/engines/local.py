@@ -18,7 +18,7 @@ import os
 import signal
 import sys
 import threading
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from multiprocessing import resource_tracker
 from typing import Any, Callable, Collection, Iterator
 
@@ -88,6 +88,26 @@ def _quiet_tracker() -> None:
             os.environ["PYTHONWARNINGS"] = saved
 
 
+@contextmanager
+def signals_held_while_spawning() -> Iterator[None]:
+    """Start processes with Ctrl-C ignored and SIGTERM put off (main thread only). The ignored
+    Ctrl-C is inherited through exec, so a Ctrl-C to the group while a worker's interpreter
+    starts cannot print a traceback from its imports. A SIGTERM is noted and raised again once
+    the block is done: one that cut a start short left the new worker a truncated start-up
+    message (a traceback from multiprocessing's spawn code) and this process's stderr still
+    on the relay pipe, where its one line was lost."""
+    noted: list[int] = []
+    ignored = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: noted.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+        signal.signal(signal.SIGINT, signal.SIG_DFL if ignored is None else ignored)
+        if noted:
+            signal.raise_signal(signal.SIGTERM)
+
+
 class InProcess:
     """Every item in this process, in order; each task's worker is built once and kept."""
 
@@ -128,14 +148,9 @@ class SpawnPool:
         self.relays.append(relay)
         crew = Crew(mp.get_context("spawn"), min(self.workers, len(items)))
         self.crews.append(crew)
-        main = main_thread()
-        ignored = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None  # inherited through exec: a
-        try:  # Ctrl-C to the group while a worker's interpreter starts cannot print a traceback from its imports
+        with signals_held_while_spawning() if main_thread() else nullcontext():
             with relay.as_stderr():
                 crew.start(task)
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, ignored)
         return crew.results(items, ordered)
 
     def check(self, probe: Probe) -> int:
