@@ -161,6 +161,17 @@ def test_sigterm_during_training_says_what_exists(tmp_path, tiny_dataset, tiny_v
     assert not list(out.glob("*.tmp")) and (out / "best.pt").is_file()
 
 
+def test_an_interrupt_after_the_last_epoch_was_saved_says_the_run_is_complete(tmp_path, compact_runs):
+    # it said "last.pt holds epoch 0; rerun with --resume to continue", and --resume then refused:
+    # "the run already has 1 epochs; nothing to resume" (a signal in the run's closing steps)
+    from depthnav.learn.run_directory import kept
+
+    out = compact_runs.copy("collision_free", tmp_path / "run")  # train(compact, epochs=1) into out
+    line = kept(out, out, epochs=1)
+    assert line.startswith("all 1 epochs had finished: ") and "are complete" in line and "--resume" not in line
+    assert kept(out, out, epochs=4).endswith("last.pt holds epoch 0; rerun with --resume to continue")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_to_the_group_with_loader_workers_is_one_line(tmp_path, tiny_dataset, tiny_val, sig):
     """Images read from the file by two DataLoader workers: the signal reaches them too."""

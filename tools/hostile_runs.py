@@ -125,6 +125,8 @@ def signal_cases(fx: Fixtures, refs: References, rng: random.Random) -> list[Cas
                 first = interrupted(r, [])
                 if first != "clean" or r.rc == 0 or not (d / "run" / "last.pt").exists():
                     return first
+                if "epochs had finished" in r.err:  # the line says the run is complete: nothing to resume
+                    return "clean" if (d / "run" / "best.pt").exists() else "misleading"
                 return _resumed(argv, d, lambda: (d / "run" / "best.pt").exists())
             argv = {"export": ["export", "--checkpoint", str(fx.run_dir / "best.pt"), "--out", str(d / "m.pt")],
                     "evaluate": ["evaluate", "--checkpoint", str(fx.run_dir / "best.pt"), "--data", str(fx.test)],

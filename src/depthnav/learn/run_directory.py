@@ -183,8 +183,9 @@ def _copy_atomically(src: Path, dst: Path) -> None:
     os.replace(tmp, dst)
 
 
-def kept(run_dir: Path, out: Path) -> str:
-    """What an interrupted run leaves, and how to go on (only options that exist)."""
+def kept(run_dir: Path, out: Path, epochs: int) -> str:
+    """What an interrupted run of ``epochs`` epochs leaves, and how to go on (only options that
+    exist: a run whose last epoch was saved before the signal has nothing left to resume)."""
     # The DataLoader's SIGCHLD handler raises when a worker dies (as the workers do when the
     # whole group is signalled); it must not fire while the checkpoint is read back here.
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
@@ -200,6 +201,9 @@ def kept(run_dir: Path, out: Path) -> str:
         return f"{kept}; {out} is unchanged; rerun with --overwrite to start the new run again"
     if epoch is None:
         return f"no checkpoint yet in {out}; rerun with --overwrite to start again"
+    if epoch + 1 >= epochs:
+        return (f"all {epochs} epochs had finished: {out / BEST} and {last} are complete (only the closing "
+                f"summary was not printed; `depthnav evaluate --checkpoint {out / BEST}` reports it)")
     return f"{last} holds epoch {epoch}; rerun with --resume to continue"
 
 

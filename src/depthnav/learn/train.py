@@ -143,12 +143,12 @@ def _train_locked(cfg: TrainConfig, files: _Files, out: Path, resume: bool, over
             return _train(cfg, files, out, resume, overwrite, progress, force, ranks)
         except KeyboardInterrupt as exc:
             with interrupts_held():  # a second Ctrl-C must not cut this line short
-                raise Interrupted(kept(aside(out) if replacing else out, out), signal_name(exc)) from None
+                raise Interrupted(kept(aside(out) if replacing else out, out, cfg.epochs), signal_name(exc)) from None
         except Exception as exc:
             killed = _loader_killed_by(exc) if isinstance(exc, RuntimeError) else None
             if killed is not None:
                 with interrupts_held():  # a signal to the process group reached a loader worker first
-                    raise Interrupted(kept(aside(out) if replacing else out, out), killed) from None
+                    raise Interrupted(kept(aside(out) if replacing else out, out, cfg.epochs), killed) from None
             if not resume:  # a fresh run that failed before its first checkpoint leaves nothing behind
                 work = aside(out) if existed else out
                 if work.is_dir() and not (work / LAST).is_file():
