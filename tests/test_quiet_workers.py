@@ -83,15 +83,16 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _spawned_worker(pid: int) -> bool:
-    """Whether a pool worker of ``pid`` has started (its interpreter runs multiprocessing's spawn)."""
-    for child in _descendants(pid):
+def _spawned_workers(pid: int) -> list[int]:
+    """The pool workers of ``pid`` that have started (their interpreters run multiprocessing's spawn)."""
+    found = []
+    for child in sorted(_descendants(pid)):
         try:
             if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
-                return True
+                found.append(child)
         except OSError:
             continue
-    return False
+    return found
 
 
 def _kill(proc: subprocess.Popen) -> str:
@@ -131,7 +132,7 @@ def test_a_killed_generate_leaves_quiet_workers_and_resumes(tmp_path, when):
     args = ["generate", "--config", str(TINY), "--samples", "600", "--out", str(out)]
     proc = _start(*args, "--workers", "2")
     try:  # start-up: the first worker has just started (the parent hands it the task); mid-run: results flow
-        _wait_for((lambda: _spawned_worker(proc.pid)) if when == "start-up" else (lambda: len(_blocks(out)) >= 2))
+        _wait_for((lambda: _spawned_workers(proc.pid)) if when == "start-up" else (lambda: len(_blocks(out)) >= 2))
         _quiet(_kill(proc))
     finally:
         _reap(proc)
@@ -148,7 +149,7 @@ def test_a_killed_navigate_leaves_quiet_workers_and_resumes(tmp_path, when):
     proc = _start(*args, "--workers", "2")
     partial = out / "episodes.csv.partial"
     try:
-        _wait_for((lambda: _spawned_worker(proc.pid)) if when == "start-up" else
+        _wait_for((lambda: _spawned_workers(proc.pid)) if when == "start-up" else
                   (lambda: partial.is_file() and len(partial.read_text().splitlines()) >= 2))
         _quiet(_kill(proc))
     finally:
@@ -157,17 +158,6 @@ def test_a_killed_navigate_leaves_quiet_workers_and_resumes(tmp_path, when):
     resumed = cli(*args, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 6  # 3 scenes at 2 densities
-
-
-def _worker_of(pid: int) -> int:
-    """The pid of one spawned worker of ``pid``."""
-    for child in sorted(_descendants(pid)):
-        try:
-            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
-                return child
-        except OSError:
-            continue
-    raise AssertionError("no spawned worker")
 
 
 @pytest.mark.parametrize("command", ["generate", "navigate"])
@@ -187,7 +177,7 @@ def test_a_worker_killed_alone_stops_the_run_in_one_line_and_the_rerun_finishes(
     proc = _start(*args, "--workers", "2")
     try:
         _wait_for(progress)
-        victim = _worker_of(proc.pid)
+        victim = _spawned_workers(proc.pid)[0]
         os.kill(victim, signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
     finally:

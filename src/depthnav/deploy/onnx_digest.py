@@ -63,18 +63,12 @@ def fields(data: bytes, start: int = 0, end: int | None = None) -> Iterator[tupl
         at = stop
 
 
-def _entry_key(data: bytes, body: int, stop: int) -> bytes | None:
-    for number, _, inner, inner_stop in fields(data, body, stop):
-        if number == 1:
+def _entry_part(data: bytes, body: int, stop: int, number: int) -> bytes | None:
+    """Field ``number`` of the metadata entry in ``data[body:stop]`` (1: key, 2: value), or None."""
+    for found, _, inner, inner_stop in fields(data, body, stop):
+        if found == number:
             return data[inner:inner_stop]
     return None
-
-
-def _entry_value(data: bytes, body: int, stop: int) -> bytes:
-    for number, _, inner, inner_stop in fields(data, body, stop):
-        if number == 2:
-            return data[inner:inner_stop]
-    return b""
 
 
 def digest_and_recorded(data: bytes) -> tuple[str, str | None]:
@@ -83,8 +77,8 @@ def digest_and_recorded(data: bytes) -> tuple[str, str | None]:
     sha = hashlib.sha256()
     recorded = None
     for number, first, body, stop in fields(data):
-        if number == METADATA_FIELD and _entry_key(data, body, stop) == DIGEST_KEY.encode():
-            recorded = _entry_value(data, body, stop).decode("ascii", "replace")
+        if number == METADATA_FIELD and _entry_part(data, body, stop, 1) == DIGEST_KEY.encode():
+            recorded = (_entry_part(data, body, stop, 2) or b"").decode("ascii", "replace")
             continue
         sha.update(data[first:stop])
     return sha.hexdigest(), recorded

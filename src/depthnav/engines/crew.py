@@ -21,7 +21,6 @@ from __future__ import annotations
 import os
 import pickle
 import signal
-import threading
 import time
 import traceback
 from collections import deque
@@ -251,8 +250,3 @@ class Crew:
                     member.process.join()
             member.conn.close()
             self.members.pop(0)
-
-
-def main_thread() -> bool:
-    """Whether this is the main thread (the only one that may set signal handlers)."""
-    return threading.current_thread() is threading.main_thread()

@@ -18,12 +18,12 @@ import os
 import signal
 import sys
 import threading
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from multiprocessing import resource_tracker
 from typing import Any, Callable, Collection, Iterator
 
 from depthnav.engines.base import Probe, Task
-from depthnav.engines.crew import Crew, main_thread
+from depthnav.engines.crew import Crew
 
 _TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
 """The warnings filter the resource tracker starts with: its note about the locks of a parent
@@ -90,12 +90,15 @@ def _quiet_tracker() -> None:
 
 @contextmanager
 def signals_held_while_spawning() -> Iterator[None]:
-    """Start processes with Ctrl-C ignored and SIGTERM put off (main thread only). The ignored
-    Ctrl-C is inherited through exec, so a Ctrl-C to the group while a worker's interpreter
-    starts cannot print a traceback from its imports. A SIGTERM is noted and raised again once
-    the block is done: one that cut a start short left the new worker a truncated start-up
-    message (a traceback from multiprocessing's spawn code) and this process's stderr still
-    on the relay pipe, where its one line was lost."""
+    """Start processes with Ctrl-C ignored and SIGTERM put off (off the main thread, where
+    signals cannot be set, it does nothing). The ignored Ctrl-C is inherited through exec, so a
+    Ctrl-C to the group while a worker's interpreter starts cannot print a traceback from its
+    imports. A SIGTERM is noted and raised again once the block is done: one that cut a start
+    short left the new worker a truncated start-up message (a traceback from multiprocessing's
+    spawn code) and this process's stderr still on the relay pipe, where its one line was lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     noted: list[int] = []
     ignored = signal.signal(signal.SIGINT, signal.SIG_IGN)
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: noted.append(signum))
@@ -148,7 +151,7 @@ class SpawnPool:
         self.relays.append(relay)
         crew = Crew(mp.get_context("spawn"), min(self.workers, len(items)))
         self.crews.append(crew)
-        with signals_held_while_spawning() if main_thread() else nullcontext():
+        with signals_held_while_spawning():
             with relay.as_stderr():
                 crew.start(task)
         return crew.results(items, ordered)
