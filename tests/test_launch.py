@@ -5,6 +5,7 @@ interpreter's own start, before any depthnav code runs, is Python's and can prin
 
 from __future__ import annotations
 
+import ast
 import signal
 import subprocess
 import sys
@@ -14,12 +15,25 @@ from pathlib import Path
 
 import pytest
 
+import depthnav.launch
 from conftest import ROOT
 
 
 def test_the_console_script_starts_through_the_launcher():
     (script,) = [e for e in entry_points(group="console_scripts") if e.name == "depthnav"]
     assert script.value == "depthnav.launch:main"
+
+
+def test_the_launcher_imports_only_what_the_interpreter_loaded_at_its_own_start():
+    # an import that runs Python code before the handlers are set is a window in which a Ctrl-C raises
+    # a KeyboardInterrupt traceback from inside the launcher (`import signal` ran enum's code; CI's
+    # start-up test below met it at 0.05 s)
+    tree = ast.parse(Path(depthnav.launch.__file__).read_text())
+    imported = {alias.name for node in tree.body if isinstance(node, ast.Import) for alias in node.names}
+    imported |= {node.module for node in tree.body if isinstance(node, ast.ImportFrom)}
+    at_start = subprocess.run([sys.executable, "-c", "import sys; print(*sys.modules)"], capture_output=True,
+                              text=True, check=True).stdout.split()
+    assert "_signal" in imported and imported <= set(at_start), imported - set(at_start)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -3,21 +3,23 @@ still loading (typer, the config layer: about half a second before a command's o
 in :mod:`depthnav.cli_errors` take over) end it with one line and nothing written, rather than
 a KeyboardInterrupt traceback from inside an import or a silent kill.
 
+The launcher imports nothing the interpreter has not loaded already (``_signal``, the C half
+of :mod:`signal`, and ``os`` are there from Python's own start; so no ``__future__`` import,
+which is a real import too): importing :mod:`signal` itself runs Python code (enum's), and a
+Ctrl-C landing in it raised a traceback before the handlers were set.
+
 Only the console script (and ``python -m depthnav.launch``) come through here; importing
 :mod:`depthnav.cli` as a library changes no signal handler.
 """
 
-from __future__ import annotations
-
+import _signal
 import os
-import signal
-from types import FrameType
 
 
-def _stopped(signum: int, frame: FrameType | None) -> None:
-    name = "Ctrl-C" if signum == signal.SIGINT else "SIGTERM"
+def _stopped(signum: int, frame: object) -> None:
+    name = "Ctrl-C" if signum == _signal.SIGINT else "SIGTERM"
     os.write(2, f"interrupted ({name}): stopped while starting; nothing was written\n".encode())
-    os._exit(130 if signum == signal.SIGINT else 143)
+    os._exit(130 if signum == _signal.SIGINT else 143)
 
 
 def main() -> None:
@@ -25,9 +27,9 @@ def main() -> None:
     Python's own Ctrl-C handling back and sets its SIGTERM handler as it starts
     (:func:`depthnav.cli_errors.user_errors`). A Ctrl-C the shell ignores (a background job)
     stays ignored."""
-    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, _stopped)
-    signal.signal(signal.SIGTERM, _stopped)
+    if _signal.getsignal(_signal.SIGINT) is not _signal.SIG_IGN:
+        _signal.signal(_signal.SIGINT, _stopped)
+    _signal.signal(_signal.SIGTERM, _stopped)
     from depthnav.cli import main as run_cli
 
     run_cli()
