@@ -202,3 +202,30 @@ def test_navigation_on_a_local_cluster_gives_the_pools_episodes(tmp_path):
     assert [{k: v for k, v in r.items() if k not in timing} for r in pool] == \
         [{k: v for k, v in r.items() if k not in timing} for r in dask]
     assert len(dask) == 4 and (tmp_path / "dask" / "episodes.csv").is_file()
+
+
+def test_a_huge_dask_run_starts_at_once_and_stops_at_once(tmp_path):
+    """100 million samples in blocks of one on a local cluster: the blocks go to the cluster as
+    it takes them (the old client looked for each of 781 250 shards' summaries and submitted
+    100 million tasks before the first ran), and SIGTERM ends the run with one line."""
+    out = tmp_path / "huge.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "depthnav.launch", "generate", "--config",
+                             "configs/generate_tiny.yaml", "--samples", "100000000", "--set", "block_size=1", "--out",
+                             str(out), "--dask", "local:1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, cwd=Path(__file__).resolve().parents[1], start_new_session=True)
+    parts = partial_dir(out)
+    try:
+        deadline = time.monotonic() + 90  # the cluster's start, then a few blocks
+        while len(list(parts.glob("block_*.npz"))) < 20:
+            assert proc.poll() is None and time.monotonic() < deadline, "no blocks were written"
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    lines = [line for line in err.replace("\r", "\n").splitlines() if line.strip()]
+    assert proc.returncode == 143 and "Traceback" not in err, err[-1500:]
+    assert lines[-1].startswith("interrupted (SIGTERM): ") and "finished blocks are kept in" in lines[-1], err[-600:]
+    assert not out.exists() and parts.is_dir()

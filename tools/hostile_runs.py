@@ -238,13 +238,13 @@ def worker_kill_cases(fx: Fixtures, refs: References, rng: random.Random) -> lis
 
 def huge_cases(fx: Fixtures) -> list[Case]:
     """Huge runs start producing at once and stop within seconds of a signal."""
-    def generate(d: Path, at: float) -> str:
+    def generate(d: Path, at: float, *extra: str) -> str:
         out = d / "o.h5"
         proc = subprocess.Popen([sys.executable, "-m", "depthnav.launch", "generate", "--config", str(TINY), "--samples",
-                                 "100000000", "--out", str(out)], cwd=d, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True)
+                                 "100000000", "--out", str(out), *extra], cwd=d, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
         first_block = out.with_name(out.name + ".partial") / "block_000000.npz"
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + (60 if extra else 20)  # a local cluster starts in seconds
         while not first_block.exists() and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.1)
         started = first_block.exists() or proc.poll() is not None
@@ -264,6 +264,8 @@ def huge_cases(fx: Fixtures) -> list[Case]:
     return [
         Case("huge", "generate_1e8_term_0s", lambda d: generate(d, 0.0)),
         Case("huge", "generate_1e8_term_2s", lambda d: generate(d, 2.0)),
+        Case("huge", "generate_1e8_dask_term_2s",
+             lambda d: generate(d, 2.0, "--set", "block_size=1", "--dask", "local:1")),
         Case("huge", "generate_1e8_term_startup", lambda d: interrupted(run(
             ["generate", "--config", str(TINY), "--samples", "100000000", "--out", str(d / "o.h5")], d,
             sig=signal.SIGTERM, at=1.5), [d / "o.h5"])),

@@ -16,7 +16,9 @@ import hashlib
 import os
 import threading
 from contextlib import contextmanager
-from typing import Any, Callable, Collection, Iterator
+from collections import deque
+from itertools import islice
+from typing import Any, Callable, Iterable, Iterator
 
 import yaml
 
@@ -28,6 +30,9 @@ from depthnav.provenance import git_commit
 
 CLUSTER_EXTRA = "pip install 'depthnav[cluster]'"
 CONNECT_TIMEOUT_S = 5
+WINDOW_PER_THREAD = 8
+"""Tasks kept submitted per worker thread: items go to the cluster as it takes them, so a run
+of millions neither waits for millions of submissions nor holds a future for each."""
 _CACHE: dict[tuple[str, int], Any] = {}
 """Per worker thread: the worker of each task seen (its renderer and models are kept)."""
 
@@ -95,13 +100,21 @@ def _value(value: Any) -> Any:
     return value
 
 
+def _members_then_ends(groups: Iterable[tuple[Any, list[Any]]]) -> Iterator[tuple[bool, Any, Any]]:
+    """(True, key, item) for each of a group's items, then (False, key, None) for its end."""
+    for key, members in groups:
+        for item in members:
+            yield True, key, item
+        yield False, key, None
+
+
 class DaskEngine:
     """Items as tasks on the cluster behind ``client`` (each retried twice on a lost worker)."""
 
     def __init__(self, client: Any) -> None:
         self.client = client
         self.futures: set[Any] = set()
-        """Submitted and not yet consumed (map_then) or all submitted (map): cancelled on close."""
+        """Submitted and not yet read: cancelled on close."""
 
     def check(self, probe: Probe) -> int:
         """Refuse, in one line, workers that differ from this client, cannot write
@@ -124,16 +137,32 @@ class DaskEngine:
                                     "every worker and the client share")
         return len(reports)
 
-    def map(self, task: Task, items: Collection[Any], ordered: bool = True) -> Iterator[Any]:
-        if not items:
-            return iter(())
-        futures = self._submit(task, items)
-        return self._results(futures, ordered)
+    def map(self, task: Task, items: Iterable[Any], ordered: bool = True) -> Iterator[Any]:
+        """``task`` over ``items``, kept at most :meth:`window` tasks ahead of the results read:
+        the items are iterated as the cluster takes them (a run of millions starts at once), and
+        each result is released once read."""
+        from dask.distributed import as_completed
 
-    def map_then(self, task: Task, groups: list[tuple[Any, list[Any]]], then: Task) -> Iterator[tuple[bool, Any]]:
+        submit, source = self._submitter(task), iter(items)
+        running = deque(submit(item) for item in islice(source, self.window()))
+        if ordered:
+            while running:
+                result = self._take(running.popleft())
+                running.extend(submit(item) for item in islice(source, 1))
+                yield result
+            return
+        pending = as_completed(running)
+        for future in pending:
+            result = self._take(future)
+            for item in islice(source, 1):
+                pending.add(submit(item))
+            yield result
+
+    def map_then(self, task: Task, groups: Iterable[tuple[Any, list[Any]]], then: Task) -> Iterator[tuple[bool, Any]]:
         """Each group's items as tasks of ``task`` and, as soon as all of a group's are done, one
         task of ``then`` on (the group's key, []), run by whichever worker is free; yields (False,
-        an item's result) and (True, a group's result) as each finishes.
+        an item's result) and (True, a group's result) as each finishes. The groups are iterated
+        as the cluster takes their items, at most :meth:`window` tasks ahead.
 
         The second task is submitted from here once the group's results are in, not as a task
         depending on theirs, and every result is released once read: a lost worker then costs
@@ -141,41 +170,55 @@ class DaskEngine:
         recomputation of results that were held in its memory."""
         from dask.distributed import as_completed
 
-        if not groups:
-            return
-        items = [item for _, members in groups for item in members]
-        futures = self._submit(task, items) if items else []
-        payload = self._share(then.payload)
-        group_of, waiting = {}, {}
-        position = iter(futures)
-        for key, members in groups:
-            waiting[key] = len(members)
-            group_of.update({next(position).key: key for _ in members})
-        pending = as_completed(futures)
+        submit, submit_then = self._submitter(task), self._submitter(then)
+        events, window, pending = _members_then_ends(groups), self.window(), as_completed()
+        group_of: dict[str, Any] = {}
+        left: dict[Any, int] = {}
+        """Per group still open: its item tasks not yet finished (the group is in ``fed`` once
+        all of its items are submitted)."""
+        fed: set[Any] = set()
         follow: set[str] = set()
 
-        def submit(key: Any) -> None:
-            future = self.client.submit(_dask_call, (key, []), factory=then.factory, payload=payload,
-                                        worker_key=then.key, pure=False, retries=2)
-            self.futures.add(future)
+        def close_group(key: Any) -> None:
+            fed.discard(key)
+            left.pop(key, None)
+            future = submit_then((key, []))
             follow.add(future.key)
             pending.add(future)
 
-        for key, count in waiting.items():
-            if count == 0:
-                submit(key)
+        def top_up() -> None:
+            while pending.count() < window:
+                is_item, key, item = next(events, (None, None, None))
+                if is_item is None:
+                    return
+                if is_item:
+                    future = submit(item)
+                    group_of[future.key] = key
+                    left[key] = left.get(key, 0) + 1
+                    pending.add(future)
+                else:
+                    fed.add(key)
+                    if not left.get(key):
+                        close_group(key)
+
+        top_up()
         for future in pending:
-            result = future.result()
-            self.futures.discard(future)
-            future.release()  # done: a worker lost later must not make the scheduler run it again
+            result = self._take(future)
             if future.key in follow:
+                follow.discard(future.key)
+                top_up()
                 yield True, result
                 continue
+            key = group_of.pop(future.key)
+            left[key] -= 1
+            if left[key] == 0 and key in fed:
+                close_group(key)
+            top_up()
             yield False, result
-            key = group_of[future.key]
-            waiting[key] -= 1
-            if waiting[key] == 0:
-                submit(key)
+
+    def window(self) -> int:
+        """How many tasks are kept submitted: WINDOW_PER_THREAD per worker thread (at least 16)."""
+        return max(WINDOW_PER_THREAD * sum(self.client.nthreads().values()), 16)
 
     def _share(self, payload: tuple[Any, ...]) -> Any:
         """The payload as a task's result that every task of it depends on: a scattered copy
@@ -183,18 +226,26 @@ class DaskEngine:
         it on one worker), a task's result is computed again."""
         return self.client.submit(_value, payload, pure=False)
 
-    def _submit(self, task: Task, items: Collection[Any]) -> list[Any]:
-        payload = self._share(task.payload)
-        futures = self.client.map(_dask_call, list(items), factory=task.factory, payload=payload, worker_key=task.key,
-                                  pure=False, retries=2)
-        self.futures.update(futures)
-        return futures
+    def _submitter(self, task: Task) -> Callable[[Any], Any]:
+        """A function submitting one item of ``task`` (its payload shared on the first call)."""
+        shared: list[Any] = []
 
-    def _results(self, futures: list[Any], ordered: bool) -> Iterator[Any]:
-        from dask.distributed import as_completed
+        def submit(item: Any) -> Any:
+            if not shared:
+                shared.append(self._share(task.payload))
+            future = self.client.submit(_dask_call, item, factory=task.factory, payload=shared[0],
+                                        worker_key=task.key, pure=False, retries=2)
+            self.futures.add(future)
+            return future
+        return submit
 
-        for future in (futures if ordered else as_completed(futures)):
-            yield future.result()
+    def _take(self, future: Any) -> Any:
+        """A finished task's result, the task released (a worker lost later must not make the
+        scheduler run it again)."""
+        result = future.result()
+        self.futures.discard(future)
+        future.release()
+        return result
 
     def close(self) -> None:
         if self.futures:

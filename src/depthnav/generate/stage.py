@@ -30,7 +30,7 @@ from depthnav.engines import DaskEngine, Engine, Probe, Task, check_worker_count
 from depthnav.generate.blocks import STAGES, make_block
 from depthnav.generate.assemble import Assembler, VirtualAssembler, n_blocks, run_provenance, trajectory_family
 from depthnav.generate.partial import MANIFEST, BlocksLeft, PartialRun, partial_dir
-from depthnav.generate.shards import DASK_SHARD_BLOCKS, ShardLayout, finished_shard, shard_dir, shard_worker
+from depthnav.generate.shards import DASK_SHARD_BLOCKS, ShardLayout, ShardsLeft, shard_dir, shard_worker
 from depthnav.objects import SolidChecker
 from depthnav.paths import OutputLock, prepare_output
 from depthnav.scene import sample_obstacles, sample_solids
@@ -349,23 +349,14 @@ def _fill_dask(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Dask
     """Generate the blocks not yet on disk on the cluster, each shard written by a worker once
     its blocks are done; this process merges the shards' statistics and writes the file of
     virtual datasets over them."""
-    done = partial.done_blocks(n_blocks(cfg))
     timings = dict.fromkeys((*STAGES, "shards"), 0.0)
     started = time.perf_counter()
     assembler = VirtualAssembler(cfg, partial, out, layout)
-    groups, reused = [], set()
-    for shard in range(layout.n_shards):
-        nodes = finished_shard(partial, layout, shard, shard_dir(out))
-        if nodes is not None:
-            assembler.ready(shard, nodes)
-            reused.update(layout.blocks(shard))
-            continue
-        groups.append((shard, [b for b in layout.blocks(shard) if b not in done]))
-        reused.update(done.intersection(layout.blocks(shard)))
     then = Task(shard_worker, (dump_yaml(cfg), str(partial.root), layout, trajectory_family(cfg, poses),
                                run_provenance(cfg), str(shard_dir(out))))
-    bar = tqdm(total=cfg.samples, initial=_samples_in(cfg, reused), unit="sample", desc="generate",
-               disable=not progress, smoothing=0.1)
+    bar = tqdm(total=cfg.samples, unit="sample", desc="generate", disable=not progress, smoothing=0.1)
+    groups = ShardsLeft(partial, layout, shard_dir(out), partial.done_blocks(n_blocks(cfg)), assembler.ready,
+                        bar.update)
     try:
         for is_shard, result in engine.map_then(task, groups, then):
             if not is_shard:
@@ -383,7 +374,7 @@ def _fill_dask(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Dask
     finally:
         bar.close()  # before any error line
     timings["assemble"] = assembler.seconds
-    return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(reused), timings)
+    return GenerateResult(out, cfg.samples, time.perf_counter() - started, groups.reused, timings)
 
 
 def run(config: Path | None, overrides: list[str], out: Path, workers: int, resume: bool, overwrite: bool,
