@@ -225,7 +225,42 @@ def test_a_huge_dask_run_starts_at_once_and_stops_at_once(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    lines = [line for line in err.replace("\r", "\n").splitlines() if line.strip()]
+    lines = [line for line in err.replace("\r", "\n").splitlines() if line.strip() and not line.startswith("generate:")]
     assert proc.returncode == 143 and "Traceback" not in err, err[-1500:]
-    assert lines[-1].startswith("interrupted (SIGTERM): ") and "finished blocks are kept in" in lines[-1], err[-600:]
-    assert not out.exists() and parts.is_dir()
+    assert len(lines) == 1 and lines[0].startswith("interrupted (SIGTERM): "), err[-1500:]
+    assert "finished blocks are kept in" in lines[0] and not out.exists() and parts.is_dir()
+
+
+_EARLY_CTRL_C = """
+import signal, threading, time
+from depthnav.engines.cluster import dask_client
+
+if __name__ == "__main__":
+    with dask_client("local:1") as client:
+        client.loop.add_callback(time.sleep, 1.0)  # the client's event loop is busy for a second
+        threading.Timer(0.2, signal.pthread_kill, (threading.main_thread().ident, signal.SIGINT)).start()
+        try:
+            client.nthreads()  # waits in distributed's sync(); the Ctrl-C comes before its coroutine starts
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+        time.sleep(1.5)  # the cancel it scheduled runs
+"""
+
+
+def test_a_ctrl_c_before_a_client_call_has_started_prints_nothing(tmp_path):
+    # distributed's sync() then schedules a cancel that reads a future not yet assigned, and
+    # tornado logged its NameError traceback above the run's closing line (seen under SIGTERM)
+    script = tmp_path / "early_ctrl_c.py"
+    script.write_text(_EARLY_CTRL_C)
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout == "interrupted\n", r.stderr[-2000:]
+    assert "Traceback" not in r.stderr and "NameError" not in r.stderr, r.stderr[-2000:]
+
+
+def test_two_local_clusters_at_once_say_nothing(recwarn):
+    # each scheduler's HTTP server took port 8787 by default: the second warned in four lines
+    from depthnav.engines import dask_client
+
+    with dask_client("local:1") as first, dask_client("local:1") as second:
+        assert first.scheduler.address != second.scheduler.address
+    assert not [w for w in recwarn if "already in use" in str(w.message)], [str(w.message) for w in recwarn]

@@ -254,6 +254,7 @@ def huge_cases(fx: Fixtures) -> list[Case]:
         err = _stderr_within(proc, 10)
         if err is None:
             return "hang"
+        (d / "stderr_0.txt").write_text(f"rc: {proc.returncode}\nsignal: SIGTERM {at} s after block 0\n\n{err}")
         r = Result(proc.returncode, "", err, 0.0, time.monotonic() - sent)
         judged = interrupted(r, [out]) if proc.returncode != 2 else refused(r, "--samples")
         return judged if started else "hang"

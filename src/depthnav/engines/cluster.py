@@ -13,6 +13,7 @@ context belongs to the thread that made it).
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import threading
 from contextlib import contextmanager
@@ -37,6 +38,25 @@ _CACHE: dict[tuple[str, int], Any] = {}
 """Per worker thread: the worker of each task seen (its renderer and models are kept)."""
 
 
+class _EarlyCancelNameError(logging.Filter):
+    """Drops the one record dask.distributed (2026.11) logs, as a traceback, when Ctrl-C or
+    SIGTERM reaches a client call before its coroutine has started: ``sync()`` then schedules
+    a cancel that reads its not yet assigned future (``NameError: cannot access free variable
+    'future'``). It is harmless (the call had not begun) and came above the run's one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, NameError) and "free variable 'future'" in str(exc))
+
+
+def _drop_early_cancel_errors() -> None:
+    """Install :class:`_EarlyCancelNameError` on tornado's callback logger, once per process
+    (it stays: the cancel can run on the client's event loop after the client has closed)."""
+    logger = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _EarlyCancelNameError) for f in logger.filters):
+        logger.addFilter(_EarlyCancelNameError())
+
+
 @contextmanager
 def dask_client(spec: str) -> Iterator[Any]:
     """A dask client for ``local``, ``local:N`` or ``tcp://HOST:PORT``; closed (with the local
@@ -45,13 +65,18 @@ def dask_client(spec: str) -> Iterator[Any]:
         from dask.distributed import Client, LocalCluster
     except ImportError:
         raise DepthnavError(f"--dask needs dask.distributed: {CLUSTER_EXTRA}") from None
+    _drop_early_cancel_errors()
     cluster = None
     if spec == "local" or spec.startswith("local:"):
         count = spec.partition(":")[2]
         if count and not (count.isdigit() and 1 <= int(count) <= 64):
             raise DepthnavError(f"--dask {spec}: the worker count after 'local:' must be 1..64")
         workers = int(count) if count else max(os.cpu_count() or 1, 1)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        # dask's own warnings stay out of the command's stderr (a task cancelled mid-run by Ctrl-C
+        # logged one from its worker process), and the scheduler's HTTP server takes a free port
+        # on loopback (its default, 8787, warned in four lines when another cluster had it)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
         client = Client(cluster)
     elif spec.startswith("tcp://"):
         try:
