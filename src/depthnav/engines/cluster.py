@@ -198,48 +198,43 @@ class DaskEngine:
         submit, submit_then = self._submitter(task), self._submitter(then)
         events, window, pending = _members_then_ends(groups), self.window(), as_completed()
         group_of: dict[str, Any] = {}
-        left: dict[Any, int] = {}
-        """Per group still open: its item tasks not yet finished (the group is in ``fed`` once
-        all of its items are submitted)."""
-        fed: set[Any] = set()
+        open_tasks: dict[Any, int] = {}
+        """Per open group: its item tasks not yet finished, plus one until its last item is
+        submitted; at 0 the group's ``then`` task goes."""
         follow: set[str] = set()
 
-        def close_group(key: Any) -> None:
-            fed.discard(key)
-            left.pop(key, None)
-            future = submit_then((key, []))
-            follow.add(future.key)
-            pending.add(future)
+        def count_down(key: Any) -> None:
+            open_tasks[key] -= 1
+            if open_tasks[key] == 0:
+                del open_tasks[key]
+                future = submit_then((key, []))
+                follow.add(future.key)
+                pending.add(future)
 
         def top_up() -> None:
             while pending.count() < window:
                 is_item, key, item = next(events, (None, None, None))
                 if is_item is None:
                     return
+                open_tasks.setdefault(key, 1)
                 if is_item:
                     future = submit(item)
                     group_of[future.key] = key
-                    left[key] = left.get(key, 0) + 1
+                    open_tasks[key] += 1
                     pending.add(future)
                 else:
-                    fed.add(key)
-                    if not left.get(key):
-                        close_group(key)
+                    count_down(key)
 
         top_up()
         for future in pending:
             result = self._take(future)
-            if future.key in follow:
+            is_group = future.key in follow
+            if is_group:
                 follow.discard(future.key)
-                top_up()
-                yield True, result
-                continue
-            key = group_of.pop(future.key)
-            left[key] -= 1
-            if left[key] == 0 and key in fed:
-                close_group(key)
+            else:
+                count_down(group_of.pop(future.key))
             top_up()
-            yield False, result
+            yield is_group, result
 
     def window(self) -> int:
         """How many tasks are kept submitted: WINDOW_PER_THREAD per worker thread (at least 16)."""

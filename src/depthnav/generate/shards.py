@@ -25,7 +25,7 @@ import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Collection, Iterator
+from typing import Any, Callable, Iterator
 
 import h5py
 import numpy as np
@@ -85,10 +85,6 @@ class ShardLayout:
     def first(self, shard: int) -> int:
         """The dataset index of the shard's sample 0."""
         return shard * self.shard_size
-
-    def samples_in(self, blocks: Collection[int]) -> int:
-        """How many samples ``blocks`` hold (the last block may be short)."""
-        return sum(min(self.block_size, self.samples - b * self.block_size) for b in blocks)
 
     def count(self, shard: int) -> int:
         return min(self.shard_size, self.samples - self.first(shard))
@@ -193,10 +189,10 @@ class ShardsLeft:
     """The shards a dask run has still to write, each with its blocks not in ``done`` (on disk),
     found as the cluster takes them, so a run of millions of blocks starts at once. A shard
     this run wrote already (in the partial run or moved to ``live``) goes to ``ready`` as it
-    is met; ``reused(samples)`` is told what is not generated again."""
+    is met; ``reused(blocks)`` is told the blocks that are not generated again."""
 
     def __init__(self, partial: PartialRun, layout: ShardLayout, live: Path, done: set[int],
-                 ready: Callable[[int, list[Node]], None], reused: Callable[[int], object]) -> None:
+                 ready: Callable[[int, list[Node]], None], reused: Callable[[range | list[int]], object]) -> None:
         self.partial, self.layout, self.live, self.done = partial, layout, live, done
         self.ready, self.on_reuse = ready, reused
         self.reused = 0
@@ -208,7 +204,7 @@ class ShardsLeft:
             nodes = finished_shard(self.partial, self.layout, shard, self.live)
             kept = blocks if nodes is not None else [b for b in blocks if b in self.done]
             self.reused += len(kept)
-            self.on_reuse(self.layout.samples_in(kept))
+            self.on_reuse(kept)
             if nodes is not None:
                 self.ready(shard, nodes)
                 continue

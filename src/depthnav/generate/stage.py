@@ -340,7 +340,7 @@ def _fill(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Engine, t
     return GenerateResult(out, cfg.samples, time.perf_counter() - started, len(done), timings)
 
 
-def _samples_in(cfg: GenerateConfig, blocks: set[int] | range) -> int:
+def _samples_in(cfg: GenerateConfig, blocks: set[int] | range | list[int]) -> int:
     return sum(min(cfg.block_size, cfg.samples - b * cfg.block_size) for b in blocks)
 
 
@@ -356,7 +356,7 @@ def _fill_dask(cfg: GenerateConfig, out: Path, partial: PartialRun, engine: Dask
                                run_provenance(cfg), str(shard_dir(out))))
     bar = tqdm(total=cfg.samples, unit="sample", desc="generate", disable=not progress, smoothing=0.1)
     groups = ShardsLeft(partial, layout, shard_dir(out), partial.done_blocks(n_blocks(cfg)), assembler.ready,
-                        bar.update)
+                        lambda blocks: bar.update(_samples_in(cfg, blocks)))
     try:
         for is_shard, result in engine.map_then(task, groups, then):
             if not is_shard:
